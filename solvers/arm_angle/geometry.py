@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from solvers.arm_angle import kernels as K
 from testbed.errors import SolverError
+from testbed.poses import wrap_angle
 from testbed.robots import Robot
 
 
@@ -139,8 +140,16 @@ def srs_geometry(robot: Robot, tol: float = 1e-9, reference_side: float = 1.0) -
     geo[K.G_LO:K.G_LO + 7] = robot.lower
     geo[K.G_HI:K.G_HI + 7] = robot.upper
     for j in range(7):
-        lo, hi = robot.lower[j], robot.upper[j]
-        geo[K.G_TRIG + 4 * j:K.G_TRIG + 4 * j + 4] = (math.cos(lo), math.sin(lo), math.cos(hi),
-                                                      math.sin(hi))
+        ends = [float(robot.lower[j]), float(robot.upper[j])]
+        trig = []
+        for end in ends:
+            if j in (1, 5):  # the middle joint's x is cos(q + φ): store the shifted limit
+                end = float(wrap_angle(end + phis[j // 4]))
+                blocked = end == 0.0 or abs(end) >= math.pi  # cannot bound either branch
+                trig += [math.cos(end), 0.0 if blocked else math.sin(end)]
+            else:
+                trig += [math.cos(end), math.sin(end)]
+        geo[K.G_TRIG + 4 * j:K.G_TRIG + 4 * j + 4] = trig
+    geo[K.G_Q4CS:K.G_Q4CS + 2] = math.cos(geo[K.G_Q4S]), math.sin(geo[K.G_Q4S])
     return SRSGeometry(axes, points, shoulder, wrist0, wrist_in_tip, home, tuple(phis),
                        float(geo[K.G_Q4S]), reference_side, geo)

@@ -78,10 +78,8 @@ class ArmAngleSolver(Solver):
         self._geo = self.geometry.geo.copy()
         self._geo[K.G_OPT:K.G_OPT + 4] = (opt.weight_a, opt.weight_b, opt.delta_psi,
                                          opt.danger_threshold)
-        self._lower = self._geo[K.G_LO:K.G_LO + 7]
-        self._upper = self._geo[K.G_HI:K.G_HI + 7]
-        self._ws = np.empty(K.WS_SIZE)
-        self._state = np.full(K.STATE_SIZE, np.nan)  # info | seed cache | scratch of solve()
+        self._state = np.full(K.STATE_SIZE, np.nan)  # outputs | seed cache | scratch of solve()
+        self._iv_scratch = (np.empty(K.BUF_SIZE), np.empty(K.ROOTS_SIZE))
         self._step = 0.0
         self._neutral = np.array(robot.neutral)
         self.compile_seconds: float | None = None
@@ -155,21 +153,20 @@ class ArmAngleSolver(Solver):
         return q, status
 
     # ------------------------------------------------------------------ closed-form tools
-    def _tables(self, target: NDArray[np.float64], s4: int):
-        coef = np.empty((10, 3))
-        mats = np.empty((6, 3, 3))
-        code, q4 = K.branch_tables(self._geo, target, float(s4), coef, mats, self._ws)
-        return (coef, mats, q4) if code == K.ST_SOLVED else None
+    def _table(self, target: NDArray[np.float64], s4: int) -> NDArray[np.float64] | None:
+        """The ψ-table of elbow branch ``s4`` (see ``closed_form``), None if unreachable."""
+        table = np.empty(K.TAB_SIZE)
+        code = K.branch_tables(self._geo, target, float(s4), table)
+        return table if code == K.ST_SOLVED else None
 
     def _each_branch(self, target: NDArray[np.float64]):
-        """(label, coef, mats, q4) for every branch in :data:`BRANCH_LABELS` order; nothing when
-        the wrist centre is out of reach."""
-        tables = [self._tables(target, s4) for s4 in (1, -1)]
+        """(label, ψ-table) for every branch in :data:`BRANCH_LABELS` order; nothing when the
+        wrist centre is out of reach."""
+        tables = [self._table(target, s4) for s4 in (1, -1)]
         if tables[0] is None:
             return
         for s2, s4, s6 in BRANCH_LABELS:
-            coef, mats, q4 = tables[0 if s4 == 1 else 1]
-            yield (s2, s4, s6), coef, mats, q4
+            yield (s2, s4, s6), tables[0 if s4 == 1 else 1]
 
     def branches(self, target: ArrayLike, psi: float, labels: bool = False
                  ) -> list[NDArray[np.float64]] | list[tuple[BranchLabel, NDArray[np.float64]]]:
@@ -180,10 +177,9 @@ class ArmAngleSolver(Solver):
         when some 2π shift allows it. With ``labels=True`` returns ``(label, q)`` pairs.
         """
         out = []
-        for label, coef, mats, q4 in self._each_branch(check_target(target)):
+        for label, table in self._each_branch(check_target(target)):
             q = np.empty(7)
-            K.joints_at(coef, mats, self._geo, q4, float(label[0]), float(label[2]), float(psi),
-                        self._lower, self._upper, q)
+            K.joints_at(table, self._geo, float(label[0]), float(label[2]), float(psi), q)
             out.append((label, q))
         return out if labels else [q for _, q in out]
 
@@ -194,23 +190,21 @@ class ArmAngleSolver(Solver):
         target = check_target(target)
         psis = np.ascontiguousarray(psis, dtype=np.float64).reshape(-1)
         s2, s4, s6 = branch
-        tables = self._tables(target, s4)
-        if tables is None:
+        table = self._table(target, s4)
+        if table is None:
             return np.empty((0, 7)), np.empty(0, dtype=np.bool_)
-        coef, mats, q4 = tables
         q = np.empty((psis.size, 7))
         within = np.empty(psis.size, dtype=np.bool_)
-        K.sweep(coef, mats, self._geo, q4, float(s2), float(s6), psis, self._lower, self._upper,
-                q, within)
+        K.sweep(table, self._geo, float(s2), float(s6), psis, q, within)
         return q, within
 
     def arm_angle(self, q: ArrayLike) -> float:
         """Arm angle ψ ∈ (−π, π] of configuration ``q`` (the inverse map of :meth:`branches`)."""
-        return float(K.configuration_arm_angle(self._geo, self.robot.check_q(q), self._ws)[0])
+        return float(K.configuration_arm_angle(self._geo, self.robot.check_q(q))[0])
 
     def branch_of(self, q: ArrayLike) -> BranchLabel:
         """Branch label ``(s2, s4, s6)`` of configuration ``q``."""
-        _, s2, s4, s6 = K.configuration_arm_angle(self._geo, self.robot.check_q(q), self._ws)
+        _, s2, s4, s6 = K.configuration_arm_angle(self._geo, self.robot.check_q(q))
         return int(s2), int(s4), int(s6)
 
     def feasible_intervals(self, target: ArrayLike
@@ -218,13 +212,13 @@ class ArmAngleSolver(Solver):
         """For every branch, the exact set of ψ ∈ (−π, π] where all joints are within limits,
         as sorted disjoint closed intervals (empty list: infeasible; empty dict: unreachable).
 
-        Computed analytically (see :func:`kernels.joint_intervals`), no sampling.
+        Computed analytically (see :func:`intervals.joint_intervals`), no sampling.
         """
         buffer = np.empty((K.MAX_IV, 2))
         result: dict[BranchLabel, list[tuple[float, float]]] = {}
-        for label, coef, _, q4 in self._each_branch(check_target(target)):
-            n = K.branch_intervals(coef, self._geo, q4, float(label[0]), float(label[2]),
-                                   self._lower, self._upper, buffer, self._ws)
+        for label, table in self._each_branch(check_target(target)):
+            n = K.branch_intervals(table, self._geo, float(label[0]), float(label[2]), buffer,
+                                   *self._iv_scratch)
             result[label] = [(float(a), float(b)) for a, b in buffer[:n]]
         return result
 
@@ -246,14 +240,14 @@ class ArmAngleSolver(Solver):
         if branch is None:
             branch = max(intervals, key=lambda b: sum(h - lo for lo, h in intervals[b]))
         s2, s4, s6 = branch
-        coef, mats, q4 = self._tables(target, s4)
+        table = self._table(target, s4)
         wrapped = wrap_angle(psis)
         for lo, hi in intervals[branch]:
             inside = np.flatnonzero((wrapped >= lo) & (wrapped <= hi))
             rows = inside[np.argsort(wrapped[inside], kind="stable")]
             segment = np.empty((rows.size, 7))
-            K.sweep(coef, mats, self._geo, q4, float(s2), float(s6), wrapped[rows], self._lower,
-                    self._upper, segment, np.empty(rows.size, dtype=np.bool_))
+            K.sweep(table, self._geo, float(s2), float(s6), wrapped[rows], segment,
+                    np.empty(rows.size, dtype=np.bool_))
             # The first row is represented within limits and the path is continuous and feasible
             # on the whole interval, so unwrapping keeps every row within limits.
             out[rows] = np.unwrap(segment, axis=0) if rows.size else segment

@@ -1,0 +1,359 @@
+"""Closed form of the arm-angle parameterisation (numba kernels, ``cache=True``).
+
+Notation (product of exponentials at the zero configuration, all in the base frame):
+``T(q) = e^{ξ1 q1} ⋯ e^{ξ7 q7} M0``; ``ω_i`` the unit axis of joint i; ``S`` the shoulder centre
+(axes 1-3 meet), ``W0`` the wrist centre at q = 0 (axes 5-7 meet), ``p4`` a point on axis 4.
+
+The arm angle ψ parameterises every shoulder rotation ``R_s = R1 R2 R3`` that puts the wrist
+centre on target: ``R_s(ψ) = Rot(u, ψ) R_ref`` (Hu 2020 eq. 2-4; Shimizu 2008 eq. 9), with u the
+unit vector from S to W and ``R_ref`` the shoulder rotation of the q3 = 0 solution. Hence
+``R_s = A_s sin ψ + B_s cos ψ + C_s`` and the wrist rotation
+``R_w = R5 R6 R7 = R4ᵀ R_sᵀ R_t M0_Rᵀ = A_w sin ψ + B_w cos ψ + C_w`` (Hu 2020 eq. 5, 9).
+
+A spherical triple ``R = Ra(qa) Rb(qb) Rc(qc)`` with ``ωa ⊥ ωb ⊥ ωc`` decomposes as
+(derived here; Hu 2020 eq. 13 and 15 are the DH special case):
+
+* cosine type, middle joint: ``cos(qb + φ) = ωaᵀ R ωc``, where ``ωc = cos φ ωa + sin φ (ωb × ωa)``;
+* tangent type, outer joints: ``qa = atan2(σ ωbᵀ R ωc, σ nᵀ R ωc)`` with ``n = ωb × ωa`` and
+  ``qc = atan2(σ ωaᵀ R ωb, −σ ωaᵀ R m)`` with ``m = ωb × ωc``; ``σ = sign sin(qb + φ)``.
+
+Every such quantity ``uᵀ R(ψ) v`` is ``a sin ψ + b cos ψ + c``. The ψ-table of one elbow branch
+(``tab``, :data:`TAB_SIZE` floats) holds ten coefficient triples (rows ``x, Na, Da, Nc, Dc`` for
+the shoulder then the wrist; row r at ``tab[3r:3r+3]``), the six matrices A_s … C_w (row-major,
+at :data:`T_MATS`) and q4 (:data:`T_Q4`).
+
+Geometry array ``geo`` (float64, filled by ``geometry.py``) carries the constants, the joint
+limits and the solver options, so the kernels stay pure functions. Vectors and rotations inside
+the kernels are tuples (:mod:`solvers.arm_angle.linalg`).
+"""
+
+from __future__ import annotations
+
+import math
+
+from solvers.arm_angle import linalg as la
+from solvers.arm_angle.jit import kernel
+
+TWO_PI = 2.0 * math.pi
+SINGULAR_EPS = 1e-9  # |sin| of a middle joint below which an answer is flagged singular
+COUPLED_EPS = 1e-5  # |sin| below which the last joint of a triple is solved from rotations
+LIMIT_EPS = 1e-12  # rad beyond a limit accepted as round-off (the value is clamped)
+REACH_EPS = 1e-12  # |cos θ4'| beyond 1 by at most this is clamped (boundary of the workspace)
+
+# Status codes shared with solver.py.
+ST_SOLVED, ST_UNREACHABLE, ST_JOINT_LIMITS, ST_SINGULAR, ST_BAD_INPUT = 0, 1, 2, 3, 4
+
+# ------------------------------------------------------------------ geometry layout offsets
+# geo[0:21]   axes ω1..ω7 (7×3)
+# geo[21:42]  points p1..p7 on the axes (7×3)
+# geo[42:45]  S, geo[45:48] W0, geo[48:51] W in the tip frame
+# geo[51:60]  M0 rotation (row-major), geo[60:63] M0 translation
+# geo[63]     φ shoulder, geo[64] φ wrist (middle-joint offsets)
+# geo[65]     K, geo[66] 2|s⊥||w⊥|, geo[67] q4 at straight elbow
+# geo[68]     reference side (+1 or −1)
+# geo[69:76]  lower limits, geo[76:83] upper limits (rad)
+# geo[83:87]  options: weight a, weight b, Δψ, danger threshold
+# geo[87:115] per joint: cos lo, sin lo, cos hi, sin hi; for the middle joints (2, 6) of the
+#             limits shifted by φ (the angle whose cosine is x), with the sine set to exactly 0
+#             where the shifted limit is 0 or π (it cannot bound that branch)
+# geo[115:117] cos and sin of q4 at straight elbow
+G_AX, G_PT, G_S, G_W0, G_WT, G_RM, G_PM = 0, 21, 42, 45, 48, 51, 60
+G_PHI_S, G_PHI_W, G_K, G_RSW, G_Q4S, G_REF = 63, 64, 65, 66, 67, 68
+G_LO, G_HI, G_OPT, G_TRIG, G_Q4CS = 69, 76, 83, 87, 115
+GEO_SIZE = 117
+
+# ------------------------------------------------------------------ ψ-table layout
+T_COEF, T_MATS, T_Q4 = 0, 30, 84
+TAB_SIZE = 85
+
+
+@kernel
+def wrap(a):
+    """Wrap to (−π, π]; one conditional shift for |a| ≤ 3π (the kernels' case), else a modulo."""
+    if -math.pi < a <= math.pi:
+        return a
+    if math.pi < a <= 3.0 * math.pi:
+        return a - TWO_PI
+    if -3.0 * math.pi < a <= -math.pi:
+        return a + TWO_PI
+    return math.pi - ((math.pi - a) % TWO_PI)
+
+
+# ------------------------------------------------------------------ per-target set-up
+@kernel
+def wrist_target(geo, target):
+    """(w, |w|): w = W − S in the base frame for ``target`` (4×4)."""
+    wt = la.vec(geo, G_WT)
+    w = (target[0, 0] * wt[0] + target[0, 1] * wt[1] + target[0, 2] * wt[2] + target[0, 3]
+         - geo[G_S],
+         target[1, 0] * wt[0] + target[1, 1] * wt[1] + target[1, 2] * wt[2] + target[1, 3]
+         - geo[G_S + 1],
+         target[2, 0] * wt[0] + target[2, 1] * wt[1] + target[2, 2] * wt[2] + target[2, 3]
+         - geo[G_S + 2])
+    return w, math.sqrt(la.dot(w, w))
+
+
+@kernel
+def elbow_cosine(geo, length):
+    """cos θ4' of the elbow for |SW| = ``length`` (θ4' = q4 − q4_straight), Paden-Kahan
+    subproblem 3 (Hu 2020 eq. 1 generalised to any elbow geometry)."""
+    return (length * length - geo[G_K]) / geo[G_RSW]
+
+
+@kernel
+def reference_rotation(geo, rot4, w):
+    """Shoulder rotation ``R_ref = R1(a) R2(b)`` of the q3 = 0 solution that puts the wrist
+    centre (elbow rotated by ``rot4``, the rotation of joint 4) on ``w`` (Paden-Kahan
+    subproblem 2). Of its two solutions, the reference is the one where ``z = R1(−a) w`` has a
+    component of sign ``geo[G_REF]`` (+1 by default) along ``ω2 × ω1``, the direction into which
+    a positive q2 tilts axis 1: the arm plane's positive side faces W. A final minimal rotation
+    makes ``R_ref v = w`` exact when the q3 = 0 arm cannot reach (then the plane is the nearest
+    one)."""
+    ax1 = la.vec(geo, G_AX)
+    ax2 = la.vec(geo, G_AX + 3)
+    p4 = la.vec(geo, G_PT + 9)
+    v = la.sub(la.axpy(1.0, la.matvec(rot4, la.sub(la.vec(geo, G_W0), p4)), p4),
+               la.vec(geo, G_S))
+    alpha, beta = la.dot(ax1, w), la.dot(ax2, v)
+    gamma2 = la.dot(v, v) - alpha * alpha - beta * beta
+    gamma = geo[G_REF] * math.sqrt(gamma2) if gamma2 > 0.0 else 0.0
+    z = la.axpy(alpha, ax1, la.axpy(beta, ax2, la.axpy(gamma, la.cross(ax2, ax1),
+                                                        (0.0, 0.0, 0.0))))
+    r_ref = la.matmul(la.rotation_between(ax1, z, w), la.rotation_between(ax2, v, z))
+    # exactness fix-up: rotate R_ref v onto w (identity when the q3 = 0 solution exists)
+    rv = la.matvec(r_ref, v)
+    axis = la.cross(rv, w)
+    sn = math.sqrt(la.dot(axis, axis))
+    if sn > 1e-15 * la.dot(w, w):
+        cs = la.dot(rv, w)
+        h = math.sqrt(sn * sn + cs * cs)
+        unit = (axis[0] / sn, axis[1] / sn, axis[2] / sn)
+        r_ref = la.matmul(la.rotation(unit, cs / h, sn / h), r_ref)
+    return r_ref
+
+
+@kernel
+def _coef_column(tab, t, k, m, wa, wb, wc, n, mm):
+    """Column k (sin, cos or constant part ``m``) of the five rows of triple ``t``."""
+    row = T_COEF + 15 * t + k
+    tab[row] = la.bilinear(wa, m, wc)
+    tab[row + 3] = la.bilinear(wb, m, wc)
+    tab[row + 6] = la.bilinear(n, m, wc)
+    tab[row + 9] = la.bilinear(wa, m, wb)
+    tab[row + 12] = -la.bilinear(wa, m, mm)
+
+
+@kernel
+def _triple_columns(tab, geo, t, m_sin, m_cos, m_const):
+    """All coefficient rows of triple ``t`` (0 shoulder, 1 wrist) from its three matrices."""
+    ja = 4 * t
+    wa = la.vec(geo, G_AX + 3 * ja)
+    wb = la.vec(geo, G_AX + 3 * ja + 3)
+    wc = la.vec(geo, G_AX + 3 * ja + 6)
+    n = la.cross(wb, wa)
+    mm = la.cross(wb, wc)
+    _coef_column(tab, t, 0, m_sin, wa, wb, wc, n, mm)
+    _coef_column(tab, t, 1, m_cos, wa, wb, wc, n, mm)
+    _coef_column(tab, t, 2, m_const, wa, wb, wc, n, mm)
+
+
+@kernel
+def branch_tables(geo, target, sigma4, tab):
+    """Fill the ψ-table ``tab`` (:data:`TAB_SIZE`) of elbow branch ``sigma4`` for ``target``.
+
+    Returns ST_UNREACHABLE when |SW| is out of reach, else ST_SOLVED.
+    """
+    w, length = wrist_target(geo, target)
+    c4 = elbow_cosine(geo, length)
+    if c4 > 1.0 + REACH_EPS or c4 < -1.0 - REACH_EPS or length < 1e-12:
+        return ST_UNREACHABLE
+    c4 = min(1.0, max(-1.0, c4))
+    s4 = sigma4 * math.sqrt(max(0.0, 1.0 - c4 * c4))  # sin θ4'
+    tab[T_Q4] = geo[G_Q4S] + sigma4 * math.acos(c4)
+    cq, sq = geo[G_Q4CS], geo[G_Q4CS + 1]
+    rot4 = la.rotation(la.vec(geo, G_AX + 9), cq * c4 - sq * s4, sq * c4 + cq * s4)
+    r = reference_rotation(geo, rot4, w)
+    u0, u1, u2 = w[0] / length, w[1] / length, w[2] / length
+    # Rot(u, ψ) R_ref = sin ψ [u]x R_ref + cos ψ (I − u uᵀ) R_ref + u uᵀ R_ref   (Rodrigues)
+    t0 = u0 * r[0] + u1 * r[3] + u2 * r[6]  # uᵀ R_ref, by column
+    t1 = u0 * r[1] + u1 * r[4] + u2 * r[7]
+    t2 = u0 * r[2] + u1 * r[5] + u2 * r[8]
+    a_s = (u1 * r[6] - u2 * r[3], u1 * r[7] - u2 * r[4], u1 * r[8] - u2 * r[5],
+           u2 * r[0] - u0 * r[6], u2 * r[1] - u0 * r[7], u2 * r[2] - u0 * r[8],
+           u0 * r[3] - u1 * r[0], u0 * r[4] - u1 * r[1], u0 * r[5] - u1 * r[2])
+    c_s = (u0 * t0, u0 * t1, u0 * t2, u1 * t0, u1 * t1, u1 * t2, u2 * t0, u2 * t1, u2 * t2)
+    b_s = (r[0] - c_s[0], r[1] - c_s[1], r[2] - c_s[2], r[3] - c_s[3], r[4] - c_s[4],
+           r[5] - c_s[5], r[6] - c_s[6], r[7] - c_s[7], r[8] - c_s[8])
+    # wrist: R_w = R4ᵀ R_sᵀ Q with Q = R_t M0_Rᵀ, so each part is (M_k R4)ᵀ Q
+    rt = (target[0, 0], target[0, 1], target[0, 2], target[1, 0], target[1, 1], target[1, 2],
+          target[2, 0], target[2, 1], target[2, 2])
+    qm = la.matmul_t(rt, la.mat(geo, G_RM))
+    a_w = la.tmatmul(la.matmul(a_s, rot4), qm)
+    b_w = la.tmatmul(la.matmul(b_s, rot4), qm)
+    c_w = la.tmatmul(la.matmul(c_s, rot4), qm)
+    la.put(tab, T_MATS, a_s)
+    la.put(tab, T_MATS + 9, b_s)
+    la.put(tab, T_MATS + 18, c_s)
+    la.put(tab, T_MATS + 27, a_w)
+    la.put(tab, T_MATS + 36, b_w)
+    la.put(tab, T_MATS + 45, c_w)
+    _triple_columns(tab, geo, 0, a_s, b_s, c_s)
+    _triple_columns(tab, geo, 1, a_w, b_w, c_w)
+    return ST_SOLVED
+
+
+# ------------------------------------------------------------------ joint evaluation
+@kernel
+def sinusoid(tab, row, s, c):
+    """Row ``row`` of the table at ψ: (a, b, c) · (sin ψ, cos ψ, 1)."""
+    return tab[3 * row] * s + tab[3 * row + 1] * c + tab[3 * row + 2]
+
+
+@kernel
+def joint_angle(tab, geo, j, sigma, psi):
+    """Angle of joint ``j`` (0-based, not 3) at ψ for the branch sign ``sigma`` of its triple,
+    unwrapped representation in (−π, π] shifted by the middle offset. Used for classification."""
+    s, c = math.sin(psi), math.cos(psi)
+    t = 0 if j < 3 else 1
+    k = j - 4 * t
+    if k == 1:
+        x = min(1.0, max(-1.0, sinusoid(tab, 5 * t, s, c)))
+        return sigma * math.acos(x) - geo[G_PHI_S + t]
+    if k == 0:
+        return math.atan2(sigma * sinusoid(tab, 5 * t + 1, s, c),
+                          sigma * sinusoid(tab, 5 * t + 2, s, c))
+    return math.atan2(sigma * sinusoid(tab, 5 * t + 3, s, c),
+                      sigma * sinusoid(tab, 5 * t + 4, s, c))
+
+
+@kernel
+def _coupled_last(tab, geo, t, s, c, q):
+    """Last joint of triple ``t`` solved exactly from ``Rc(qc) = Rb(qb)ᵀ Ra(qa)ᵀ R`` (used near
+    a singularity of the triple, where the outer joints are nearly coupled)."""
+    j0 = 4 * t
+    m0 = T_MATS + 27 * t
+    ms, mc, mk = la.mat(tab, m0), la.mat(tab, m0 + 9), la.mat(tab, m0 + 18)
+    r = (ms[0] * s + mc[0] * c + mk[0], ms[1] * s + mc[1] * c + mk[1],
+         ms[2] * s + mc[2] * c + mk[2], ms[3] * s + mc[3] * c + mk[3],
+         ms[4] * s + mc[4] * c + mk[4], ms[5] * s + mc[5] * c + mk[5],
+         ms[6] * s + mc[6] * c + mk[6], ms[7] * s + mc[7] * c + mk[7],
+         ms[8] * s + mc[8] * c + mk[8])
+    wa = la.vec(geo, G_AX + 3 * j0)
+    wb = la.vec(geo, G_AX + 3 * j0 + 3)
+    wc = la.vec(geo, G_AX + 3 * j0 + 6)
+    ra = la.rotation(wa, math.cos(q[j0]), math.sin(q[j0]))
+    rb = la.rotation(wb, math.cos(q[j0 + 1]), math.sin(q[j0 + 1]))
+    rc = la.tmatmul(la.matmul(ra, rb), r)
+    m = la.cross(wb, wc)
+    q[j0 + 2] = la.angle_about(wc, m, la.matvec(rc, m))
+
+
+@kernel
+def _triple_at(tab, geo, t, sigma, s, c, q):
+    """Joints of triple ``t`` (0 shoulder, 1 wrist) at ψ (``s, c = sin ψ, cos ψ``) into
+    q[4t:4t+3]; True if singular.
+
+    The middle joint is ``atan2(σ |sin|, cos)`` with ``|sin| = hypot(Na, Da)``, accurate near
+    0 and π where ``acos`` is not. Within ``COUPLED_EPS`` of a singularity the outer joints are
+    nearly coupled and ``atan2(σN, σD)`` loses digits, so the last joint is instead solved exactly
+    from rotations. At the singularity itself (|sin| < SINGULAR_EPS), where only their
+    combination is defined, the documented choice is ``qa = 0``, and the answer is flagged
+    singular.
+    """
+    j0 = 4 * t
+    x = sinusoid(tab, 5 * t, s, c)
+    na = sigma * sinusoid(tab, 5 * t + 1, s, c)
+    da = sigma * sinusoid(tab, 5 * t + 2, s, c)
+    sn = math.sqrt(na * na + da * da)
+    q[j0 + 1] = math.atan2(sigma * sn, x) - geo[G_PHI_S + t]
+    q[j0] = math.atan2(na, da) if sn >= SINGULAR_EPS else 0.0
+    if sn > COUPLED_EPS:
+        q[j0 + 2] = math.atan2(sigma * sinusoid(tab, 5 * t + 3, s, c),
+                               sigma * sinusoid(tab, 5 * t + 4, s, c))
+        return False
+    _coupled_last(tab, geo, t, s, c, q)
+    return sn < SINGULAR_EPS
+
+
+@kernel
+def represent(a, lo, hi):
+    """Representative of angle ``a`` (mod 2π) in [lo, hi] if one exists (within LIMIT_EPS of a
+    limit counts, clamped onto it), else the one nearest to the range. Returns
+    (value, inside)."""
+    if lo <= a <= hi:
+        return a, True
+    r = lo + ((a - lo) % TWO_PI)
+    if r <= hi:
+        return r, True
+    below = r - TWO_PI
+    if r - hi <= LIMIT_EPS:  # round-off beyond a limit: the joint is at that limit
+        return hi, True
+    if lo - below <= LIMIT_EPS:
+        return lo, True
+    return (r, False) if r - hi < lo - below else (below, False)
+
+
+@kernel
+def joints_at(tab, geo, s2, s6, psi, q):
+    """All seven joints at ψ for branch (s2, σ4 of ``tab``, s6) into ``q``, each represented
+    within its limits when possible. Returns (all within limits, singular)."""
+    s, c = math.sin(psi), math.cos(psi)
+    sing = _triple_at(tab, geo, 0, s2, s, c, q)
+    sing |= _triple_at(tab, geo, 1, s6, s, c, q)
+    q[3] = tab[T_Q4]
+    ok = True
+    for j in range(7):
+        v, inside = represent(q[j], geo[G_LO + j], geo[G_HI + j])
+        q[j] = v
+        ok &= inside
+    return ok, sing
+
+
+@kernel
+def sweep(tab, geo, s2, s6, psis, q_out, ok_out):
+    """Joints of one branch at every ψ of ``psis`` (rows of ``q_out``) and whether each row is
+    within limits (``ok_out``)."""
+    for i in range(psis.shape[0]):
+        ok, _ = joints_at(tab, geo, s2, s6, psis[i], q_out[i])
+        ok_out[i] = ok
+
+
+# ------------------------------------------------------------------ arm angle of a configuration
+@kernel
+def forward(geo, q):
+    """Tip pose ``e^{ξ1 q1} ⋯ e^{ξ7 q7} M0`` (product of exponentials) as (rotation, position)."""
+    rot = la.IDENTITY
+    pos = (0.0, 0.0, 0.0)
+    for j in range(7):
+        point = la.vec(geo, G_PT + 3 * j)
+        r = la.rotation(la.vec(geo, G_AX + 3 * j), math.cos(q[j]), math.sin(q[j]))
+        # e^{ξ q}: x ↦ R x + (I − R) p, composed on the right of the running transform
+        pos = la.axpy(1.0, la.matvec(rot, la.sub(point, la.matvec(r, point))), pos)
+        rot = la.matmul(rot, r)
+    return la.matmul(rot, la.mat(geo, G_RM)), la.axpy(1.0, la.matvec(rot, la.vec(geo, G_PM)),
+                                                       pos)
+
+
+@kernel
+def configuration_arm_angle(geo, q):
+    """(ψ, s2, s4, s6) of configuration ``q``: the arm angle about S→W measured from the
+    reference plane (right-hand rule), and the branch signs (+1 at exact singularities)."""
+    rot, pos = forward(geo, q)
+    wt = la.vec(geo, G_WT)
+    w = la.sub(la.axpy(1.0, la.matvec(rot, wt), pos), la.vec(geo, G_S))
+    length = math.sqrt(la.dot(w, w))
+    rot4 = la.rotation(la.vec(geo, G_AX + 9), math.cos(q[3]), math.sin(q[3]))
+    r_ref = reference_rotation(geo, rot4, w)
+    rs = la.rotation(la.vec(geo, G_AX), math.cos(q[0]), math.sin(q[0]))
+    for j in range(1, 3):
+        rs = la.matmul(rs, la.rotation(la.vec(geo, G_AX + 3 * j), math.cos(q[j]),
+                                       math.sin(q[j])))
+    rel = la.matmul_t(rs, r_ref)  # Rot(u, ψ)
+    sin_part = 0.5 * ((rel[7] - rel[5]) * w[0] + (rel[2] - rel[6]) * w[1]
+                      + (rel[3] - rel[1]) * w[2]) / max(length, 1e-300)
+    cos_part = 0.5 * (rel[0] + rel[4] + rel[8] - 1.0)
+    psi = math.atan2(sin_part, cos_part)
+    s2 = 1.0 if math.sin(q[1] + geo[G_PHI_S]) >= 0.0 else -1.0
+    s4 = 1.0 if wrap(q[3] - geo[G_Q4S]) >= 0.0 else -1.0
+    s6 = 1.0 if math.sin(q[5] + geo[G_PHI_W]) >= 0.0 else -1.0
+    return psi, s2, s4, s6

@@ -1,0 +1,244 @@
+"""Feasible arm angles, analytically (numba kernels, ``cache=True``): for one branch, the set of
+ψ ∈ (−π, π] at which every joint is within its limits (Hu 2020 Sec. 2, eq. 13-17).
+
+Sorting and intersecting arcs needs only the order of angles, so boundaries are kept as
+trig-free "diamond angles" (:func:`pseudo`) and converted to radians once, at the end.
+"""
+
+from __future__ import annotations
+
+import math
+
+from solvers.arm_angle.closed_form import G_HI, G_LO, G_TRIG, T_Q4, TWO_PI, joint_angle
+from solvers.arm_angle.jit import kernel
+
+MAX_IV = 16  # maximum number of feasible intervals per branch (upper bound is 13)
+ROOTS_SIZE = 16  # scratch floats for the crossings of one joint (at most 4, plus 2 ends)
+BUF_SIZE = 6 * MAX_IV  # flat scratch of three interval lists
+
+
+@kernel
+def inside_range(a, lo, hi):
+    """Whether angle ``a`` (mod 2π) lies in [lo, hi]."""
+    return lo <= a <= hi or lo + ((a - lo) % TWO_PI) <= hi
+
+
+@kernel
+def _on_arc(pc, ps, cl, sl, ch, sh, width):
+    """Whether the direction (pc, ps) ≠ 0 lies on the counter-clockwise arc from the angle of
+    (cos, sin) = (cl, sl) to that of (ch, sh), of ``width`` < 2π, ends included. Trig-free: for
+    an arc of at most π the direction is left of the start and right of the end; a longer arc is
+    the complement of a shorter one."""
+    after_start = cl * ps - sl * pc >= 0.0
+    before_end = pc * sh - ps * ch >= 0.0
+    if width <= math.pi:
+        return after_start and before_end
+    return after_start or before_end
+
+
+@kernel
+def pseudo(s, c):
+    """A trig-free strictly increasing function of atan2(s, c) on (−π, π], onto (−2, 2]
+    ("diamond angle")."""
+    p = s / (abs(s) + abs(c))
+    if c >= 0.0:
+        return p
+    return 2.0 - p if s >= 0.0 else -2.0 - p
+
+
+@kernel
+def unpseudo(p):
+    """The angle in (−π, π] of a diamond angle ``p`` (inverse of :func:`pseudo`)."""
+    if p >= -1.0 and p <= 1.0:
+        return math.atan2(p, 1.0 - abs(p))
+    if p > 1.0:
+        q = 2.0 - p
+        return math.atan2(q, -(1.0 - q))
+    q = -2.0 - p
+    return math.atan2(q, -(1.0 + q))
+
+
+@kernel
+def _sort(a, n):
+    """In-place insertion sort of a[:n] (n ≤ 10)."""
+    for i in range(1, n):
+        key = a[i]
+        k = i - 1
+        while k >= 0 and a[k] > key:
+            a[k + 1] = a[k]
+            k -= 1
+        a[k + 1] = key
+
+
+@kernel
+def _crossings(p, qc, r, gs, gc, g0, want, out, n):
+    """Append to ``out`` the roots ψ ∈ (−π, π] of ``p sin ψ + qc cos ψ + r = 0``, as diamond
+    angles; if ``want``, only those where ``gs sin ψ + gc cos ψ + g0 > 0``. Returns the new
+    count."""
+    rho = math.sqrt(p * p + qc * qc)
+    if rho < 1e-14:
+        return n
+    v = -r / rho
+    if v > 1.0 or v < -1.0:
+        if abs(v) - 1.0 > 1e-13:
+            return n
+        v = 1.0 if v > 0 else -1.0
+    cv = math.sqrt(max(0.0, 1.0 - v * v))
+    cphi, sphi = p / rho, qc / rho  # p sin ψ + qc cos ψ = ρ sin(ψ + φ)
+    # ψ + φ = asin(v) or π − asin(v)
+    for sgn in (1.0, -1.0):
+        s = v * cphi - sgn * cv * sphi
+        c = sgn * cv * cphi + v * sphi
+        if not want or gs * s + gc * c + g0 > 0.0:
+            out[n] = pseudo(s, c)
+            n += 1
+    return n
+
+
+@kernel
+def _classify_midpoints(tab, geo, j, sigma, lo, hi, roots, n, out, o):
+    """Classify the arcs between the diamond angles ``roots[:n]`` by evaluating θ_j at each
+    arc's midpoint; arcs (lo, hi) from row ``o`` of ``out``. Returns the count."""
+    roots[n] = -2.0
+    roots[n + 1] = 2.0
+    _sort(roots, n + 2)
+    count = 0
+    for i in range(n + 1):
+        a, b = roots[i], roots[i + 1]
+        if b - a <= 0.0:
+            continue
+        if inside_range(joint_angle(tab, geo, j, sigma, unpseudo(0.5 * (a + b))), lo, hi):
+            if count > 0 and out[2 * (o + count) - 1] >= a:
+                out[2 * (o + count) - 1] = b
+            else:
+                out[2 * (o + count)], out[2 * (o + count) + 1] = a, b
+                count += 1
+    return count
+
+
+@kernel
+def joint_intervals(tab, geo, j, sigma, out, o, roots):
+    """Feasible ψ intervals of joint ``j`` (0-based, not 3) of the branch with sign ``sigma``
+    for its triple, in diamond angles, written as rows (lo, hi) from row ``o`` of the flat
+    ``out`` (row r at ``out[2r:2r+2]``). Returns the count.
+
+    Boundaries are where θ_j(ψ) equals a limit, found in closed form: for the cosine type
+    ``x(ψ) = cos(limit + φ)`` (Hu 2020 eq. 14; only limits on the branch's half
+    ``σ(limit + φ) ∈ (0, π)`` can be met), for the tangent type ``N cos(limit) − D sin(limit)
+    = 0`` (eq. 15) with ``σ(N sin(limit) + D cos(limit)) > 0`` (the crossing is at the limit,
+    not at its antipode). Each equation is ``a sin ψ + b cos ψ + c = 0`` and its roots come with
+    their sine and cosine, so no sampling is involved. Walking the sorted crossings from
+    ψ = −π, membership flips at each one (a double root, i.e. a stationary point of eq. 16-17
+    touching a limit, flips twice); angles are compared modulo 2π, which absorbs the jump at
+    ±π. Near a singularity of the triple, where a tangent-type joint may jump by π without a
+    crossing, each arc is classified by evaluating θ_j at its midpoint instead.
+    """
+    lo, hi = geo[G_LO + j], geo[G_HI + j]
+    if hi - lo >= TWO_PI:
+        out[2 * o], out[2 * o + 1] = -2.0, 2.0
+        return 1
+    t = 0 if j < 3 else 1
+    k = j - 4 * t
+    cl, sl = geo[G_TRIG + 4 * j], geo[G_TRIG + 4 * j + 1]
+    ch, sh = geo[G_TRIG + 4 * j + 2], geo[G_TRIG + 4 * j + 3]
+    rx = 15 * t
+    x0, x1, x2 = tab[rx], tab[rx + 1], tab[rx + 2]
+    n = 0
+    if k == 1:  # the (cos, sin) pairs are of limit + φ, with sin 0 where it cannot bound
+        if sigma * sl > 0.0:
+            n = _crossings(x0, x1, x2 - cl, 0.0, 0.0, 0.0, False, roots, n)
+        if sigma * sh > 0.0:
+            n = _crossings(x0, x1, x2 - ch, 0.0, 0.0, 0.0, False, roots, n)
+        xm = min(1.0, max(-1.0, x2 - x1))  # x at ψ = −π
+        inside = _on_arc(xm, sigma * math.sqrt(1.0 - xm * xm), cl, sl, ch, sh, hi - lo)
+    else:
+        rn = rx + 3 + 6 * (k // 2)
+        n0, n1, n2 = tab[rn], tab[rn + 1], tab[rn + 2]
+        d0, d1, d2 = tab[rn + 3], tab[rn + 4], tab[rn + 5]
+        near_singular = math.sqrt(x0 * x0 + x1 * x1) + abs(x2) >= 1.0 - 1e-9
+        for ca, sa in ((cl, sl), (ch, sh)):
+            pa, pb, pc = n0 * ca - d0 * sa, n1 * ca - d1 * sa, n2 * ca - d2 * sa
+            # keep crossings where σ (N sin α + D cos α) > 0 (unless near a singularity)
+            n = _crossings(pa, pb, pc, sigma * (n0 * sa + d0 * ca), sigma * (n1 * sa + d1 * ca),
+                           sigma * (n2 * sa + d2 * ca), not near_singular, roots, n)
+        if near_singular:
+            return _classify_midpoints(tab, geo, j, sigma, lo, hi, roots, n, out, o)
+        inside = _on_arc(sigma * (d2 - d1), sigma * (n2 - n1), cl, sl, ch, sh, hi - lo)
+    _sort(roots, n)
+    count = 0
+    start = -2.0
+    for i in range(n):
+        if inside:
+            if roots[i] > start:
+                out[2 * (o + count)], out[2 * (o + count) + 1] = start, roots[i]
+                count += 1
+        else:
+            start = roots[i]
+        inside = not inside
+    if inside and 2.0 > start:
+        out[2 * (o + count)], out[2 * (o + count) + 1] = start, 2.0
+        count += 1
+    return count
+
+
+@kernel
+def _intersect(buf, a, na, b, nb, c):
+    """Intersection of the sorted disjoint interval lists of ``na`` rows from row ``a`` and
+    ``nb`` rows from row ``b`` of the flat ``buf``, written from row ``c``; returns its count."""
+    i = j = count = 0
+    while i < na and j < nb:
+        lo = max(buf[2 * (a + i)], buf[2 * (b + j)])
+        hi = min(buf[2 * (a + i) + 1], buf[2 * (b + j) + 1])
+        if hi > lo:
+            buf[2 * (c + count)], buf[2 * (c + count) + 1] = lo, hi
+            count += 1
+        if buf[2 * (a + i) + 1] < buf[2 * (b + j) + 1]:
+            i += 1
+        else:
+            j += 1
+    return count
+
+
+@kernel
+def branch_arcs(tab, geo, s2, s6, buf, roots):
+    """Feasible ψ set of one branch (``tab`` of its elbow sign, s2, s6) in diamond angles:
+    intersection over joints 1-3, 5-7; empty if q4 is outside its limits (checked once).
+
+    ``buf``: flat scratch of :data:`BUF_SIZE` floats, ``roots``: of :data:`ROOTS_SIZE`. Returns
+    ``(row, count)``: the sorted disjoint arcs are rows ``row … row + count − 1`` of ``buf``
+    (row r = ``buf[2r:2r+2]``), within [−2, 2] (−π and π)."""
+    if not inside_range(tab[T_Q4], geo[G_LO + 3], geo[G_HI + 3]):
+        return 0, 0
+    cur, part, nxt = 0, MAX_IV, 2 * MAX_IV  # first rows of three lists in buf
+    buf[0], buf[1] = -2.0, 2.0  # diamond angles of −π and π
+    ncur = 1
+    for j in (0, 1, 2, 4, 5, 6):
+        sigma = s2 if j < 3 else s6
+        nj = joint_intervals(tab, geo, j, sigma, buf, part, roots)
+        ncur = _intersect(buf, cur, ncur, part, nj, nxt)
+        if ncur == 0:
+            return 0, 0
+        cur, nxt = nxt, cur
+    return cur, ncur
+
+
+@kernel
+def radians(p):
+    """Angle in [−π, π] of a boundary ``p`` of :func:`branch_arcs` (−2 and 2 are exactly −π
+    and π)."""
+    if p <= -2.0:
+        return -math.pi
+    if p >= 2.0:
+        return math.pi
+    return unpseudo(p)
+
+
+@kernel
+def branch_intervals(tab, geo, s2, s6, out, buf, roots):
+    """:func:`branch_arcs` in radians: writes the sorted disjoint intervals to ``out``
+    (MAX_IV×2) and returns their number."""
+    row, n = branch_arcs(tab, geo, s2, s6, buf, roots)
+    for i in range(n):
+        out[i, 0] = radians(buf[2 * (row + i)])
+        out[i, 1] = radians(buf[2 * (row + i) + 1])
+    return n
