@@ -47,7 +47,7 @@ class ArmAngleGrid(ArmAngleSolver):
         super().__init__(robot, options)
         if not self.options.step > 0.0:
             raise SolverError(f"arm_angle_grid: step must be > 0, got {self.options.step}")
-        self._step = self.options.step
+        self._geo[K.G_MODE + 1] = self.options.step
 
 
 __all__ = ["ArmAngleFixed", "ArmAngleGrid"]

@@ -38,7 +38,7 @@ class Status(str, Enum):
     ERROR = "error"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class IKResult:
     """One solver answer.
 
@@ -55,6 +55,13 @@ class IKResult:
     iterations: int = 0
     message: str = ""
     info: Mapping[str, Any] = field(default_factory=dict)
+
+    def __init__(self, q: NDArray[np.float64] | None, status: Status, iterations: int = 0,
+                 message: str = "", info: Mapping[str, Any] | None = None) -> None:
+        # Written through __dict__ (the instance is still frozen): the generated frozen
+        # __init__ calls object.__setattr__ per field, which was ~1 µs of a 5 µs solve.
+        self.__dict__.update(q=q, status=status, iterations=iterations, message=message,
+                             info={} if info is None else info)
 
     @property
     def success(self) -> bool:

@@ -2,8 +2,11 @@
 
 Timing rule: the harness times each ``solve`` call alone with ``perf_counter_ns``; each solver
 variant runs its solves of a task as one consecutive block after an untimed warm-up solve, and
-the order of the blocks rotates between repetitions. Construction and compilation (JIT) are
-timed separately (``setup_seconds`` in the metadata). BLAS and OpenMP run single-threaded.
+the order of the blocks rotates between repetitions. Within a block the solves run back to
+back with Python's garbage collector paused (as ``timeit`` does), and every answer is verified
+after the block, so the harness's own work neither runs inside a timed call nor evicts the
+solver from the caches between calls. Construction and compilation (JIT) are timed separately
+(``setup_seconds`` in the metadata). BLAS and OpenMP run single-threaded.
 
 Every metric comes from the returned q and the robot model (:func:`testbed.verify.verify`,
 :mod:`testbed.metrics`), never from the solver's claim.
@@ -11,9 +14,11 @@ Every metric comes from the returned q and the robot model (:func:`testbed.verif
 
 from __future__ import annotations
 
+import gc
 import json
 import time
 import traceback
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -140,32 +145,50 @@ def _warm(solver, target, seed) -> None:
         pass
 
 
-def _run_random(solver, variant, inst, rep, tol, tick) -> list[dict]:
-    _warm(solver, inst.targets[0], inst.seeds[0])
+@contextmanager
+def _gc_paused():
+    """Pause Python's garbage collector for a block of timed solves (as ``timeit`` does)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def _verified_rows(solver, variant, inst, rep, tol, tick, timed) -> list[dict]:
+    """One row per timed solve ``(result, elapsed, error)``, verified after the block."""
     rows = []
-    for i, (target, seed) in enumerate(zip(inst.targets, inst.seeds)):
-        result, elapsed, error = _timed_solve(solver, target, seed)
+    for i, (target, (result, elapsed, error)) in enumerate(zip(inst.targets, timed)):
         rows.append(_row(solver.robot, variant, solver.name, inst, rep, i, target, result,
                          elapsed, tol, error))
         tick()
     return rows
 
 
+def _run_random(solver, variant, inst, rep, tol, tick) -> list[dict]:
+    _warm(solver, inst.targets[0], inst.seeds[0])
+    with _gc_paused():
+        timed = [_timed_solve(solver, target, seed)
+                 for target, seed in zip(inst.targets, inst.seeds)]
+    return _verified_rows(solver, variant, inst, rep, tol, tick, timed)
+
+
 def _run_trajectory(solver, variant, inst, rep, tol, tick, helper) -> list[dict]:
     robot = solver.robot
     _warm(solver, inst.targets[0], inst.start)
-    rows, path = [], []
+    timed, path = [], []
     current = inst.start
-    for i, target in enumerate(inst.targets):
-        result, elapsed, error = _timed_solve(solver, target, current)
-        rows.append(_row(robot, variant, solver.name, inst, rep, i, target, result, elapsed,
-                         tol, error))
-        q = None if result is None else result.q
-        path.append(np.full(robot.nq, np.nan) if q is None else q)
-        if q is not None:
-            current = q
-        tick()
-    path = np.asarray(path)
+    with _gc_paused():
+        for target in inst.targets:
+            timed.append(_timed_solve(solver, target, current))
+            q = None if timed[-1][0] is None else timed[-1][0].q
+            path.append(q)
+            if q is not None:
+                current = q
+    rows = _verified_rows(solver, variant, inst, rep, tol, tick, timed)
+    path = np.asarray([np.full(robot.nq, np.nan) if q is None else q for q in path])
     jumps = np.concatenate([[np.nan], wrapped_jumps(path)])
     elbow = np.concatenate([[np.nan], elbow_steps(robot, path)])
     if helper is not None:

@@ -57,10 +57,11 @@ ST_SOLVED, ST_UNREACHABLE, ST_JOINT_LIMITS, ST_SINGULAR, ST_BAD_INPUT = 0, 1, 2,
 #             limits shifted by φ (the angle whose cosine is x), with the sine set to exactly 0
 #             where the shifted limit is 0 or π (it cannot bound that branch)
 # geo[115:117] cos and sin of q4 at straight elbow
+# geo[117]    what a solve computes (MODE_* of kernels.py), geo[118] its grid step (rad)
 G_AX, G_PT, G_S, G_W0, G_WT, G_RM, G_PM = 0, 21, 42, 45, 48, 51, 60
 G_PHI_S, G_PHI_W, G_K, G_RSW, G_Q4S, G_REF = 63, 64, 65, 66, 67, 68
-G_LO, G_HI, G_OPT, G_TRIG, G_Q4CS = 69, 76, 83, 87, 115
-GEO_SIZE = 117
+G_LO, G_HI, G_OPT, G_TRIG, G_Q4CS, G_MODE = 69, 76, 83, 87, 115, 117
+GEO_SIZE = 119
 
 # ------------------------------------------------------------------ ψ-table layout
 T_COEF, T_MATS, T_Q4 = 0, 30, 84

@@ -22,6 +22,7 @@ from solvers.arm_angle.closed_form import (  # noqa: F401  (re-exported for solv
     G_HI,
     G_K,
     G_LO,
+    G_MODE,
     G_OPT,
     G_PHI_S,
     G_PHI_W,
@@ -381,14 +382,18 @@ def grid_one(geo, target, seed, step, q_out, state):
 
 
 @kernel
-def entry(geo, target, seed, q_out, state, mode, step):
-    """One solve from Python with a single state buffer (STATE_SIZE floats) and plain return
-    values: (status, ψ, s2, s4, s6, branch switched, feasible branches, dangerous mask).
-    ``mode`` selects the optimal arm angle, the seed's fixed ψ, or the grid scan of ``step``."""
+def entry(buffer, target, seed, q_out):
+    """One solve from Python: ``buffer`` is the solver's geometry (:data:`GEO_SIZE`, with the
+    mode and grid step at G_MODE) followed by its state (:data:`STATE_SIZE`); returns plain
+    values (status, ψ, s2, s4, s6, branch switched, feasible branches, dangerous mask).
+    The mode selects the optimal arm angle, the seed's fixed ψ, or the grid scan."""
+    geo = buffer[:GEO_SIZE]
+    state = buffer[GEO_SIZE:]
+    mode = int(geo[G_MODE])
     if mode == MODE_FIXED:
         code = fixed_one(geo, target, seed, q_out, state)
     elif mode == MODE_GRID:
-        code = grid_one(geo, target, seed, step, q_out, state)
+        code = grid_one(geo, target, seed, geo[G_MODE + 1], q_out, state)
     else:
         code = solve_one(geo, target, seed, q_out, state)
     return (code, state[0], int(state[1]), int(state[2]), int(state[3]), int(state[4]),

@@ -43,6 +43,7 @@ BRANCH_LABELS: tuple[BranchLabel, ...] = tuple(
     (s2, s4, s6) for s4, s2, s6 in product((1, -1), repeat=3)
 )
 
+_F64 = np.dtype(np.float64)
 _STATUS = {K.ST_SOLVED: Status.SOLVED, K.ST_UNREACHABLE: Status.UNREACHABLE,
            K.ST_JOINT_LIMITS: Status.JOINT_LIMITS, K.ST_SINGULAR: Status.SINGULAR}
 _MESSAGES = {K.ST_SOLVED: "closed form", K.ST_UNREACHABLE: "wrist centre out of reach",
@@ -75,12 +76,15 @@ class ArmAngleSolver(Solver):
         super().__init__(robot, options)
         self.geometry: SRSGeometry = srs_geometry(robot, self.options.axis_tolerance)
         opt = self.options
-        self._geo = self.geometry.geo.copy()
+        # geometry and options | outputs, seed cache and scratch of solve(): one buffer, so a
+        # solve passes few arguments to the compiled entry point
+        self._buffer = np.full(K.GEO_SIZE + K.STATE_SIZE, np.nan)
+        self._geo = self._buffer[:K.GEO_SIZE]
+        self._geo[:] = self.geometry.geo
         self._geo[K.G_OPT:K.G_OPT + 4] = (opt.weight_a, opt.weight_b, opt.delta_psi,
                                          opt.danger_threshold)
-        self._state = np.full(K.STATE_SIZE, np.nan)  # outputs | seed cache | scratch of solve()
+        self._geo[K.G_MODE:K.G_MODE + 2] = self._mode, 0.0
         self._iv_scratch = (np.empty(K.BUF_SIZE), np.empty(K.ROOTS_SIZE))
-        self._step = 0.0
         self._neutral = np.array(robot.neutral)
         self.compile_seconds: float | None = None
 
@@ -104,20 +108,19 @@ class ArmAngleSolver(Solver):
         """Solve for ``target`` from ``seed`` (its branch and arm angle act as the previous
         configuration, Hu 2020 Sec. 3); see :meth:`Solver.solve`. Float64 arrays go straight
         to the compiled kernel, which checks shapes and finiteness itself."""
-        if type(target) is not np.ndarray or target.dtype != np.float64 or target.ndim != 2:
+        if type(target) is not np.ndarray or target.dtype is not _F64 or target.ndim != 2:
             target = check_target(target)
         if seed is None:
             seed = self._neutral
-        elif type(seed) is not np.ndarray or seed.dtype != np.float64 or seed.ndim != 1:
+        elif type(seed) is not np.ndarray or seed.dtype is not _F64 or seed.ndim != 1:
             seed = self.robot.check_q(seed, "seed")
         return self._solve(target, seed)
 
-    _mode = K.MODE_OPTIMAL
+    _mode = K.MODE_OPTIMAL  # what the compiled entry point computes (see kernels.entry)
 
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
         q = np.empty(7)
-        code, psi, s2, s4, s6, switched, feasible, mask = K.entry(
-            self._geo, target, seed, q, self._state, self._mode, self._step)
+        code, psi, s2, s4, s6, switched, feasible, mask = K.entry(self._buffer, target, seed, q)
         if code == K.ST_BAD_INPUT:
             check_target(target)
             self.robot.check_q(seed, "seed")
