@@ -60,8 +60,12 @@ class IKResult:
                  message: str = "", info: Mapping[str, Any] | None = None) -> None:
         # Written through __dict__ (the instance is still frozen): the generated frozen
         # __init__ calls object.__setattr__ per field, which was ~1 µs of a 5 µs solve.
-        self.__dict__.update(q=q, status=status, iterations=iterations, message=message,
-                             info={} if info is None else info)
+        fields = self.__dict__
+        fields["q"] = q
+        fields["status"] = status
+        fields["iterations"] = iterations
+        fields["message"] = message
+        fields["info"] = {} if info is None else info
 
     @property
     def success(self) -> bool:

@@ -19,8 +19,8 @@ A spherical triple ``R = Ra(qa) Rb(qb) Rc(qc)`` with ``ωa ⊥ ωb ⊥ ωc`` dec
 
 Every such quantity ``uᵀ R(ψ) v`` is ``a sin ψ + b cos ψ + c``. The ψ-table of one elbow branch
 (``tab``, :data:`TAB_SIZE` floats) holds ten coefficient triples (rows ``x, Na, Da, Nc, Dc`` for
-the shoulder then the wrist; row r at ``tab[3r:3r+3]``), the six matrices A_s … C_w (row-major,
-at :data:`T_MATS`) and q4 (:data:`T_Q4`).
+the shoulder then the wrist; row r at ``tab[3r:3r+3]``), q4 (:data:`T_Q4`), and u, R_ref, R4
+and the target rotation (:data:`T_U` …), from which the rare singular case rebuilds R(ψ).
 
 Geometry array ``geo`` (float64, filled by ``geometry.py``) carries the constants, the joint
 limits and the solver options, so the kernels stay pure functions. Vectors and rotations inside
@@ -58,14 +58,15 @@ ST_SOLVED, ST_UNREACHABLE, ST_JOINT_LIMITS, ST_SINGULAR, ST_BAD_INPUT = 0, 1, 2,
 #             where the shifted limit is 0 or π (it cannot bound that branch)
 # geo[115:117] cos and sin of q4 at straight elbow
 # geo[117]    what a solve computes (MODE_* of kernels.py), geo[118] its grid step (rad)
+# geo[119:128] M0_Rᵀ ω7, M0_Rᵀ ω6, M0_Rᵀ (ω6 × ω7): the wrist's right-hand vectors in the tip frame
 G_AX, G_PT, G_S, G_W0, G_WT, G_RM, G_PM = 0, 21, 42, 45, 48, 51, 60
 G_PHI_S, G_PHI_W, G_K, G_RSW, G_Q4S, G_REF = 63, 64, 65, 66, 67, 68
-G_LO, G_HI, G_OPT, G_TRIG, G_Q4CS, G_MODE = 69, 76, 83, 87, 115, 117
-GEO_SIZE = 119
+G_LO, G_HI, G_OPT, G_TRIG, G_Q4CS, G_MODE, G_WV = 69, 76, 83, 87, 115, 117, 119
+GEO_SIZE = 128
 
 # ------------------------------------------------------------------ ψ-table layout
-T_COEF, T_MATS, T_Q4 = 0, 30, 84
-TAB_SIZE = 85
+T_COEF, T_Q4, T_U, T_RREF, T_ROT4, T_RT = 0, 30, 31, 34, 43, 52
+TAB_SIZE = 61
 
 
 @kernel
@@ -134,35 +135,24 @@ def reference_rotation(geo, rot4, w):
 
 
 @kernel
-def _coef_column(tab, t, k, m, wa, wb, wc, n, mm):
-    """Column k (sin, cos or constant part ``m``) of the five rows of triple ``t``."""
-    row = T_COEF + 15 * t + k
-    tab[row] = la.bilinear(wa, m, wc)
-    tab[row + 3] = la.bilinear(wb, m, wc)
-    tab[row + 6] = la.bilinear(n, m, wc)
-    tab[row + 9] = la.bilinear(wa, m, wb)
-    tab[row + 12] = -la.bilinear(wa, m, mm)
-
-
-@kernel
-def _triple_columns(tab, geo, t, m_sin, m_cos, m_const):
-    """All coefficient rows of triple ``t`` (0 shoulder, 1 wrist) from its three matrices."""
-    ja = 4 * t
-    wa = la.vec(geo, G_AX + 3 * ja)
-    wb = la.vec(geo, G_AX + 3 * ja + 3)
-    wc = la.vec(geo, G_AX + 3 * ja + 6)
-    n = la.cross(wb, wa)
-    mm = la.cross(wb, wc)
-    _coef_column(tab, t, 0, m_sin, wa, wb, wc, n, mm)
-    _coef_column(tab, t, 1, m_cos, wa, wb, wc, n, mm)
-    _coef_column(tab, t, 2, m_const, wa, wb, wc, n, mm)
+def _pair(tab, row, a, b, u):
+    """Row ``row`` of the table for ``aᵀ Rot(u, ψ)-part b``: the coefficients of sin ψ, cos ψ
+    and 1 in ``aᵀ (sin ψ [u]× + cos ψ (I − u uᵀ) + u uᵀ) b`` (Rodrigues)."""
+    au, ub = la.dot(a, u), la.dot(u, b)
+    tab[3 * row] = la.dot(a, la.cross(u, b))
+    tab[3 * row + 1] = la.dot(a, b) - au * ub
+    tab[3 * row + 2] = au * ub
 
 
 @kernel
 def branch_tables(geo, target, sigma4, tab):
     """Fill the ψ-table ``tab`` (:data:`TAB_SIZE`) of elbow branch ``sigma4`` for ``target``.
 
-    Returns ST_UNREACHABLE when |SW| is out of reach, else ST_SOLVED.
+    Each row is ``lᵀ R(ψ) v`` for a triple's (left, right) axis pair (l, v) ∈ {(ωa, ωc),
+    (ωb, ωc), (n, ωc), (ωa, ωb), −(ωa, m)}. With ``R_s = Rot(u, ψ) R_ref`` the shoulder row is
+    ``lᵀ Rot(u, ψ) (R_ref v)``; with ``R_w = R4ᵀ R_sᵀ R_t M0_Rᵀ`` the wrist row is
+    ``(R_t M0_Rᵀ v)ᵀ Rot(u, ψ) (R_ref R4 l)``; both are :func:`_pair`. Returns
+    ST_UNREACHABLE when |SW| is out of reach, else ST_SOLVED.
     """
     w, length = wrist_target(geo, target)
     c4 = elbow_cosine(geo, length)
@@ -173,33 +163,34 @@ def branch_tables(geo, target, sigma4, tab):
     tab[T_Q4] = geo[G_Q4S] + sigma4 * math.acos(c4)
     cq, sq = geo[G_Q4CS], geo[G_Q4CS + 1]
     rot4 = la.rotation(la.vec(geo, G_AX + 9), cq * c4 - sq * s4, sq * c4 + cq * s4)
-    r = reference_rotation(geo, rot4, w)
-    u0, u1, u2 = w[0] / length, w[1] / length, w[2] / length
-    # Rot(u, ψ) R_ref = sin ψ [u]x R_ref + cos ψ (I − u uᵀ) R_ref + u uᵀ R_ref   (Rodrigues)
-    t0 = u0 * r[0] + u1 * r[3] + u2 * r[6]  # uᵀ R_ref, by column
-    t1 = u0 * r[1] + u1 * r[4] + u2 * r[7]
-    t2 = u0 * r[2] + u1 * r[5] + u2 * r[8]
-    a_s = (u1 * r[6] - u2 * r[3], u1 * r[7] - u2 * r[4], u1 * r[8] - u2 * r[5],
-           u2 * r[0] - u0 * r[6], u2 * r[1] - u0 * r[7], u2 * r[2] - u0 * r[8],
-           u0 * r[3] - u1 * r[0], u0 * r[4] - u1 * r[1], u0 * r[5] - u1 * r[2])
-    c_s = (u0 * t0, u0 * t1, u0 * t2, u1 * t0, u1 * t1, u1 * t2, u2 * t0, u2 * t1, u2 * t2)
-    b_s = (r[0] - c_s[0], r[1] - c_s[1], r[2] - c_s[2], r[3] - c_s[3], r[4] - c_s[4],
-           r[5] - c_s[5], r[6] - c_s[6], r[7] - c_s[7], r[8] - c_s[8])
-    # wrist: R_w = R4ᵀ R_sᵀ Q with Q = R_t M0_Rᵀ, so each part is (M_k R4)ᵀ Q
+    r_ref = reference_rotation(geo, rot4, w)
+    u = (w[0] / length, w[1] / length, w[2] / length)
     rt = (target[0, 0], target[0, 1], target[0, 2], target[1, 0], target[1, 1], target[1, 2],
           target[2, 0], target[2, 1], target[2, 2])
-    qm = la.matmul_t(rt, la.mat(geo, G_RM))
-    a_w = la.tmatmul(la.matmul(a_s, rot4), qm)
-    b_w = la.tmatmul(la.matmul(b_s, rot4), qm)
-    c_w = la.tmatmul(la.matmul(c_s, rot4), qm)
-    la.put(tab, T_MATS, a_s)
-    la.put(tab, T_MATS + 9, b_s)
-    la.put(tab, T_MATS + 18, c_s)
-    la.put(tab, T_MATS + 27, a_w)
-    la.put(tab, T_MATS + 36, b_w)
-    la.put(tab, T_MATS + 45, c_w)
-    _triple_columns(tab, geo, 0, a_s, b_s, c_s)
-    _triple_columns(tab, geo, 1, a_w, b_w, c_w)
+    la.put(tab, T_U, u)
+    la.put(tab, T_RREF, r_ref)
+    la.put(tab, T_ROT4, rot4)
+    la.put(tab, T_RT, rt)
+    # shoulder: ωa, ωb, ωc = ω1, ω2, ω3
+    wa, wb, wc = la.vec(geo, G_AX), la.vec(geo, G_AX + 3), la.vec(geo, G_AX + 6)
+    y_c = la.matvec(r_ref, wc)
+    _pair(tab, 0, wa, y_c, u)
+    _pair(tab, 1, wb, y_c, u)
+    _pair(tab, 2, la.cross(wb, wa), y_c, u)
+    _pair(tab, 3, wa, la.matvec(r_ref, wb), u)
+    m = la.cross(wb, wc)
+    _pair(tab, 4, wa, la.matvec(r_ref, (-m[0], -m[1], -m[2])), u)
+    # wrist: ωa, ωb, ωc = ω5, ω6, ω7; right vectors R_t (M0_Rᵀ v), left vectors R_ref R4 l
+    wa, wb = la.vec(geo, G_AX + 12), la.vec(geo, G_AX + 15)
+    r_elbow = la.matmul(r_ref, rot4)
+    p_a = la.matvec(r_elbow, wa)
+    y_c = la.matvec(rt, la.vec(geo, G_WV))
+    _pair(tab, 5, y_c, p_a, u)
+    _pair(tab, 6, y_c, la.matvec(r_elbow, wb), u)
+    _pair(tab, 7, y_c, la.matvec(r_elbow, la.cross(wb, wa)), u)
+    _pair(tab, 8, la.matvec(rt, la.vec(geo, G_WV + 3)), p_a, u)
+    m = la.matvec(rt, la.vec(geo, G_WV + 6))
+    _pair(tab, 9, (-m[0], -m[1], -m[2]), p_a, u)
     return ST_SOLVED
 
 
@@ -230,15 +221,13 @@ def joint_angle(tab, geo, j, sigma, psi):
 @kernel
 def _coupled_last(tab, geo, t, s, c, q):
     """Last joint of triple ``t`` solved exactly from ``Rc(qc) = Rb(qb)ᵀ Ra(qa)ᵀ R`` (used near
-    a singularity of the triple, where the outer joints are nearly coupled)."""
+    a singularity of the triple, where the outer joints are nearly coupled); R is rebuilt from
+    the table as ``R_s = Rot(u, ψ) R_ref`` or ``R_w = R4ᵀ R_sᵀ R_t M0_Rᵀ``."""
     j0 = 4 * t
-    m0 = T_MATS + 27 * t
-    ms, mc, mk = la.mat(tab, m0), la.mat(tab, m0 + 9), la.mat(tab, m0 + 18)
-    r = (ms[0] * s + mc[0] * c + mk[0], ms[1] * s + mc[1] * c + mk[1],
-         ms[2] * s + mc[2] * c + mk[2], ms[3] * s + mc[3] * c + mk[3],
-         ms[4] * s + mc[4] * c + mk[4], ms[5] * s + mc[5] * c + mk[5],
-         ms[6] * s + mc[6] * c + mk[6], ms[7] * s + mc[7] * c + mk[7],
-         ms[8] * s + mc[8] * c + mk[8])
+    r = la.matmul(la.rotation(la.vec(tab, T_U), c, s), la.mat(tab, T_RREF))
+    if t == 1:
+        q_tip = la.matmul_t(la.mat(tab, T_RT), la.mat(geo, G_RM))
+        r = la.tmatmul(la.mat(tab, T_ROT4), la.tmatmul(r, q_tip))
     wa = la.vec(geo, G_AX + 3 * j0)
     wb = la.vec(geo, G_AX + 3 * j0 + 3)
     wc = la.vec(geo, G_AX + 3 * j0 + 6)

@@ -151,5 +151,8 @@ def srs_geometry(robot: Robot, tol: float = 1e-9, reference_side: float = 1.0) -
                 trig += [math.cos(end), math.sin(end)]
         geo[K.G_TRIG + 4 * j:K.G_TRIG + 4 * j + 4] = trig
     geo[K.G_Q4CS:K.G_Q4CS + 2] = math.cos(geo[K.G_Q4S]), math.sin(geo[K.G_Q4S])
+    rot_home = home[:3, :3]
+    geo[K.G_WV:K.G_WV + 9] = np.concatenate([rot_home.T @ axes[6], rot_home.T @ axes[5],
+                                             rot_home.T @ np.cross(axes[5], axes[6])])
     return SRSGeometry(axes, points, shoulder, wrist0, wrist_in_tip, home, tuple(phis),
                        float(geo[K.G_Q4S]), reference_side, geo)

@@ -37,6 +37,7 @@ from solvers.arm_angle.closed_form import (  # noqa: F401  (re-exported for solv
     G_TRIG,
     G_W0,
     G_WT,
+    G_WV,
     GEO_SIZE,
     ST_BAD_INPUT,
     ST_JOINT_LIMITS,
