@@ -43,7 +43,9 @@ BRANCH_LABELS: tuple[BranchLabel, ...] = tuple(
     (s2, s4, s6) for s4, s2, s6 in product((1, -1), repeat=3)
 )
 
-_F64 = np.dtype(np.float64)
+# names bound once for the per-solve path (each saves an attribute lookup)
+_F64, _NDARRAY, _empty = np.dtype(np.float64), np.ndarray, np.empty
+_entry, _ST_BAD_INPUT, _ST_UNREACHABLE = K.entry, K.ST_BAD_INPUT, K.ST_UNREACHABLE
 _STATUS = {K.ST_SOLVED: Status.SOLVED, K.ST_UNREACHABLE: Status.UNREACHABLE,
            K.ST_JOINT_LIMITS: Status.JOINT_LIMITS, K.ST_SINGULAR: Status.SINGULAR}
 _MESSAGES = {K.ST_SOLVED: "closed form", K.ST_UNREACHABLE: "wrist centre out of reach",
@@ -108,30 +110,28 @@ class ArmAngleSolver(Solver):
         """Solve for ``target`` from ``seed`` (its branch and arm angle act as the previous
         configuration, Hu 2020 Sec. 3); see :meth:`Solver.solve`. Float64 arrays go straight
         to the compiled kernel, which checks shapes and finiteness itself."""
-        if type(target) is not np.ndarray or target.dtype is not _F64 or target.ndim != 2:
+        if type(target) is not _NDARRAY or target.dtype is not _F64 or target.ndim != 2:
             target = check_target(target)
         if seed is None:
             seed = self._neutral
-        elif type(seed) is not np.ndarray or seed.dtype is not _F64 or seed.ndim != 1:
+        elif type(seed) is not _NDARRAY or seed.dtype is not _F64 or seed.ndim != 1:
             seed = self.robot.check_q(seed, "seed")
-        return self._solve(target, seed)
-
-    _mode = K.MODE_OPTIMAL  # what the compiled entry point computes (see kernels.entry)
-
-    def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
-        q = np.empty(7)
-        code, psi, s2, s4, s6, switched, feasible, mask = K.entry(self._buffer, target, seed, q)
-        if code == K.ST_BAD_INPUT:
+        q = _empty(7)
+        code, psi, s2, s4, s6, switched, feasible, mask = _entry(self._buffer, target, seed, q)
+        if code == _ST_BAD_INPUT:
             check_target(target)
             self.robot.check_q(seed, "seed")
             raise ValueError("target or seed: contains NaN or infinite values")
-        if code == K.ST_UNREACHABLE:
+        if code == _ST_UNREACHABLE:
             return IKResult(None, Status.UNREACHABLE, 0, _MESSAGES[code])
         details = {"psi": psi, "branch": (s2, s4, s6), "branch_switched": switched == 1,
                    "dangerous_joints": mask}
         if switched:
             details["feasible_branches"] = feasible
         return IKResult(q, _STATUS[code], 0, _MESSAGES[code], details)
+
+    _solve = solve  # validated input takes the same path
+    _mode = K.MODE_OPTIMAL  # what the compiled entry point computes (see kernels.entry)
 
     def solve_batch(self, targets: ArrayLike, seeds: ArrayLike
                     ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
