@@ -59,19 +59,26 @@ def run_bench(robot: str, n: int, batch: int, out: str | Path) -> dict:
     solver.warmup()
     targets, _ = random_reachable_targets(robot_model, min(batch, 10_000), seed=1)
     targets = np.ascontiguousarray(np.resize(targets, (batch, 4, 4)))
-    seeds = np.tile(robot_model.neutral, (batch, 1))
-    best = np.inf
-    for _ in range(3):
-        start = time.perf_counter()
-        _, status = solver.solve_batch(targets, seeds)
-        best = min(best, time.perf_counter() - start)
+    rng = np.random.default_rng(2)
+    seed_sets = {"shared mid-range seed": np.tile(robot_model.neutral, (batch, 1)),
+                 "a random seed per target": rng.uniform(robot_model.lower, robot_model.upper,
+                                                         size=(batch, robot_model.nq))}
     import numba
 
-    rate = batch / best
-    print(f"solve_batch: {batch} targets in {best * 1e3:.1f} ms = {rate / 1e6:.2f} M targets/s "
-          f"(best of 3, {numba.get_num_threads()} threads, shared mid-range seed), "
-          f"solved {100 * np.mean(status == 0):.2f}%")
-    result = {"per_solve": rows, "setup_seconds": setup, "batch_targets_per_s": rate,
+    rates = {}
+    for label, seeds in seed_sets.items():
+        best = np.inf
+        for _ in range(3):
+            start = time.perf_counter()
+            _, status = solver.solve_batch(targets, seeds)
+            best = min(best, time.perf_counter() - start)
+        rates[label] = batch / best
+        print(f"solve_batch: {batch} targets in {best * 1e3:.1f} ms = "
+              f"{rates[label] / 1e6:.2f} M targets/s (best of 3, {numba.get_num_threads()} "
+              f"threads, {label}), solved {100 * np.mean(status == 0):.2f}%")
+    result = {"per_solve": rows, "setup_seconds": setup,
+              "batch_targets_per_s": rates["shared mid-range seed"],
+              "batch_targets_per_s_random_seeds": rates["a random seed per target"],
               "batch_size": batch}
     (out / "bench.json").write_text(json.dumps(result, indent=2))
     return result
