@@ -251,6 +251,7 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, config_text: str, co
     tol = TOLERANCES[config.tolerance]
     rows: list[dict] = []
     setup: dict[str, dict[str, float | str]] = {}
+    metadata = system_metadata()  # the code and machine as the run starts
     started = time.time()
     with threadpool_limits(1):
         threads = threadpool_info()
@@ -306,7 +307,6 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, config_text: str, co
         bar.close()
     frame = pd.DataFrame(rows)
     frame.to_parquet(out_dir / "trials.parquet", index=False)
-    metadata = system_metadata()
     metadata.update({
         "experiment": config.name, "description": config.description,
         "config": config_text, "config_sha256": config_hash, "seed": config.seed,

@@ -27,12 +27,14 @@ def inside_range(a, lo, hi):
 def _on_arc(pc, ps, cl, sl, ch, sh, width):
     """Whether the direction (pc, ps) ≠ 0 lies on the counter-clockwise arc from the angle of
     (cos, sin) = (cl, sl) to that of (ch, sh), of ``width`` < 2π, ends included. Trig-free: for
-    an arc of at most π the direction is left of the start and right of the end; a longer arc is
-    the complement of a shorter one."""
+    an arc of at most π the direction is left of the start, right of the end and within π/2 of
+    one of them (which rules out the antipodes of a zero-width arc); a longer arc is the
+    complement of a shorter one."""
     after_start = cl * ps - sl * pc >= 0.0
     before_end = pc * sh - ps * ch >= 0.0
     if width <= math.pi:
-        return after_start and before_end
+        return after_start and before_end and (cl * pc + sl * ps >= 0.0
+                                                or ch * pc + sh * ps >= 0.0)
     return after_start or before_end
 
 

@@ -127,7 +127,8 @@ def choose_arm_angle(psi, flat, buf, row, n):
         lo_b, hi_b = _arc_radians(buf, row, n, before, False)
         lo_a, hi_a = _arc_radians(buf, row, n, after, False)
         d_b, d_a = abs(wrap(psi - hi_b)), abs(wrap(psi - lo_a))
-        if d_a < d_b or (d_a == d_b and after < before):  # ties: the lower arc, as listed
+        # ties: the endpoint listed first (arcs in order, start before end)
+        if d_a < d_b or (d_a == d_b and after <= before):
             return lo_a + min(1e-7, 0.5 * (hi_a - lo_a))
         return hi_b - min(1e-7, 0.5 * (hi_b - lo_b))
     best, best_d, best_pos = psi, 1e300, n
