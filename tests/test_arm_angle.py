@@ -102,6 +102,22 @@ def test_every_random_reachable_target_is_solved(solver):
     assert np.all(status == 0) or np.all(np.isin(status, (0, 3)))
 
 
+@pytest.mark.parametrize("share", [1.0, 0.5])
+def test_targets_with_joints_exactly_at_limits_are_solved(solver, share):
+    """q with every joint (or about half of them) exactly on a limit: the feasible set can be
+    the single arm angle of q, where boundaries of different joints agree only to round-off."""
+    robot = solver.robot
+    rng = np.random.default_rng(8)
+    lower, upper = np.asarray(robot.lower), np.asarray(robot.upper)
+    targets = []
+    for _ in range(200):
+        at_limit = np.where(rng.integers(0, 2, 7) == 1, upper, lower)
+        q = np.where(rng.uniform(size=7) < share, at_limit, rng.uniform(lower, upper))
+        targets.append(robot.fk(q))
+    q_batch, _ = solver.solve_batch(np.array(targets), np.tile(robot.neutral, (200, 1)))
+    assert all(verify(robot, t, q).success for t, q in zip(targets, q_batch))
+
+
 def test_solve_matches_batch_and_reports_branch(solver):
     robot = solver.robot
     targets, qs = random_reachable_targets(robot, 50, seed=6)
@@ -224,3 +240,24 @@ def test_wrist_singularity_is_flagged_and_exact():
     result = _check_finite_and_exact(solver, target, seed=q)  # from q itself: ψ stays there
     assert result.status is Status.SINGULAR
     assert result.q[4] == 0.0  # documented choice: the first joint of the triple is 0
+
+
+def test_kernel_cache_is_refreshed_when_any_kernel_source_changes(tmp_path):
+    import os
+    import shutil
+    from pathlib import Path
+
+    from solvers.arm_angle import jit
+
+    package = Path(jit.__file__).parent
+    for name in jit.KERNEL_SOURCES:
+        shutil.copy(package / name, tmp_path / name)
+        os.utime(tmp_path / name, (1.0, 1.0))
+    assert jit.refresh_stale_cache(tmp_path)  # first import: no record yet
+    assert not jit.refresh_stale_cache(tmp_path)  # unchanged sources: the cache is kept
+    for name in jit.KERNEL_SOURCES:
+        os.utime(tmp_path / name, (1.0, 1.0))
+    with open(tmp_path / "intervals.py", "a") as source:
+        source.write("# edited\n")
+    assert jit.refresh_stale_cache(tmp_path)  # one file changed: every kernel file is touched
+    assert all(os.path.getmtime(tmp_path / name) > 1.0 for name in jit.KERNEL_SOURCES)

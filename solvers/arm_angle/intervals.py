@@ -9,12 +9,21 @@ from __future__ import annotations
 
 import math
 
-from solvers.arm_angle.closed_form import G_HI, G_LO, G_TRIG, T_Q4, TWO_PI, joint_angle
+from solvers.arm_angle.closed_form import (
+    G_HI,
+    G_LO,
+    G_TRIG,
+    LIMIT_EPS,
+    T_Q4,
+    TWO_PI,
+    joint_angle,
+)
 from solvers.arm_angle.jit import kernel
 
 MAX_IV = 16  # maximum number of feasible intervals per branch (upper bound is 13)
 ROOTS_SIZE = 16  # scratch floats for the crossings of one joint (at most 4, plus 2 ends)
 BUF_SIZE = 6 * MAX_IV  # flat scratch of three interval lists
+TOUCH_EPS = 1e-12  # diamond-angle gap (≤ 2e-12 rad) within which two arcs count as touching
 
 
 @kernel
@@ -171,7 +180,7 @@ def joint_intervals(tab, geo, j, sigma, out, o, roots):
     start = -2.0
     for i in range(n):
         if inside:
-            if roots[i] > start:
+            if roots[i] >= start:  # a zero-width arc is a touching point of the limit
                 out[2 * (o + count)], out[2 * (o + count) + 1] = start, roots[i]
                 count += 1
         else:
@@ -186,12 +195,19 @@ def joint_intervals(tab, geo, j, sigma, out, o, roots):
 @kernel
 def _intersect(buf, a, na, b, nb, c):
     """Intersection of the sorted disjoint interval lists of ``na`` rows from row ``a`` and
-    ``nb`` rows from row ``b`` of the flat ``buf``, written from row ``c``; returns its count."""
+    ``nb`` rows from row ``b`` of the flat ``buf``, written from row ``c``; returns its count.
+
+    Two arcs that only touch, or miss each other by at most :data:`TOUCH_EPS`, meet in one
+    point (kept as a zero-width interval): that is the whole feasible set when several joints
+    sit exactly on limits, and their boundaries, computed from different equations, agree only
+    to round-off."""
     i = j = count = 0
     while i < na and j < nb:
         lo = max(buf[2 * (a + i)], buf[2 * (b + j)])
         hi = min(buf[2 * (a + i) + 1], buf[2 * (b + j) + 1])
-        if hi > lo:
+        if hi > lo - TOUCH_EPS:
+            if hi < lo:
+                lo = hi = 0.5 * (lo + hi)
             buf[2 * (c + count)], buf[2 * (c + count) + 1] = lo, hi
             count += 1
         if buf[2 * (a + i) + 1] < buf[2 * (b + j) + 1]:
@@ -209,7 +225,7 @@ def branch_arcs(tab, geo, s2, s6, buf, roots):
     ``buf``: flat scratch of :data:`BUF_SIZE` floats, ``roots``: of :data:`ROOTS_SIZE`. Returns
     ``(row, count)``: the sorted disjoint arcs are rows ``row … row + count − 1`` of ``buf``
     (row r = ``buf[2r:2r+2]``), within [−2, 2] (−π and π)."""
-    if not inside_range(tab[T_Q4], geo[G_LO + 3], geo[G_HI + 3]):
+    if not inside_range(tab[T_Q4], geo[G_LO + 3] - LIMIT_EPS, geo[G_HI + 3] + LIMIT_EPS):
         return 0, 0
     cur, part, nxt = 0, MAX_IV, 2 * MAX_IV  # first rows of three lists in buf
     buf[0], buf[1] = -2.0, 2.0  # diamond angles of −π and π
