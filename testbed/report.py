@@ -171,7 +171,11 @@ def write_report(run_dir: Path, baseline: str | None = None) -> Path:
     lines += ["", "## Known limitations", "",
               "- Times are wall-clock on a shared machine; compare ratios within one run.",
               "- Python call overhead is part of every solver's time (all solvers are called "
-              "through the same Python interface).", ""]
+              "through the same Python interface).",
+              "- Solves of a block run back to back, so caches and branch predictors stay warm; "
+              "in an application that does other work between calls, a microsecond solver "
+              "takes longer (arm_angle: 7.5 µs median with the harness's verification "
+              "interleaved against 4.6 µs back to back, measured once here).", ""]
     path = run_dir / "summary.md"
     path.write_text("\n".join(lines))
     return path
