@@ -50,12 +50,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             print(f"{name:<16}{'refused':>10}  {exc}")
             continue
         solver.warmup()
-        times, ok = [], 0
-        for target in targets:
+        times, results = [], []
+        for target in targets:  # timed back to back; verified after (the runner's rule)
             start = time.perf_counter_ns()
-            result = solver.solve(target)
+            results.append(solver.solve(target))
             times.append(time.perf_counter_ns() - start)
-            ok += verify(robot, target, result.q).success
+        ok = sum(verify(robot, t, r.q).success for t, r in zip(targets, results))
         print(f"{name:<16}{ok:>6}/{args.n:<3}{np.median(times) / 1e3:>11.1f} µs")
     return 0
 
