@@ -214,6 +214,8 @@ class ArmAngleSolver(Solver):
                            ) -> dict[BranchLabel, list[tuple[float, float]]]:
         """For every branch, the exact set of ψ ∈ (−π, π] where all joints are within limits,
         as sorted disjoint closed intervals (empty list: infeasible; empty dict: unreachable).
+        A set that is a single arm angle (joints exactly on limits whose arcs only touch) is a
+        zero-width interval ``(ψ, ψ)``.
 
         Computed analytically (see :func:`intervals.joint_intervals`), no sampling.
         """
