@@ -311,33 +311,34 @@ def sweep(tab, geo, s2, s6, psis, q_out, ok_out):
 # ------------------------------------------------------------------ arm angle of a configuration
 @kernel
 def forward(geo, q):
-    """Tip pose ``e^{ξ1 q1} ⋯ e^{ξ7 q7} M0`` (product of exponentials) as (rotation, position)."""
+    """Tip pose ``e^{ξ1 q1} ⋯ e^{ξ7 q7} M0`` (product of exponentials) as (rotation, position),
+    with the shoulder rotation R1 R2 R3 and the elbow rotation R4 met on the way."""
     rot = la.IDENTITY
     pos = (0.0, 0.0, 0.0)
+    shoulder = elbow = la.IDENTITY
     for j in range(7):
         point = la.vec(geo, G_PT + 3 * j)
         r = la.rotation(la.vec(geo, G_AX + 3 * j), math.cos(q[j]), math.sin(q[j]))
         # e^{ξ q}: x ↦ R x + (I − R) p, composed on the right of the running transform
         pos = la.axpy(1.0, la.matvec(rot, la.sub(point, la.matvec(r, point))), pos)
         rot = la.matmul(rot, r)
-    return la.matmul(rot, la.mat(geo, G_RM)), la.axpy(1.0, la.matvec(rot, la.vec(geo, G_PM)),
-                                                       pos)
+        if j == 2:
+            shoulder = rot
+        elif j == 3:
+            elbow = r
+    tip = la.matmul(rot, la.mat(geo, G_RM))
+    return tip, la.axpy(1.0, la.matvec(rot, la.vec(geo, G_PM)), pos), shoulder, elbow
 
 
 @kernel
 def configuration_arm_angle(geo, q):
     """(ψ, s2, s4, s6) of configuration ``q``: the arm angle about S→W measured from the
     reference plane (right-hand rule), and the branch signs (+1 at exact singularities)."""
-    rot, pos = forward(geo, q)
+    rot, pos, rs, rot4 = forward(geo, q)
     wt = la.vec(geo, G_WT)
     w = la.sub(la.axpy(1.0, la.matvec(rot, wt), pos), la.vec(geo, G_S))
     length = math.sqrt(la.dot(w, w))
-    rot4 = la.rotation(la.vec(geo, G_AX + 9), math.cos(q[3]), math.sin(q[3]))
     r_ref = reference_rotation(geo, rot4, w)
-    rs = la.rotation(la.vec(geo, G_AX), math.cos(q[0]), math.sin(q[0]))
-    for j in range(1, 3):
-        rs = la.matmul(rs, la.rotation(la.vec(geo, G_AX + 3 * j), math.cos(q[j]),
-                                       math.sin(q[j])))
     rel = la.matmul_t(rs, r_ref)  # Rot(u, ψ)
     sin_part = 0.5 * ((rel[7] - rel[5]) * w[0] + (rel[2] - rel[6]) * w[1]
                       + (rel[3] - rel[1]) * w[2]) / max(length, 1e-300)

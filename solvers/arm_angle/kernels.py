@@ -169,23 +169,31 @@ def unconstrained_optimum(tab, geo, s2, s6, q_prev, weights, psi_prev, th0, th1)
 
 
 @kernel
-def branch_solution(tab, geo, s2, s6, q_prev, weights, psi_prev, q_out, state):
+def branch_solution(tab, geo, s2, s6, q_prev, weights, psi_prev, q_out, state, arcs_first):
     """Optimal feasible solution of one branch: ψ* (eq. 30-33), kept if all joints are within
     limits there, else moved to the nearest feasible arm angle (Fig. 7) of the analytic
-    feasible set — which is only computed in that case, since the answer is the same. When the
-    objective is flat (every weight zero) every feasible ψ is optimal; the documented tie-break
-    is the centre of the feasible arc containing (or nearest to) ψ_prev.
+    feasible set. When the objective is flat (every weight zero) every feasible ψ is optimal;
+    the documented tie-break is the centre of the feasible arc containing (or nearest to)
+    ψ_prev. The feasible set is computed only when needed, or first with ``arcs_first`` (for a
+    branch that is likely infeasible: an empty set then costs no joint evaluation).
     Returns (found, ψ, singular)."""
+    buf = state[S_BUF:S_BUF + BUF_SIZE]
+    roots = state[S_ROOTS:S_ROOTS + ROOTS_SIZE]
+    row = n = 0
+    if arcs_first:
+        row, n = branch_arcs(tab, geo, s2, s6, buf, roots)
+        if n == 0:
+            return False, psi_prev, False
     psi, flat = unconstrained_optimum(tab, geo, s2, s6, q_prev, weights, psi_prev,
                                       state[S_WORK:S_WORK + 7], state[S_WORK + 8:S_WORK + 15])
     if not flat:
         ok, sing = joints_at(tab, geo, s2, s6, psi, q_out)
         if ok:
             return True, psi, sing
-    buf = state[S_BUF:S_BUF + BUF_SIZE]
-    row, n = branch_arcs(tab, geo, s2, s6, buf, state[S_ROOTS:S_ROOTS + ROOTS_SIZE])
-    if n == 0:
-        return False, psi, False
+    if not arcs_first:
+        row, n = branch_arcs(tab, geo, s2, s6, buf, roots)
+        if n == 0:
+            return False, psi, False
     psi = choose_arm_angle(psi, flat, buf, row, n)
     _, sing = joints_at(tab, geo, s2, s6, psi, q_out)
     return True, psi, sing
@@ -256,14 +264,16 @@ def _grid_branch(tab, geo, s2, s6, seed, weights, psi_prev, step, flat, q_out, c
 
 
 @kernel
-def _branch_answer(mode, tab, geo, s2, s6, seed, weights, psi_prev, step, flat, q_out, state):
+def _branch_answer(mode, tab, geo, s2, s6, seed, weights, psi_prev, step, flat, q_out, state,
+                   other):
     """One branch's answer: the optimal feasible ψ (MODE_OPTIMAL) or the best grid sample
-    (MODE_GRID). Returns (found, ψ, singular)."""
+    (MODE_GRID); ``other`` marks a branch other than the seed's. Returns (found, ψ,
+    singular)."""
     if mode == MODE_GRID:
         found, psi = _grid_branch(tab, geo, s2, s6, seed, weights, psi_prev, step, flat, q_out,
                                   state[S_WORK + 24:S_WORK + 31])
         return found, psi, False
-    return branch_solution(tab, geo, s2, s6, seed, weights, psi_prev, q_out, state)
+    return branch_solution(tab, geo, s2, s6, seed, weights, psi_prev, q_out, state, other)
 
 
 @kernel
@@ -288,7 +298,7 @@ def _search(mode, geo, target, seed, step, q_out, state):
     if st == ST_UNREACHABLE:
         return ST_UNREACHABLE
     ok, psi, sing = _branch_answer(mode, tab_seed, geo, p2, p6, seed, weights, psi_prev, step,
-                                   flat, q_out, state)
+                                   flat, q_out, state, False)
     if ok:
         info[0] = psi
         return ST_SINGULAR if sing else ST_SOLVED
@@ -305,7 +315,7 @@ def _search(mode, geo, target, seed, step, q_out, state):
                 if b4 == p4 and b2 == p2 and b6 == p6:
                     continue
                 ok, psi, sing = _branch_answer(mode, tab, geo, b2, b6, seed, weights, psi_prev,
-                                               step, flat, cand, state)
+                                               step, flat, cand, state, True)
                 if not ok:
                     continue
                 found += 1
