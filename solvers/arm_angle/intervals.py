@@ -85,22 +85,26 @@ def _sort(a, n):
 def _crossings(p, qc, r, gs, gc, g0, want, out, n):
     """Append to ``out`` the roots ψ ∈ (−π, π] of ``p sin ψ + qc cos ψ + r = 0``, as diamond
     angles; if ``want``, only those where ``gs sin ψ + gc cos ψ + g0 > 0``. Returns the new
-    count."""
-    rho = math.sqrt(p * p + qc * qc)
-    if rho < 1e-14:
+    count.
+
+    With ρ² = p² + qc² and h = √(ρ² − r²), the roots have (sin ψ, cos ψ) = (−r p ∓ h qc,
+    ±h p − r qc) / ρ²; the positive factor 1/ρ² changes neither the diamond angle nor the sign
+    test, so it is left out (no division)."""
+    rho2 = p * p + qc * qc
+    if rho2 < 1e-28:
         return n
-    v = -r / rho
-    if v > 1.0 or v < -1.0:
-        if abs(v) - 1.0 > 1e-13:
+    excess = r * r - rho2
+    if excess > 0.0:  # |r| > ρ: no root, unless by round-off (a tangency)
+        rho = math.sqrt(rho2)
+        if abs(r) - rho > 1e-13 * rho:
             return n
-        v = 1.0 if v > 0 else -1.0
-    cv = math.sqrt(max(0.0, 1.0 - v * v))
-    cphi, sphi = p / rho, qc / rho  # p sin ψ + qc cos ψ = ρ sin(ψ + φ)
-    # ψ + φ = asin(v) or π − asin(v)
+        h = 0.0
+    else:
+        h = math.sqrt(-excess)
     for sgn in (1.0, -1.0):
-        s = v * cphi - sgn * cv * sphi
-        c = sgn * cv * cphi + v * sphi
-        if not want or gs * s + gc * c + g0 > 0.0:
+        s = -r * p - sgn * h * qc
+        c = sgn * h * p - r * qc
+        if not want or gs * s + gc * c + g0 * rho2 > 0.0:
             out[n] = pseudo(s, c)
             n += 1
     return n
