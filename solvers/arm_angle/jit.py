@@ -38,12 +38,12 @@ def refresh_stale_cache(directory: Path | None = None) -> bool:
             return False
     except OSError:
         pass
-    try:
+    try:  # record first: where the record cannot be written, never touch (no repeated rebuilds)
+        marker.parent.mkdir(exist_ok=True)
+        marker.write_text(digest)
         now = time.time()
         for path in sources:
             os.utime(path, (now, now))
-        marker.parent.mkdir(exist_ok=True)
-        marker.write_text(digest)
     except OSError:
         return False
     return True
