@@ -5,9 +5,9 @@ The closed form is in :mod:`solvers.arm_angle.closed_form`, the feasible sets in
 :mod:`solvers.arm_angle.intervals`; this module re-exports what ``solver.py`` uses, so the
 Python side imports one module.
 
-A solve from Python goes through :func:`entry` with one state buffer (:data:`STATE_SIZE`
-floats, allocated once per solver) holding the outputs, the seed cache and all scratch space,
-so a solve allocates nothing.
+A solve from Python goes through :func:`entry` with one buffer, allocated once per solver:
+the geometry and options (:data:`GEO_SIZE`) followed by the state (:data:`STATE_SIZE`: the
+outputs, the seed cache and all scratch space), so a solve allocates nothing but its answer.
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ MODE_OPTIMAL, MODE_FIXED, MODE_GRID = 0, 1, 2  # what entry() computes
 S_INFO = 0  # 7: ψ, s2, s4, s6, branch switched, feasible branches, dangerous mask
 S_CACHE = 8  # CACHE_SIZE: the last seed, its state, weights and mask
 CACHE_SIZE = 19
-S_TAB = 32  # two ψ-tables (elbow +1, −1)
+S_TAB = 32  # two ψ-tables: the seed's elbow branch, then the other
 S_WORK = S_TAB + 2 * TAB_SIZE  # 4 × 8: two linearisation samples, a candidate, a spare
 S_BUF = S_WORK + 32  # BUF_SIZE: feasible-arc scratch
 S_ROOTS = S_BUF + BUF_SIZE  # ROOTS_SIZE: crossing scratch
