@@ -84,7 +84,7 @@ def test_feasible_intervals_match_dense_sampling(solver):
             inside = np.zeros(psis.size, dtype=bool)
             near = np.zeros(psis.size, dtype=bool)
             for lo, hi in intervals[label]:
-                assert -np.pi <= lo < hi <= np.pi
+                assert -np.pi <= lo <= hi <= np.pi  # a zero-width interval is a feasible point
                 inside |= (psis >= lo) & (psis <= hi)
                 near |= (np.abs(psis - lo) < 1e-9) | (np.abs(psis - hi) < 1e-9)
             assert not np.any((within != inside) & ~near), label
@@ -116,6 +116,30 @@ def test_targets_with_joints_exactly_at_limits_are_solved(solver, share):
         targets.append(robot.fk(q))
     q_batch, _ = solver.solve_batch(np.array(targets), np.tile(robot.neutral, (200, 1)))
     assert all(verify(robot, t, q).success for t, q in zip(targets, q_batch))
+
+
+def test_no_false_success_near_a_shoulder_singularity_at_limits(solver):
+    """q2 within 1e-7..1e-3 of its singular value (outer joints turn fast with ψ), other joints
+    on limits or just beyond: every claimed success must pass the harness's verification."""
+    robot = solver.robot
+    rng = np.random.default_rng(9)
+    lower, upper = np.asarray(robot.lower), np.asarray(robot.upper)
+    singular = -solver.geometry.phi[0]
+    checked = 0
+    for _ in range(120):
+        q = np.where(rng.uniform(size=7) < 0.6,
+                     np.where(rng.integers(0, 2, 7) == 1, upper, lower), rng.uniform(lower, upper))
+        q[1] = singular + rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(-7, -3)
+        if not lower[1] <= q[1] <= upper[1]:
+            continue
+        q[2] = upper[2] + rng.choice([0.0, 3e-10, 1e-8])
+        target = robot.fk(q)
+        for seed in (None, np.clip(q, lower, upper)):
+            result = solver.solve(target, seed)
+            if result.status in (Status.SOLVED, Status.SINGULAR):
+                assert verify(robot, target, result.q).success
+                checked += 1
+    assert checked > 100
 
 
 def test_solve_matches_batch_and_reports_branch(solver):
@@ -243,21 +267,24 @@ def test_wrist_singularity_is_flagged_and_exact():
 
 
 def test_kernel_cache_is_refreshed_when_any_kernel_source_changes(tmp_path):
-    import os
     import shutil
     from pathlib import Path
+    from types import SimpleNamespace
 
     from solvers.arm_angle import jit
 
+    flushed = []
+    fake = [SimpleNamespace(_cache=SimpleNamespace(flush=lambda k=k: flushed.append(k)))
+            for k in range(3)]
     package = Path(jit.__file__).parent
     for name in jit.KERNEL_SOURCES:
         shutil.copy(package / name, tmp_path / name)
-        os.utime(tmp_path / name, (1.0, 1.0))
-    assert jit.refresh_stale_cache(tmp_path)  # first import: no record yet
-    assert not jit.refresh_stale_cache(tmp_path)  # unchanged sources: the cache is kept
-    for name in jit.KERNEL_SOURCES:
-        os.utime(tmp_path / name, (1.0, 1.0))
+    assert jit.refresh_stale_cache(tmp_path, fake)  # first import: no record yet
+    assert flushed == [0, 1, 2]
+    assert not jit.refresh_stale_cache(tmp_path, fake)  # unchanged sources: cache kept
+    assert flushed == [0, 1, 2]
     with open(tmp_path / "intervals.py", "a") as source:
         source.write("# edited\n")
-    assert jit.refresh_stale_cache(tmp_path)  # one file changed: every kernel file is touched
-    assert all(os.path.getmtime(tmp_path / name) > 1.0 for name in jit.KERNEL_SOURCES)
+    assert jit.refresh_stale_cache(tmp_path, fake)  # one file changed: every kernel flushed
+    assert flushed == [0, 1, 2, 0, 1, 2]
+    assert len(jit.KERNELS) > 40  # the real kernels are all registered

@@ -6,50 +6,65 @@ compiles without numba's reference-counting runtime: the kernels only read and w
 their caller owns and never allocate, and dropping the per-call reference counting of array
 arguments (atomic operations) made a solve about 1.7× faster when measured here.
 
-numba keys a cached kernel on its own file's time stamp, yet the compiled code of a kernel also
+numba keys a cached kernel on its own file's contents, yet the compiled code of a kernel also
 contains the kernels and constants it uses from the package's other files: after an edit there,
-the cache would silently serve the old code. :func:`refresh_stale_cache` runs at import and
-makes numba recompile everything when any kernel source changed.
+the cache would silently serve the old code. Every kernel is therefore registered here, and
+:func:`refresh_stale_cache` (run when the package is imported) empties the cache of all of them
+when any kernel source changed since the last import.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-import time
+from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 from numba import njit
 
 KERNEL_SOURCES = ("jit.py", "linalg.py", "closed_form.py", "intervals.py", "kernels.py")
+KERNELS: list[Any] = []
+"""Every dispatcher made by :func:`kernel` (and :func:`register`)."""
+
+_compile = njit(cache=True, error_model="numpy", _nrt=False)
 
 
-def refresh_stale_cache(directory: Path | None = None) -> bool:
-    """Touch every kernel source in ``directory`` (default: this package) when their combined
-    digest differs from the one recorded at the last import (``__pycache__/
-    kernel_sources.sha256``), so that numba recompiles each cached kernel once. Returns whether
-    it did; a read-only install is left alone."""
+def kernel(function):
+    """Decorator of a compiled kernel (see the module docstring)."""
+    return register(_compile(function))
+
+
+def register(dispatcher):
+    """Add a cached dispatcher compiled with other settings to the cache guard."""
+    KERNELS.append(dispatcher)
+    return dispatcher
+
+
+def refresh_stale_cache(directory: Path | None = None,
+                        kernels: Iterable[Any] | None = None) -> bool:
+    """Empty the disk cache of every kernel when the kernel sources in ``directory`` (default:
+    this package) differ from those recorded at the last import (``__pycache__/
+    kernel_sources.sha256``), so that each kernel is compiled afresh once. Returns whether it
+    did; where the record cannot be written (a read-only install, whose sources do not change)
+    nothing is done."""
     here = Path(__file__).resolve().parent if directory is None else Path(directory)
-    sources = [here / name for name in KERNEL_SOURCES]
-    digest = hashlib.sha256(b"".join(path.read_bytes() for path in sources)).hexdigest()
+    digest = hashlib.sha256(b"".join((here / name).read_bytes()
+                                     for name in KERNEL_SOURCES)).hexdigest()
     marker = here / "__pycache__" / "kernel_sources.sha256"
     try:
         if marker.read_text() == digest:
             return False
     except OSError:
         pass
-    try:  # record first: where the record cannot be written, never touch (no repeated rebuilds)
+    pending = marker.with_suffix(".tmp")
+    try:
         marker.parent.mkdir(exist_ok=True)
-        marker.write_text(digest)
-        now = time.time()
-        for path in sources:
-            os.utime(path, (now, now))
-    except OSError:
+        pending.write_text(digest)
+        for dispatcher in KERNELS if kernels is None else kernels:
+            dispatcher._cache.flush()  # numba's own step in Dispatcher.recompile()
+    except OSError:  # keep no record, so that the flush is tried again next time
+        pending.unlink(missing_ok=True)
         return False
+    os.replace(pending, marker)  # atomic: the record appears only after every flush
     return True
-
-
-refresh_stale_cache()
-
-kernel = njit(cache=True, error_model="numpy", _nrt=False)
-"""Decorator of a compiled kernel (see the module docstring)."""

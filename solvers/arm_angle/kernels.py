@@ -62,7 +62,7 @@ from solvers.arm_angle.intervals import (  # noqa: F401
     pseudo,
     radians,
 )
-from solvers.arm_angle.jit import kernel
+from solvers.arm_angle.jit import kernel, register
 
 MODE_OPTIMAL, MODE_FIXED, MODE_GRID = 0, 1, 2  # what entry() computes
 
@@ -175,7 +175,8 @@ def branch_solution(tab, geo, s2, s6, q_prev, weights, psi_prev, q_out, state, a
     feasible set. When the objective is flat (every weight zero) every feasible ψ is optimal;
     the documented tie-break is the centre of the feasible arc containing (or nearest to)
     ψ_prev. The feasible set is computed only when needed, or first with ``arcs_first`` (for a
-    branch that is likely infeasible: an empty set then costs no joint evaluation).
+    branch that is likely infeasible: an empty set then costs no joint evaluation). An answer
+    counts as found only where the joints are within their limits (to LIMIT_EPS).
     Returns (found, ψ, singular)."""
     buf = state[S_BUF:S_BUF + BUF_SIZE]
     roots = state[S_ROOTS:S_ROOTS + ROOTS_SIZE]
@@ -194,9 +195,32 @@ def branch_solution(tab, geo, s2, s6, q_prev, weights, psi_prev, q_out, state, a
         row, n = branch_arcs(tab, geo, s2, s6, buf, roots)
         if n == 0:
             return False, psi, False
+    n, _ = _arcs_of_width(buf, row, n)
     psi = choose_arm_angle(psi, flat, buf, row, n)
-    _, sing = joints_at(tab, geo, s2, s6, psi, q_out)
-    return True, psi, sing
+    ok, sing = joints_at(tab, geo, s2, s6, psi, q_out)
+    if not ok and not flat:
+        # Near a singularity of a triple its outer joints turn fast with ψ, so a point just
+        # inside a boundary may still violate a limit: take the arc's centre instead.
+        psi = choose_arm_angle(psi, True, buf, row, n)
+        ok, sing = joints_at(tab, geo, s2, s6, psi, q_out)
+    return ok, psi, sing
+
+
+@kernel
+def _arcs_of_width(buf, row, n):
+    """Keep only the arcs of positive width among the ``n`` from ``row`` when there are any
+    (an isolated feasible point has no margin: it is used only when nothing else is feasible).
+    Returns (count, whether only points are left). An answer is accepted only where the joints
+    are within limits (:func:`branch_solution`), so a point that round-off spoils is refused."""
+    kept = 0
+    for i in range(n):
+        lo, hi = buf[2 * (row + i)], buf[2 * (row + i) + 1]
+        if hi > lo:
+            buf[2 * (row + kept)], buf[2 * (row + kept) + 1] = lo, hi
+            kept += 1
+    if kept == 0:  # only points, untouched: nothing was overwritten
+        return n, True
+    return kept, False
 
 
 # ------------------------------------------------------------------ seed handling
@@ -349,6 +373,7 @@ def solve_one(geo, target, seed, q_out, state):
     return _search(MODE_OPTIMAL, geo, target, seed, 0.0, q_out, state)
 
 
+@register
 @njit(cache=True, error_model="numpy", parallel=True)
 def solve_many(geo, targets, seeds, q_out, status):
     """:func:`solve_one` over a batch, in parallel over contiguous chunks of targets; each chunk

@@ -243,7 +243,9 @@ class ArmAngleSolver(Solver):
         if not intervals:
             return out
         if branch is None:
-            branch = max(intervals, key=lambda b: sum(h - lo for lo, h in intervals[b]))
+            # widest feasible set; a set of isolated points beats an empty one
+            branch = max(intervals, key=lambda b: (sum(h - lo for lo, h in intervals[b]),
+                                                   len(intervals[b])))
         s2, s4, s6 = branch
         table = self._table(target, s4)
         wrapped = wrap_angle(psis)
