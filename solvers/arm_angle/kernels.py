@@ -44,7 +44,6 @@ from solvers.arm_angle.closed_form import (  # noqa: F401  (re-exported for solv
     ST_SINGULAR,
     ST_SOLVED,
     ST_UNREACHABLE,
-    T_Q4,
     TAB_SIZE,
     TWO_PI,
     branch_tables,
@@ -195,7 +194,7 @@ def branch_solution(tab, geo, s2, s6, q_prev, weights, psi_prev, q_out, state, a
         row, n = branch_arcs(tab, geo, s2, s6, buf, roots)
         if n == 0:
             return False, psi, False
-    n, _ = _arcs_of_width(buf, row, n)
+    n = _arcs_of_width(buf, row, n)
     psi = choose_arm_angle(psi, flat, buf, row, n)
     ok, sing = joints_at(tab, geo, s2, s6, psi, q_out)
     if not ok and not flat:
@@ -210,17 +209,15 @@ def branch_solution(tab, geo, s2, s6, q_prev, weights, psi_prev, q_out, state, a
 def _arcs_of_width(buf, row, n):
     """Keep only the arcs of positive width among the ``n`` from ``row`` when there are any
     (an isolated feasible point has no margin: it is used only when nothing else is feasible).
-    Returns (count, whether only points are left). An answer is accepted only where the joints
-    are within limits (:func:`branch_solution`), so a point that round-off spoils is refused."""
+    Returns the count. An answer is accepted only where the joints are within limits
+    (:func:`branch_solution`), so a point that round-off spoils is refused."""
     kept = 0
     for i in range(n):
         lo, hi = buf[2 * (row + i)], buf[2 * (row + i) + 1]
         if hi > lo:
             buf[2 * (row + kept)], buf[2 * (row + kept) + 1] = lo, hi
             kept += 1
-    if kept == 0:  # only points, untouched: nothing was overwritten
-        return n, True
-    return kept, False
+    return kept if kept > 0 else n  # only points: untouched, nothing was overwritten
 
 
 # ------------------------------------------------------------------ seed handling

@@ -80,39 +80,21 @@ def matmul(a, b):
 
 
 @kernel
+def transpose(m):
+    """``mᵀ`` (a reordering of the tuple: free once inlined)."""
+    return (m[0], m[3], m[6], m[1], m[4], m[7], m[2], m[5], m[8])
+
+
+@kernel
 def tmatmul(a, b):
     """``aᵀ b``."""
-    return (a[0] * b[0] + a[3] * b[3] + a[6] * b[6],
-            a[0] * b[1] + a[3] * b[4] + a[6] * b[7],
-            a[0] * b[2] + a[3] * b[5] + a[6] * b[8],
-            a[1] * b[0] + a[4] * b[3] + a[7] * b[6],
-            a[1] * b[1] + a[4] * b[4] + a[7] * b[7],
-            a[1] * b[2] + a[4] * b[5] + a[7] * b[8],
-            a[2] * b[0] + a[5] * b[3] + a[8] * b[6],
-            a[2] * b[1] + a[5] * b[4] + a[8] * b[7],
-            a[2] * b[2] + a[5] * b[5] + a[8] * b[8])
+    return matmul(transpose(a), b)
 
 
 @kernel
 def matmul_t(a, b):
     """``a bᵀ``."""
-    return (a[0] * b[0] + a[1] * b[1] + a[2] * b[2],
-            a[0] * b[3] + a[1] * b[4] + a[2] * b[5],
-            a[0] * b[6] + a[1] * b[7] + a[2] * b[8],
-            a[3] * b[0] + a[4] * b[1] + a[5] * b[2],
-            a[3] * b[3] + a[4] * b[4] + a[5] * b[5],
-            a[3] * b[6] + a[4] * b[7] + a[5] * b[8],
-            a[6] * b[0] + a[7] * b[1] + a[8] * b[2],
-            a[6] * b[3] + a[7] * b[4] + a[8] * b[5],
-            a[6] * b[6] + a[7] * b[7] + a[8] * b[8])
-
-
-@kernel
-def bilinear(u, m, v):
-    """``uᵀ m v``."""
-    return (u[0] * (m[0] * v[0] + m[1] * v[1] + m[2] * v[2])
-            + u[1] * (m[3] * v[0] + m[4] * v[1] + m[5] * v[2])
-            + u[2] * (m[6] * v[0] + m[7] * v[1] + m[8] * v[2]))
+    return matmul(a, transpose(b))
 
 
 @kernel
