@@ -6,13 +6,37 @@ dataclass (every field has a default and a docstring-like ``metadata["help"]``),
 
 Conventions: ``target`` is ``transform_tip_to_base`` (4×4, metres), ``seed`` and ``q`` are joint
 vectors in radians ordered as ``robot.joint_names``.
+
+The contract around ``_solve`` (kept by this base class, so a subclass needs none of it):
+
+* Input: :meth:`Solver.solve`, :meth:`Solver.solve_batch` and :meth:`Solver.solve_trajectory`
+  check every target with :func:`testbed.poses.check_pose` (real, finite, bottom row exactly
+  ``[0, 0, 0, 1]``, orthonormal to 1e-9, det +1) and every seed with
+  :func:`testbed.poses.check_joints` (``nq`` finite entries, ``|q_i| ≤ 1e6`` rad) before any
+  solver code runs; violations raise :class:`~testbed.errors.InvalidPoseError` /
+  :class:`~testbed.errors.InvalidJointsError` in ``solve``, and give the row status
+  ``invalid_input`` in a batch. ``_solve`` receives C-contiguous float64 arrays only.
+* No foreign exception: anything ``_solve`` raises (a peer library's ``RuntimeError``, a QP
+  solver's ``NoSolutionFound``, ...) is returned as ``IKResult(None, Status.ERROR, message=
+  "<exception type>: <its message>")``; a failure while *building* a solver (``__init__``) is
+  raised as :class:`~testbed.errors.SolverError` with the library's message.
+* Output noise: a solver whose library prints on the process's stdout sets
+  ``captures_stdout = True``; the text is then captured at the file-descriptor level
+  (:class:`CapturedOutput`) and put into ``result.info["stdout"]`` instead of the terminal.
+* Options: :func:`option` takes ``bounds=(lo, hi)`` (inclusive, None for open); every float
+  option must also be finite. :meth:`Solver.parse_options` enforces both.
 """
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
+import functools
 import importlib
 import math
+import os
+import sys
+import tempfile
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -23,7 +47,8 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from testbed.errors import InvalidPoseError, SolverError
+from testbed.errors import SolverError, TestbedError
+from testbed.poses import check_joints, check_pose, check_poses, valid_joint_rows, valid_pose_rows
 from testbed.robots import Robot
 
 
@@ -36,6 +61,18 @@ class Status(str, Enum):
     NOT_CONVERGED = "not_converged"
     SINGULAR = "singular"
     ERROR = "error"
+    INVALID_INPUT = "invalid_input"
+    """Only in batches: the row's target or seed breaks the input contract."""
+
+
+BATCH_STATUSES: tuple[Status, ...] = (
+    Status.SOLVED, Status.UNREACHABLE, Status.JOINT_LIMITS, Status.SINGULAR,
+    Status.INVALID_INPUT, Status.NOT_CONVERGED, Status.ERROR)
+"""Status of each code of :meth:`Solver.solve_batch` (code = index): 0 solved, 1 unreachable,
+2 joint limits, 3 singular, 4 invalid input, 5 not converged, 6 error (0-4 are also the
+arm-angle kernels' codes)."""
+BATCH_CODES: dict[Status, int] = {status: code for code, status in enumerate(BATCH_STATUSES)}
+"""Code of each status in :meth:`Solver.solve_batch`."""
 
 
 @dataclass(frozen=True, init=False)
@@ -78,9 +115,17 @@ class NoOptions:
     """Options of a solver that has none."""
 
 
-def option(default: Any, help: str, choices: Sequence[Any] | None = None) -> Any:
-    """Declare a solver option: a dataclass field with a help text and optional choices."""
-    return field(default=default, metadata={"help": help, "choices": choices})
+def option(default: Any, help: str, choices: Sequence[Any] | None = None,
+           bounds: tuple[float | None, float | None] | None = None) -> Any:
+    """Declare a solver option: a dataclass field with a help text, optional choices and
+    optional inclusive ``bounds=(lo, hi)`` (None for an open end). The bounds are appended to
+    the help text; every float option must be finite whatever its bounds."""
+    if bounds is not None:
+        lo, hi = bounds
+        help = f"{help}; {'−∞' if lo is None else f'{lo:g}'} ≤ value ≤ " \
+               f"{'∞' if hi is None else f'{hi:g}'}"
+    return field(default=default, metadata={"help": help, "choices": choices,
+                                            "bounds": bounds})
 
 
 def optional_import(module: str) -> tuple[ModuleType | None, str | None]:
@@ -100,13 +145,73 @@ def missing_package(pip_name: str, error: str | None) -> str | None:
 
 
 def check_target(target: ArrayLike) -> NDArray[np.float64]:
-    """Cheap hot-path check of a target: a finite 4×4 float array (orthonormality not checked)."""
-    arr = np.asarray(target, dtype=np.float64)
-    if arr.shape != (4, 4):
-        raise InvalidPoseError(f"target: expected a 4x4 homogeneous matrix, got shape {arr.shape}")
-    if not math.isfinite(float(arr.sum())):
-        raise InvalidPoseError("target: contains NaN or infinite entries")
-    return arr
+    """The target contract (:func:`testbed.poses.check_pose`) under the name ``target``."""
+    return check_pose(target, "target")
+
+
+try:  # C stdio of this process, to flush what a library printed before an fd is restored
+    _LIBC: ctypes.CDLL | None = ctypes.CDLL(None)
+except OSError:  # pragma: no cover - no C library to flush (not on Linux or macOS)
+    _LIBC = None
+
+
+class CapturedOutput:
+    """Capture what is written to the process's stdout (file descriptor 1, and 2 with
+    ``stderr=True``) while the block runs, C and C++ libraries included: the descriptors are
+    redirected to a temporary file (``os.dup2``) and C stdio is flushed before they are
+    restored. The text is in ``.text`` after the block.
+
+    The redirect is process-wide: output of other threads during the block is captured too.
+    One instance can be entered many times (not concurrently); each use costs a few µs of
+    system calls.
+    """
+
+    def __init__(self, stderr: bool = False) -> None:
+        self._fds = (1, 2) if stderr else (1,)
+        self._file = tempfile.TemporaryFile()
+        self._saved: list[int] = []
+        self.text = ""
+
+    def __enter__(self) -> CapturedOutput:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+        if _LIBC is not None:
+            _LIBC.fflush(None)
+        self._file.seek(0)
+        self._file.truncate()
+        self._saved = [os.dup(fd) for fd in self._fds]
+        for fd in self._fds:
+            os.dup2(self._file.fileno(), fd)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                try:
+                    stream.flush()
+                except (OSError, ValueError):  # pragma: no cover - a closed stream
+                    pass
+        if _LIBC is not None:
+            _LIBC.fflush(None)
+        for fd, saved in zip(self._fds, self._saved):
+            os.dup2(saved, fd)
+            os.close(saved)
+        self._saved = []
+        size = self._file.tell()
+        if size:
+            self._file.seek(0)
+            self.text = self._file.read(size).decode(errors="replace")
+        else:
+            self.text = ""
+
+
+def _captured_summary(text: str, limit: int = 600) -> str:
+    """The captured text, cut to ``limit`` characters with the count of lines left out."""
+    if len(text) <= limit:
+        return text
+    lines = text.count("\n")
+    return f"{text[:limit]}... [{len(text)} characters, {lines} lines in all]"
 
 
 class Solver(ABC):
@@ -127,11 +232,24 @@ class Solver(ABC):
     tolerance: ClassVar[str] = "default"
     """The verification profile (:data:`testbed.TOLERANCES`) the solver's own acceptance test
     matches; the conformance suite holds its claims to it."""
+    captures_stdout: ClassVar[bool] = False
+    """Whether what the solver's library prints during ``_solve`` is captured (at the
+    file-descriptor level) into ``result.info["stdout"]`` instead of reaching the terminal."""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Guard a subclass's own ``__init__`` (see :func:`_refusing_foreign`)."""
+        super().__init_subclass__(**kwargs)
+        init = cls.__dict__.get("__init__")
+        if init is not None and not getattr(init, "_refuses_foreign", False):
+            cls.__init__ = _refusing_foreign(init, cls)  # type: ignore[method-assign]
 
     def __init__(self, robot: Robot, options: Any | None = None) -> None:
         self.check_robot(robot)
         self.robot = robot
         self.options = options if options is not None else self.Options()
+        for f in dataclasses.fields(self.options):  # bounds hold however Options was built
+            _check_bounds(self.name, f.name, getattr(self.options, f.name),
+                          f.metadata.get("bounds"))
 
     # -------------------------------------------------------------- class-level hooks
     @classmethod
@@ -147,7 +265,8 @@ class Solver(ABC):
     def parse_options(cls, **options: Any) -> Any:
         """Validate keyword options against ``Options`` and build it.
 
-        Unknown names and wrong types raise :class:`SolverError` listing the valid options.
+        Unknown names, wrong types, values outside an option's ``bounds`` and non-finite floats
+        raise :class:`SolverError` naming the option and what it expects.
         """
         fields = {f.name: f for f in dataclasses.fields(cls.Options)}
         unknown = sorted(set(options) - set(fields))
@@ -163,34 +282,100 @@ class Solver(ABC):
                     f"solver {cls.name!r}: option {key}={value!r} is not one of {list(choices)}"
                 )
             values[key] = _coerce(cls.name, key, value, default)
+            _check_bounds(cls.name, key, values[key], fields[key].metadata.get("bounds"))
         return cls.Options(**values)
 
     # -------------------------------------------------------------- solving
     def solve(self, target: ArrayLike, seed: ArrayLike | None = None) -> IKResult:
         """Solve IK for ``target`` (tip pose in the base frame) starting from ``seed``.
 
-        ``seed`` defaults to the mid-range configuration. Bad input (wrong shape, NaN) raises
-        ``ValueError``; an unreachable target is a normal result.
+        ``seed`` defaults to the mid-range configuration. A target or seed that breaks the input
+        contract (module docstring) raises :class:`~testbed.errors.InvalidPoseError` or
+        :class:`~testbed.errors.InvalidJointsError`; an unreachable target is a normal result,
+        and so is a failure inside the solver (``Status.ERROR`` with the exception's message).
         """
-        target = check_target(target)
-        seed_q = self.robot.neutral if seed is None else self.robot.check_q(seed, "seed")
-        return self._solve(target, seed_q)
+        target = check_pose(target, "target")
+        seed_q = self.robot.neutral if seed is None else check_joints(seed, self.robot.nq, "seed")
+        return self._run(target, seed_q)
+
+    def _run(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
+        """``_solve`` on validated input, with foreign exceptions and stdout noise contained.
+        numpy's floating-point warnings (overflow on a target 1e300 m away) are not printed:
+        the answer is verified by the harness either way."""
+        capture = None
+        try:
+            with np.errstate(all="ignore"):
+                if not self.captures_stdout:
+                    return self._solve(target, seed)
+                capture = self.__dict__.get("_capture")
+                if capture is None:
+                    capture = self.__dict__["_capture"] = CapturedOutput()
+                with capture:
+                    result = self._solve(target, seed)
+            if capture.text:
+                result = IKResult(result.q, result.status, result.iterations, result.message,
+                                  {**result.info, "stdout": _captured_summary(capture.text)})
+            return result
+        except Exception as exc:  # the solver's failure, not the caller's: a result
+            info = {"exception": type(exc).__name__}
+            if capture is not None and capture.text:
+                info["stdout"] = _captured_summary(capture.text)
+            return IKResult(None, Status.ERROR, 0, f"{type(exc).__name__}: {exc}", info)
 
     @abstractmethod
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
         """Solve one validated target from one validated seed."""
+
+    def solve_batch(self, targets: ArrayLike, seeds: ArrayLike | None = None
+                    ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """Solve N targets ``(N, 4, 4)`` from N seeds ``(N, nq)`` (or one ``(nq,)`` seed for
+        all; default the mid-range configuration), row by row exactly as :meth:`solve` would.
+
+        Returns ``(q (N, nq), status (N,))``: the status codes of :data:`BATCH_STATUSES`
+        (0 solved, 1 unreachable, 2 joint limits, 3 singular, 4 invalid input, 5 not converged,
+        6 error); a row is NaN where ``solve`` returns no configuration. A row whose target or
+        seed breaks the input contract gets code 4 and leaves the other rows untouched; only a
+        batch of the wrong shape or type as a whole raises :class:`~testbed.errors.
+        InvalidPoseError` / :class:`~testbed.errors.InvalidJointsError`.
+        """
+        rows, seed_rows, ok = self._batch_input(targets, seeds)
+        q = np.full((len(rows), self.robot.nq), np.nan)
+        status = np.full(len(rows), BATCH_CODES[Status.INVALID_INPUT], dtype=np.int64)
+        for i in np.flatnonzero(ok):
+            result = self._run(rows[i], seed_rows[i])
+            status[i] = BATCH_CODES[result.status]
+            if result.q is not None:
+                q[i] = result.q
+        return q, status
+
+    def _batch_input(self, targets: ArrayLike, seeds: ArrayLike | None
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+        """(targets (N, 4, 4), seeds (N, nq), rows that meet the input contract), C-contiguous
+        float64."""
+        rows, ok = valid_pose_rows(targets, "targets")
+        if seeds is None:
+            seed_rows = np.ascontiguousarray(np.broadcast_to(self.robot.neutral,
+                                                             (len(rows), self.robot.nq)))
+        else:
+            seed_rows, seeds_ok = valid_joint_rows(seeds, self.robot.nq, len(rows), "seeds")
+            ok = ok & seeds_ok
+        return rows, seed_rows, ok
 
     def solve_trajectory(
         self, targets: Sequence[ArrayLike] | NDArray[np.float64], seed: ArrayLike | None = None
     ) -> list[IKResult]:
         """Solve targets in order, warm-starting each from the previous answer.
 
-        When an answer has no ``q``, the next target starts from the last returned ``q``.
+        Every target is checked before the first is solved (:func:`testbed.poses.check_poses`:
+        a bad one raises :class:`~testbed.errors.InvalidPoseError` naming its index). When an
+        answer has no ``q``, the next target starts from the last returned ``q``.
         """
-        current = self.robot.neutral if seed is None else self.robot.check_q(seed, "seed")
+        poses = check_poses(targets, "targets")
+        current = self.robot.neutral if seed is None else check_joints(seed, self.robot.nq,
+                                                                       "seed")
         results = []
-        for target in targets:
-            result = self.solve(target, current)
+        for target in poses:
+            result = self._run(target, current)
             results.append(result)
             if result.q is not None:
                 current = result.q
@@ -202,6 +387,46 @@ class Solver(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.robot.name!r}, {self.options})"
+
+
+def _refusing_foreign(init: Any, owner: type) -> Any:
+    """``init`` wrapped so that a foreign exception while building a solver (a peer library
+    refusing the robot's model) is raised as :class:`SolverError` with the library's message:
+    the solver refuses the robot instead of crashing its caller."""
+
+    @functools.wraps(init)
+    def guarded_init(self: Solver, robot: Robot, *args: Any, **kwargs: Any) -> None:
+        try:
+            init(self, robot, *args, **kwargs)
+        except TestbedError:
+            raise
+        except Exception as exc:
+            name = getattr(type(self), "name", owner.__name__)
+            raise SolverError(f"solver {name!r} cannot be built for robot "
+                              f"{getattr(robot, 'name', robot)!r}: {type(exc).__name__}: {exc}"
+                              ) from exc
+
+    guarded_init._refuses_foreign = True  # type: ignore[attr-defined]
+    return guarded_init
+
+
+Solver.__init__ = _refusing_foreign(Solver.__init__, Solver)  # type: ignore[method-assign]
+
+
+def _check_bounds(solver: str, key: str, value: Any,
+                  bounds: tuple[float | None, float | None] | None) -> None:
+    """Raise :class:`SolverError` if a numeric option is not finite or outside ``bounds``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return
+    if isinstance(value, float) and not math.isfinite(value):
+        raise SolverError(f"solver {solver!r}: option {key}={value!r} must be a finite number")
+    if bounds is None:
+        return
+    lo, hi = bounds
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        span = f"{'−∞' if lo is None else f'{lo:g}'} ≤ {key} ≤ {'∞' if hi is None else f'{hi:g}'}"
+        raise SolverError(f"solver {solver!r}: option {key}={value!r} is out of bounds; "
+                          f"expected {span}")
 
 
 def _coerce(solver: str, key: str, value: Any, default: Any) -> Any:

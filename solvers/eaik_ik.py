@@ -7,7 +7,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solvers.base import missing_package, optional_import
-from solvers.locked_joint import LockedJointSolver
+from solvers.locked_joint import LockedJointSolver, LockedOptions
+from testbed.errors import SolverError
+from testbed.robots import Robot
 
 _eaik_hp, _IMPORT_ERROR = optional_import("eaik.IK_HP")  # optional extra "peers"
 
@@ -21,6 +23,14 @@ class EAIKSolver(LockedJointSolver):
     @classmethod
     def skip(cls) -> str | None:
         return missing_package("EAIK", _IMPORT_ERROR)
+
+    def __init__(self, robot: Robot, options: LockedOptions | None = None) -> None:
+        super().__init__(robot, options)
+        # EAIK raises at IK time for a chain it has no decomposition for: refuse it here
+        probe = _eaik_hp.HPRobot(*self.locked_chain(float(robot.neutral[self._locked]))[:2])
+        if not probe.hasKnownDecomposition():
+            raise SolverError(f"eaik: no subproblem decomposition is known for {robot.name} with "
+                              f"joint {self._locked + 1} locked ({probe.getKinematicFamily()})")
 
     def _candidates(self, value: float, target: NDArray[np.float64]) -> list[NDArray]:
         axes, offsets, home = self.locked_chain(value)

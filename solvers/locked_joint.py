@@ -36,8 +36,9 @@ class LockedOptions:
 
     locked_joint: int = option(3, "joint (1-based) held fixed; 3 suits an S-R-S arm")
     lock: str = option("seed", "locked value: the seed's only, or a scan", choices=("seed", "scan"))
-    step: float = option(0.05, "scan step of the locked joint (rad)")
-    pose_tolerance: float = option(1e-9, "max FK error (m, rotation-matrix entries) kept")
+    step: float = option(0.05, "scan step of the locked joint (rad)", bounds=(1e-3, 1.0))
+    pose_tolerance: float = option(1e-9, "max FK error (m, rotation-matrix entries) kept",
+                                   bounds=(1e-15, 1e-3))
 
 
 class LockedJointSolver(Solver):

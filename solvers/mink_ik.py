@@ -4,6 +4,11 @@ Each iteration solves mink's QP for a velocity with one ``FrameTask`` on the tip
 and orientation cost 1) and a ``ConfigurationLimit``, then integrates it over ``dt`` and clamps
 to the limits (the QP's limit constraint alone lets q overshoot by up to ~1e-6 rad). The MuJoCo
 model is compiled from the robot's own chain URDF (see :mod:`testbed.robots.mujoco_model`).
+
+A solve stops at ``max_iterations`` or ``time_budget`` (both bounded, ``MinkOptions``). When the
+QP backend finds no solution (mink's ``NoSolutionFound``, e.g. for a target kilometres away)
+the solve ends as ``not_converged`` with the configuration reached so far and the backend's
+message; any other exception becomes ``Status.ERROR`` in :class:`~solvers.base.Solver`.
 """
 
 from __future__ import annotations
@@ -35,12 +40,14 @@ class MinkOptions:
     qp_solver: str = option(_QP_SOLVERS[0] if _QP_SOLVERS else "daqp",
                             "qpsolvers backend (default: the fastest installed, daqp)",
                             choices=_QP_SOLVERS)
-    dt: float = option(1.0, "integration time step of each QP velocity (s)")
-    damping: float = option(1e-6, "Levenberg-Marquardt damping of the QP")
-    position_eps: float = option(1e-6, "convergence threshold on the position error (m)")
-    rotation_eps: float = option(1e-6, "convergence threshold on the rotation error (rad)")
-    max_iterations: int = option(200, "QP iterations per solve")
-    time_budget: float = option(0.05, "time budget for one solve (s)")
+    dt: float = option(1.0, "integration time step of each QP velocity (s)", bounds=(1e-6, 10.0))
+    damping: float = option(1e-6, "Levenberg-Marquardt damping of the QP", bounds=(0.0, 1e6))
+    position_eps: float = option(1e-6, "convergence threshold on the position error (m)",
+                                 bounds=(1e-15, 1.0))
+    rotation_eps: float = option(1e-6, "convergence threshold on the rotation error (rad)",
+                                 bounds=(1e-15, 1.0))
+    max_iterations: int = option(200, "QP iterations per solve", bounds=(1, 100_000))
+    time_budget: float = option(0.05, "time budget for one solve (s)", bounds=(1e-6, 60.0))
 
 
 class MinkSolver(Solver):
@@ -81,8 +88,12 @@ class MinkSolver(Solver):
                 return IKResult(conf.q.copy(), Status.SOLVED, it, "converged")
             if it == opt.max_iterations or time.perf_counter() > deadline:
                 break
-            velocity = mink.solve_ik(conf, [task], opt.dt, opt.qp_solver, opt.damping,
-                                     limits=self._limits)
+            try:
+                velocity = mink.solve_ik(conf, [task], opt.dt, opt.qp_solver, opt.damping,
+                                         limits=self._limits)
+            except mink.NoSolutionFound as exc:  # the QP has no answer: this solve has none
+                return IKResult(conf.q.copy(), Status.NOT_CONVERGED, it,
+                                f"QP found no solution at iteration {it}: {exc}")
             # mink's ConfigurationLimit lets q overshoot a limit by ~1e-7 rad: clamp like DLS
             conf.update(np.clip(conf.integrate(velocity, opt.dt), self.robot.lower,
                                 self.robot.upper))

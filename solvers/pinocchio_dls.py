@@ -2,6 +2,10 @@
 example, applied to the tip frame), joint limits enforced by clamping, optional random restarts
 within the limits under a time budget (TRAC-IK style).
 
+Every solve stops at ``max_iterations`` per attempt or ``time_budget`` in all, whichever comes
+first; both are bounded (``DLSOptions``), so a solve always ends. A seed outside the limits is
+clipped into them.
+
 Iteration (Pinocchio docs, "Inverse kinematics (clik)"): with ``M`` the tip pose and ``M*`` the
 target, ``e = log(M⁻¹M*)``, ``J = −Jlog6(M*⁻¹M) · J_tip^local``,
 ``v = −Jᵀ (J Jᵀ + λ I)⁻¹ e``, ``q ← clip(q ⊕ step·v)``, until ``‖e‖ < eps``.
@@ -23,13 +27,18 @@ from solvers.base import IKResult, Solver, Status, option
 class DLSOptions:
     """Options of :class:`PinocchioDLS`."""
 
-    eps: float = option(1e-6, "convergence threshold on ‖log(M⁻¹M*)‖ (m and rad mixed)")
-    max_iterations: int = option(200, "iterations per attempt")
-    step: float = option(1.0, "integration step on the DLS velocity (the example's DT)")
-    damping: float = option(1e-6, "damping λ of J Jᵀ + λ I")
-    restarts: int = option(0, "extra attempts from random configurations within the limits")
-    time_budget: float = option(0.05, "total time (s) for one solve including restarts")
-    random_seed: int = option(0, "seed of the restart generator (reset at every solve)")
+    eps: float = option(1e-6, "convergence threshold on ‖log(M⁻¹M*)‖ (m and rad mixed)",
+                        bounds=(1e-15, 1.0))
+    max_iterations: int = option(200, "iterations per attempt", bounds=(1, 100_000))
+    step: float = option(1.0, "integration step on the DLS velocity (the example's DT)",
+                         bounds=(1e-6, 10.0))
+    damping: float = option(1e-6, "damping λ of J Jᵀ + λ I", bounds=(0.0, 1e6))
+    restarts: int = option(0, "extra attempts from random configurations within the limits",
+                           bounds=(0, 1_000_000))
+    time_budget: float = option(0.05, "total time (s) for one solve including restarts",
+                                bounds=(1e-6, 60.0))
+    random_seed: int = option(0, "seed of the restart generator (reset at every solve)",
+                              bounds=(0, 2**63 - 1))
 
 
 class PinocchioDLS(Solver):

@@ -27,8 +27,8 @@ SOLVE_TYPES = ("Speed", "Distance", "Manip1", "Manip2")
 class TracIKOptions:
     """Options of :class:`TracIKSolver`."""
 
-    timeout: float = option(0.005, "time budget of one solve (s)")
-    eps: float = option(1e-5, "acceptance on each twist component")
+    timeout: float = option(0.005, "time budget of one solve (s)", bounds=(1e-6, 60.0))
+    eps: float = option(1e-5, "acceptance on each twist component", bounds=(1e-15, 1.0))
     solve_type: str = option("Speed", "TRAC-IK solve type", choices=SOLVE_TYPES)
 
 
@@ -40,6 +40,7 @@ class TracIKSolver(Solver):
     Options = TracIKOptions
     deterministic = False  # random restarts until a wall-clock timeout
     tolerance = "trac_ik"  # it accepts each twist component ≤ eps, not ‖p − p*‖ ≤ 1e-5 m
+    captures_stdout = True  # NLopt prints "NaNs from NLOpt!!" on stdout: kept in info["stdout"]
 
     @classmethod
     def skip(cls) -> str | None:

@@ -1,6 +1,14 @@
 """The exception hierarchy: every error the project raises derives from :class:`TestbedError`.
 
-An unreachable target is *not* an error: solvers return it as a normal result.
+An unreachable target is *not* an error: solvers return it as a normal result. An exception
+raised inside a solver (by the solver's own code or a peer library) after its input was
+validated is not an error of the caller either: :meth:`solvers.base.Solver.solve` returns it as
+``IKResult(None, Status.ERROR, message=...)``.
+
+Every class below also derives from :class:`ValueError` (except :class:`TestbedError` itself),
+so code written against the standard library's convention still catches bad input.
+``tests/test_contract.py`` enforces the root: no module of ``testbed`` or ``solvers`` raises a
+built-in exception class for bad input.
 """
 
 from __future__ import annotations
@@ -12,8 +20,17 @@ class TestbedError(Exception):
     __test__ = False  # not a pytest test class
 
 
-class InvalidPoseError(TestbedError, ValueError):
-    """A pose is not a finite 4×4 rigid transform."""
+class InvalidInputError(TestbedError, ValueError):
+    """A value given to a public function has the wrong type, shape or range."""
+
+
+class InvalidPoseError(InvalidInputError):
+    """A pose is not a real, finite 4×4 rigid transform (see :mod:`testbed.poses`)."""
+
+
+class InvalidJointsError(InvalidInputError):
+    """A joint vector (seed, configuration) has the wrong length or non-finite or out-of-bound
+    entries (see :func:`testbed.poses.check_joints`)."""
 
 
 class RobotModelError(TestbedError, ValueError):
@@ -21,7 +38,8 @@ class RobotModelError(TestbedError, ValueError):
 
 
 class SolverError(TestbedError, ValueError):
-    """Unknown solver, unknown or ill-typed option, or a robot the solver cannot handle."""
+    """Unknown solver, unknown, ill-typed or out-of-bounds option, or a robot the solver cannot
+    handle."""
 
 
 class SolverUnavailableError(SolverError):
@@ -30,3 +48,8 @@ class SolverUnavailableError(SolverError):
 
 class ConfigError(TestbedError, ValueError):
     """An experiment configuration is invalid."""
+
+
+class RunDataError(TestbedError, ValueError):
+    """A run directory (``trials.parquet``, ``metadata.json``) is missing, unreadable or has no
+    rows of the kind asked for."""

@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from testbed.errors import InvalidInputError
+
 
 def plot_feasible_arm_angles(solver, target: NDArray[np.float64], path: str | Path,
                              psi: float | None = None, branch: tuple[int, int, int] | None = None,
@@ -26,7 +28,7 @@ def plot_feasible_arm_angles(solver, target: NDArray[np.float64], path: str | Pa
     if psi is None or branch is None:
         result = solver.solve(target)
         if result.q is None:
-            raise ValueError("target is unreachable: nothing to plot")
+            raise InvalidInputError("target is unreachable: nothing to plot")
         psi = result.info["psi"] if psi is None else psi
         branch = result.info["branch"] if branch is None else branch
     robot = solver.robot

@@ -11,6 +11,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from testbed.errors import InvalidInputError
 from testbed.poses import make_pose
 
 PLANES = {"xy": (0, 1), "yz": (1, 2), "xz": (0, 2)}
@@ -21,7 +22,7 @@ def trapezoidal_profile(n: int, acceleration_fraction: float = 0.25) -> NDArray[
     that accelerates for the first and decelerates for the last ``acceleration_fraction`` of the
     time (constant acceleration, then constant velocity)."""
     if not 0.0 < acceleration_fraction <= 0.5:
-        raise ValueError("acceleration_fraction must be in (0, 0.5]")
+        raise InvalidInputError("acceleration_fraction must be in (0, 0.5]")
     t = np.linspace(0.0, 1.0, n)
     ta = acceleration_fraction
     v = 1.0 / (1.0 - ta)  # peak velocity so that the area is 1
@@ -68,7 +69,7 @@ def arc_path(points: NDArray, r0: NDArray, r1: NDArray, n: int,
     u, v = pm - p0, p1 - p0
     w = np.cross(u, v)
     if np.linalg.norm(w) < 1e-12:
-        raise ValueError("arc points are collinear")
+        raise InvalidInputError("arc points are collinear")
     centre = p0 + (np.dot(v, v) * np.cross(w, u) + np.dot(u, u) * np.cross(v, w)) \
         / (2.0 * np.dot(w, w))
     e1 = (p0 - centre) / np.linalg.norm(p0 - centre)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from testbed.errors import InvalidInputError
 from testbed.robots import Robot
 
 
@@ -17,7 +18,7 @@ def random_reachable_targets(
     generating configurations of shape ``(n, nq)``.
     """
     if n < 0:
-        raise ValueError(f"n: expected a non-negative count, got {n}")
+        raise InvalidInputError(f"n: expected a non-negative count, got {n}")
     rng = np.random.default_rng(seed)
     qs = robot.random_q(rng, n)
     targets = np.stack([robot.fk(q) for q in qs]) if n else np.zeros((0, 4, 4))

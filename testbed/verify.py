@@ -9,9 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
-from testbed.poses import position_error, rotation_error
+from testbed.errors import InvalidPoseError
+from testbed.poses import check_pose, position_error, rotation_error
 from testbed.robots import Robot
 
 
@@ -58,20 +59,40 @@ class Verdict:
     __bool__ = lambda self: self.success  # noqa: E731
 
 
+def _target_defect(target: ArrayLike) -> tuple[NDArray[np.float64] | None, str | None]:
+    """(target as a float64 4×4 or None, why it breaks the target contract or None)."""
+    try:
+        return check_pose(target, "target"), None
+    except InvalidPoseError as exc:
+        try:
+            arr = np.asarray(target)
+        except (TypeError, ValueError):
+            return None, str(exc)
+        if arr.shape != (4, 4) or arr.dtype.kind not in "fiu":
+            return None, str(exc)
+        return arr.astype(np.float64), str(exc)
+
+
 def verify(robot: Robot, target: ArrayLike, q: ArrayLike | None,
            tol: Tolerance | str = "default") -> Verdict:
     """Check ``q`` against ``target`` with the robot's own Pinocchio FK and limits.
 
-    ``q = None`` (no answer) and non-finite ``q`` are failures with infinite errors.
+    The target itself must meet the target contract of :mod:`testbed.poses` (real, finite,
+    bottom row exactly [0, 0, 0, 1], RᵀR = I to 1e-9, det R = +1): no configuration reaches a
+    scaled, sheared or reflected "pose", so a non-rigid target is never verified (its errors
+    are still reported when it is a finite 4×4). ``q = None`` (no answer) and non-finite ``q``
+    are failures with infinite errors.
     """
     tol = TOLERANCES[tol] if isinstance(tol, str) else tol
+    target, defect = _target_defect(target)
     if q is None:
-        return Verdict(False, np.inf, np.inf, 0.0, "no solution returned")
+        return Verdict(False, np.inf, np.inf, 0.0, defect or "no solution returned")
     qv = np.asarray(q, dtype=np.float64).reshape(-1)
     if qv.shape != (robot.nq,) or not np.all(np.isfinite(qv)):
-        return Verdict(False, np.inf, np.inf, np.inf, "q is malformed or not finite")
+        return Verdict(False, np.inf, np.inf, np.inf, defect or "q is malformed or not finite")
+    if target is None or not np.all(np.isfinite(target)):
+        return Verdict(False, np.inf, np.inf, robot.limit_violation(qv), str(defect))
     pose = robot.fk(qv)
-    target = np.asarray(target, dtype=np.float64)
     perr, rerr = position_error(pose, target), rotation_error(pose, target)
     violation = robot.limit_violation(qv)
     if tol.twist is not None:
@@ -80,7 +101,9 @@ def verify(robot: Robot, target: ArrayLike, q: ArrayLike | None,
     else:
         pose_ok = perr <= tol.position and rerr <= tol.rotation
     limits_ok = violation <= tol.limits
-    if pose_ok and limits_ok:
+    if defect is not None:
+        pose_ok, reason = False, defect
+    elif pose_ok and limits_ok:
         reason = "ok"
     elif not pose_ok:
         reason = f"pose error {perr:.3g} m / {rerr:.3g} rad beyond tolerance {tol.name!r}"

@@ -223,16 +223,36 @@ def _arcs_of_width(buf, row, n):
 # ------------------------------------------------------------------ seed handling
 @kernel
 def bad_input(target, seed):
-    """True unless ``target`` is a finite 4×4 and ``seed`` a finite 7-vector."""
+    """True unless ``target`` meets the target contract of :mod:`testbed.poses` and ``seed``
+    the joint-vector contract: a 4×4 with the bottom row exactly [0, 0, 0, 1], a finite
+    translation, |(RᵀR − I)_ij| ≤ :data:`POSE_TOLERANCE` for every entry and det R > 0, and a
+    7-vector with every |q_j| ≤ :data:`MAX_JOINT_ABS`. Each entry of RᵀR and the determinant
+    are computed with the operations and order of ``testbed.poses`` (no fused multiply-add), so
+    the compiled and the Python check decide alike. A non-finite rotation entry makes a
+    diagonal entry of RᵀR non-finite, which the ≤ comparison rejects; a finite x has x − x = 0.
+    """
     if target.shape[0] != 4 or target.shape[1] != 4 or seed.shape[0] != 7:
         return True
-    acc = 0.0
-    for i in range(4):
-        for k in range(4):
-            acc += target[i, k]
+    if target[3, 0] != 0.0 or target[3, 1] != 0.0 or target[3, 2] != 0.0 or \
+            target[3, 3] != 1.0:
+        return True
+    t0, t1, t2 = target[0, 3], target[1, 3], target[2, 3]
+    if not (t0 - t0) + (t1 - t1) + (t2 - t2) == 0.0:
+        return True
+    a, b, c = target[0, 0], target[0, 1], target[0, 2]
+    d, e, f = target[1, 0], target[1, 1], target[1, 2]
+    g, h, i = target[2, 0], target[2, 1], target[2, 2]
+    tol = POSE_TOLERANCE
+    if not (abs(a * a + d * d + g * g - 1.0) <= tol and abs(a * b + d * e + g * h) <= tol
+            and abs(a * c + d * f + g * i) <= tol and abs(b * b + e * e + h * h - 1.0) <= tol
+            and abs(b * c + e * f + h * i) <= tol and abs(c * c + f * f + i * i - 1.0) <= tol):
+        return True
+    if not a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) > 0.0:
+        return True
     for j in range(7):
-        acc += seed[j]
-    return not math.isfinite(acc)
+        if not abs(seed[j]) <= MAX_JOINT_ABS:
+            return True
+    return False
 
 
 @kernel
@@ -432,3 +452,30 @@ def entry(buffer, target, seed, q_out):
         code = solve_one(geo, target, seed, q_out, state)
     return (code, state[0], int(state[1]), int(state[2]), int(state[3]), int(state[4]),
             int(state[5]), int(state[6]))
+
+
+# ------------------------------------------------------------------ input contract, batches
+POSE_TOLERANCE = 1e-9  # testbed.poses.POSE_TOLERANCE (a test checks they are equal)
+MAX_JOINT_ABS = 1e6  # testbed.poses.MAX_JOINT_ABS (a test checks they are equal)
+
+
+@register
+@njit(cache=True, error_model="numpy", parallel=True)
+def solve_many_modes(geo, targets, seeds, q_out, status):
+    """:func:`solve_many` for the mode in ``geo`` (as :func:`entry` chooses: the optimal arm
+    angle, the seed's fixed ψ or the grid scan), so a baseline's batch gives, row by row, what
+    its ``solve`` gives. In parallel over contiguous chunks of targets, each with its own
+    state."""
+    count = targets.shape[0]
+    chunks = min(count, 64)
+    mode = int(geo[G_MODE])
+    step = geo[G_MODE + 1]
+    for c in prange(chunks):
+        state = np.full(STATE_SIZE, np.nan)
+        for i in range(c * count // chunks, (c + 1) * count // chunks):
+            if mode == MODE_FIXED:
+                status[i] = fixed_one(geo, targets[i], seeds[i], q_out[i], state)
+            elif mode == MODE_GRID:
+                status[i] = grid_one(geo, targets[i], seeds[i], step, q_out[i], state)
+            else:
+                status[i] = solve_one(geo, targets[i], seeds[i], q_out[i], state)

@@ -33,7 +33,8 @@ from numpy.typing import ArrayLike, NDArray
 from solvers.arm_angle import kernels as K
 from solvers.arm_angle.geometry import SRSGeometry, srs_geometry
 from solvers.base import IKResult, Solver, Status, check_target, option
-from testbed.poses import wrap_angle
+from testbed.errors import InvalidPoseError
+from testbed.poses import check_joints, check_pose, joint_rows, pose_batch, wrap_angle
 from testbed.robots import Robot
 
 BranchLabel = tuple[int, int, int]
@@ -51,6 +52,15 @@ _STATUS = {K.ST_SOLVED: Status.SOLVED, K.ST_UNREACHABLE: Status.UNREACHABLE,
 _MESSAGES = {K.ST_SOLVED: "closed form", K.ST_UNREACHABLE: "wrist centre out of reach",
              K.ST_JOINT_LIMITS: "no branch has a feasible arm angle",
              K.ST_SINGULAR: "closed form at a singular configuration"}
+
+
+def _reject(target: NDArray[np.float64], seed: NDArray[np.float64]) -> None:
+    """Raise the contract's error for an input the compiled check refused (the Python checks
+    use the same rules and arithmetic, so they name the reason)."""
+    check_pose(target, "target")
+    check_joints(seed, 7, "seed")
+    raise InvalidPoseError("target or seed: refused by the compiled input check although the "
+                           "Python check accepts it (please report this input)")
 
 
 @dataclass(frozen=True)
@@ -108,20 +118,25 @@ class ArmAngleSolver(Solver):
     # ------------------------------------------------------------------ solving
     def solve(self, target: ArrayLike, seed: ArrayLike | None = None) -> IKResult:
         """Solve for ``target`` from ``seed`` (its branch and arm angle act as the previous
-        configuration, Hu 2020 Sec. 3); see :meth:`Solver.solve`. Float64 arrays go straight
-        to the compiled kernel, which checks shapes and finiteness itself."""
-        if type(target) is not _NDARRAY or target.dtype is not _F64 or target.ndim != 2:
-            target = check_target(target)
+        configuration, Hu 2020 Sec. 3); see :meth:`Solver.solve` for the input contract.
+
+        A C-contiguous, aligned, writeable float64 array goes straight to the compiled kernel,
+        which applies the whole contract itself (``kernels.bad_input``, the same rules and
+        arithmetic as ``testbed.poses``); anything else is checked and copied once by
+        :func:`testbed.poses.check_pose` / :func:`~testbed.poses.check_joints`, so every memory
+        layout runs the same compiled code."""
+        if type(target) is not _NDARRAY or target.dtype is not _F64 or target.ndim != 2 \
+                or not target.flags.carray:
+            target = check_pose(target, "target")
         if seed is None:
             seed = self._neutral
-        elif type(seed) is not _NDARRAY or seed.dtype is not _F64 or seed.ndim != 1:
-            seed = self.robot.check_q(seed, "seed")
+        elif type(seed) is not _NDARRAY or seed.dtype is not _F64 or seed.ndim != 1 \
+                or not seed.flags.carray:
+            seed = check_joints(seed, 7, "seed")
         q = _empty(7)
         code, psi, s2, s4, s6, switched, feasible, mask = _entry(self._buffer, target, seed, q)
         if code == _ST_BAD_INPUT:
-            check_target(target)
-            self.robot.check_q(seed, "seed")
-            raise ValueError("target or seed: contains NaN or infinite values")
+            _reject(target, seed)
         if code == _ST_UNREACHABLE:
             return IKResult(None, Status.UNREACHABLE, 0, _MESSAGES[code])
         details = {"psi": psi, "branch": (s2, s4, s6), "branch_switched": switched == 1,
@@ -133,26 +148,28 @@ class ArmAngleSolver(Solver):
     _solve = solve  # validated input takes the same path
     _mode = K.MODE_OPTIMAL  # what the compiled entry point computes (see kernels.entry)
 
-    def solve_batch(self, targets: ArrayLike, seeds: ArrayLike
+    def solve_batch(self, targets: ArrayLike, seeds: ArrayLike | None = None
                     ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-        """Solve N targets ``(N, 4, 4)`` from N seeds ``(N, 7)`` in one compiled, parallel call.
+        """Solve N targets ``(N, 4, 4)`` from N seeds ``(N, 7)`` (or one ``(7,)`` seed for
+        all; default the mid-range configuration) in one compiled, parallel call, each row
+        exactly as :meth:`solve` (in this solver's mode: optimal, fixed or grid ψ).
 
-        Returns ``(q (N, 7), status (N,))`` with status codes: 0 solved, 1 unreachable,
-        2 joint limits, 3 singular (rows of unreachable targets are NaN).
-        """
-        targets = np.ascontiguousarray(targets, dtype=np.float64)
-        seeds = np.ascontiguousarray(seeds, dtype=np.float64)
-        if targets.ndim != 3 or targets.shape[1:] != (4, 4):
-            raise ValueError(f"targets: expected shape (N, 4, 4), got {targets.shape}")
-        if seeds.shape != (targets.shape[0], 7):
-            raise ValueError(f"seeds: expected shape ({targets.shape[0]}, 7), got {seeds.shape}")
-        q = np.full((targets.shape[0], 7), np.nan)
-        status = np.empty(targets.shape[0], dtype=np.int64)
-        K.solve_many(self._geo, targets, seeds, q, status)
-        if np.any(status == K.ST_BAD_INPUT):
-            bad = int(np.flatnonzero(status == K.ST_BAD_INPUT)[0])
-            raise ValueError(f"targets[{bad}] or seeds[{bad}]: contains NaN or infinite values")
-        q[status == K.ST_UNREACHABLE] = np.nan
+        Returns ``(q (N, 7), status (N,))`` with the codes of :data:`solvers.base.
+        BATCH_STATUSES`: 0 solved, 1 unreachable, 2 joint limits, 3 singular, 4 invalid input
+        (the row's target or seed breaks the input contract; the other rows are unaffected).
+        Rows of unreachable targets and invalid input are NaN. Only a batch of the wrong shape
+        or type as a whole raises."""
+        targets = pose_batch(targets, "targets")
+        count = targets.shape[0]
+        if seeds is None:
+            seeds = np.ascontiguousarray(np.broadcast_to(self._neutral, (count, 7)))
+        else:
+            seeds = joint_rows(seeds, 7, count, "seeds")
+        q = np.full((count, 7), np.nan)
+        status = np.empty(count, dtype=np.int64)
+        batch = K.solve_many if self._mode == K.MODE_OPTIMAL else K.solve_many_modes
+        batch(self._geo, targets, seeds, q, status)
+        q[(status == K.ST_UNREACHABLE) | (status == K.ST_BAD_INPUT)] = np.nan
         return q, status
 
     # ------------------------------------------------------------------ closed-form tools

@@ -43,7 +43,11 @@ def load_robot(name_or_urdf_path: str | Path, base: str | None = None,
         chain = extract_chain(entry.urdf_path(), base or entry.base, tip or entry.tip)
         return Robot(entry.name, chain)
     path = Path(key).expanduser()
-    if not path.is_file():
+    try:
+        is_file = path.is_file()
+    except (OSError, ValueError):  # a name too long for a path, an embedded NUL byte
+        is_file = False
+    if not is_file:
         raise RobotModelError(
             f"unknown robot {key!r}: not a built-in name ({', '.join(ENTRIES)}) nor a URDF file"
         )

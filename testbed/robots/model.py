@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from testbed.errors import RobotModelError
+from testbed.errors import InvalidJointsError, RobotModelError
 from testbed.robots.chain import SerialChain
 
 
@@ -83,12 +83,13 @@ class Robot:
 
     # ----------------------------------------------------------------- kinematics
     def check_q(self, q: ArrayLike, name: str = "q") -> NDArray[np.float64]:
-        """Return ``q`` as a float64 vector of length ``nq`` or raise a clear ``ValueError``."""
+        """Return ``q`` as a float64 vector of length ``nq`` or raise ``InvalidJointsError``."""
         arr = np.asarray(q, dtype=np.float64).reshape(-1)
         if arr.shape != (self.nq,):
-            raise ValueError(f"{name}: expected {self.nq} joint values, got shape {np.shape(q)}")
+            raise InvalidJointsError(f"{name}: expected {self.nq} joint values, got shape "
+                                     f"{np.shape(q)}")
         if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name}: contains NaN or infinite values")
+            raise InvalidJointsError(f"{name}: contains NaN or infinite values")
         return arr
 
     def fk(self, q: ArrayLike) -> NDArray[np.float64]:
