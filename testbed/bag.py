@@ -7,6 +7,7 @@ with ``rosbags`` (extra ``ros``); readable by Foxglove, RViz (``ros2 bag play``)
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -30,19 +31,33 @@ def export_bag(out: str | Path, joint_names: list[str], path: NDArray[np.float64
                period: float = 1e-3, frame_id: str = "") -> Path:
     """Write the finite rows of ``path`` (n, nq) as JointState messages; returns the bag folder.
 
-    Positions in radians in ``joint_names`` order; velocity and effort empty."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
+    Positions in radians in ``joint_names`` order; velocity and effort empty. Bad arguments
+    and a folder that cannot be written raise :class:`TestbedError`."""
     store = _typestore()
-    msg_type = "sensor_msgs/msg/JointState"
-    joint_state = store.types[msg_type]
-    header_t = store.types["std_msgs/msg/Header"]
-    time_t = store.types["builtin_interfaces/msg/Time"]
+    from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+
     out = Path(out)
     folder = out.with_suffix("") if out.suffix == ".mcap" else out
     if folder.exists():
         raise TestbedError(f"{folder} exists; rosbag2 writes a new folder")
+    if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+        raise TestbedError(f"period: expected a finite number of seconds > 0, got {period!r}")
     rows = np.asarray(path, dtype=np.float64)
+    if rows.ndim != 2 or rows.shape[1] != len(joint_names):
+        raise TestbedError(f"path: expected shape (n, {len(joint_names)}), got {rows.shape}")
+    try:
+        return _write(folder, rows, joint_names, period, frame_id, store, Writer, StoragePlugin)
+    except (OSError, WriterError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise TestbedError(f"{folder}: cannot write the bag ({reason})") from None
+
+
+def _write(folder, rows, joint_names, period, frame_id, store, Writer, StoragePlugin) -> Path:
+    """Write the bag (see :func:`export_bag`)."""
+    msg_type = "sensor_msgs/msg/JointState"
+    joint_state = store.types[msg_type]
+    header_t = store.types["std_msgs/msg/Header"]
+    time_t = store.types["builtin_interfaces/msg/Time"]
     with Writer(folder, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
         connection = writer.add_connection(TOPIC, msg_type, typestore=store)
         for k, q in enumerate(rows):

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from testbed.errors import RunDataError, TestbedError
 from testbed.robots import Robot
 
 
@@ -115,8 +116,11 @@ def render_path(robot: Robot, path: NDArray[np.float64], out_dir: str | Path, na
 
     path = np.asarray(path, dtype=float)
     path = path[np.all(np.isfinite(path), axis=1)]
+    if path.ndim != 2 or path.shape[1] != robot.nq:
+        raise RunDataError(f"the joint path has shape {path.shape}, expected (n, {robot.nq})")
     if len(path) == 0:
-        raise ValueError("the joint path has no finite configuration")
+        raise RunDataError("the joint path has no finite configuration (no solve of it "
+                           "returned joints)")
     pick = np.unique(np.linspace(0, len(path) - 1, min(frames, len(path))).round().astype(int))
     polylines = [stick_points(robot, path[i]) for i in pick]
     tip_trace = np.array([p[-1] for p in polylines])
@@ -131,7 +135,7 @@ def render_path(robot: Robot, path: NDArray[np.float64], out_dir: str | Path, na
             _write_images(images, gif, sheet, fps)
             return gif, sheet
         if renderer == "mujoco":
-            raise RuntimeError("MuJoCo could not create an OpenGL context (install libosmesa6 "
+            raise TestbedError("MuJoCo could not create an OpenGL context (install libosmesa6 "
                                "and set MUJOCO_GL=osmesa, or use renderer='matplotlib')")
 
     def draw(ax, k):
@@ -169,24 +173,44 @@ def render_path(robot: Robot, path: NDArray[np.float64], out_dir: str | Path, na
 
 def trajectory_path(run_dir: str | Path, variant: str | None = None,
                     task: str | None = None) -> tuple[str, str, str, NDArray[np.float64]]:
-    """(robot, variant, task, joint path) of a trajectory or self-motion block of a run."""
+    """(robot, variant, task, joint path) of a trajectory or self-motion block of a run.
+
+    Raises :class:`RunDataError` when the run has no such rows, listing the variants and tasks
+    it has (of the trajectory and self-motion kinds)."""
     import pandas as pd
 
     from testbed.metrics import joint_path
 
-    frame = pd.read_parquet(Path(run_dir) / "trials.parquet")
-    frame = frame[frame["task_kind"].isin(["trajectory", "self_motion"])
-                  & frame["q"].notna()]
+    table = Path(run_dir) / "trials.parquet"
+    try:
+        frame = pd.read_parquet(table)
+    except Exception as exc:  # a missing, damaged or foreign file (pyarrow's own errors)
+        raise RunDataError(f"{table}: cannot read the run's trials ({type(exc).__name__}: "
+                           f"{str(exc)[:120]})") from None
+    needed = {"task_kind", "q", "variant", "task", "robot", "repetition", "index"}
+    if not needed <= set(frame.columns):
+        raise RunDataError(f"{table}: not a trials table of ik-testbed (columns "
+                           f"{sorted(needed - set(frame.columns))} missing)")
+    paths = frame[frame["task_kind"].isin(["trajectory", "self_motion"]) & frame["q"].notna()]
+    if paths.empty:
+        kinds = ", ".join(sorted(set(frame["task_kind"].dropna()))) or "none"
+        raise RunDataError(f"{run_dir}: the run has no trajectory or self-motion task with "
+                           f"joints to replay (its task kinds: {kinds})")
+    for key, value in (("variant", variant), ("task", task)):
+        if value and value not in set(paths[key]):
+            known = ", ".join(dict.fromkeys(paths[key]))
+            raise RunDataError(f"--{key} {value[:60]!r}: not in this run's trajectory or "
+                               f"self-motion rows; {key}s: {known}")
     if variant:
-        frame = frame[frame["variant"] == variant]
+        paths = paths[paths["variant"] == variant]
     if task:
-        frame = frame[frame["task"] == task]
-    if frame.empty:
-        raise ValueError(f"{run_dir}: no trajectory or self-motion rows for variant={variant!r}, "
-                         f"task={task!r}")
-    first = frame.iloc[0]
-    block = frame[(frame["robot"] == first["robot"]) & (frame["variant"] == first["variant"])
-                  & (frame["task"] == first["task"]) & (frame["repetition"] == 0)
-                  & (frame["index"] == first["index"] if first["task_kind"] == "self_motion"
+        paths = paths[paths["task"] == task]
+    if paths.empty:
+        raise RunDataError(f"{run_dir}: no rows with joints for variant {variant!r} on task "
+                           f"{task!r}")
+    first = paths.iloc[0]
+    block = paths[(paths["robot"] == first["robot"]) & (paths["variant"] == first["variant"])
+                  & (paths["task"] == first["task"]) & (paths["repetition"] == 0)
+                  & (paths["index"] == first["index"] if first["task_kind"] == "self_motion"
                      else True)]
     return first["robot"], first["variant"], first["task"], joint_path(block["q"])
