@@ -33,6 +33,7 @@ import ctypes
 import dataclasses
 import functools
 import importlib
+import io
 import math
 import os
 import sys
@@ -156,10 +157,11 @@ except OSError:  # pragma: no cover - no C library to flush (not on Linux or mac
 
 
 class CapturedOutput:
-    """Capture what is written to the process's stdout (file descriptor 1, and 2 with
-    ``stderr=True``) while the block runs, C and C++ libraries included: the descriptors are
-    redirected to a temporary file (``os.dup2``) and C stdio is flushed before they are
-    restored. The text is in ``.text`` after the block.
+    """Capture what is written to the process's stdout (and stderr with ``stderr=True``) while
+    the block runs, by C and C++ libraries as well as by Python code: file descriptor 1 (and 2)
+    is redirected to a temporary file (``os.dup2``), C stdio is flushed before it is restored,
+    and ``sys.stdout`` (``sys.stderr``) writes into a buffer meanwhile. The text is in ``.text``
+    after the block.
 
     The redirect is process-wide: output of other threads during the block is captured too.
     One instance can be entered many times (not concurrently); each use costs a few µs of
@@ -170,6 +172,8 @@ class CapturedOutput:
         self._fds = (1, 2) if stderr else (1,)
         self._file = tempfile.TemporaryFile()
         self._saved: list[int] = []
+        self._streams: list[Any] = []
+        self._buffer = io.StringIO()
         self.text = ""
 
     def __enter__(self) -> CapturedOutput:
@@ -180,18 +184,20 @@ class CapturedOutput:
             _LIBC.fflush(None)
         self._file.seek(0)
         self._file.truncate()
+        self._buffer.seek(0)
+        self._buffer.truncate()
         self._saved = [os.dup(fd) for fd in self._fds]
         for fd in self._fds:
             os.dup2(self._file.fileno(), fd)
+        self._streams = [sys.stdout, sys.stderr]
+        sys.stdout = self._buffer
+        if 2 in self._fds:
+            sys.stderr = self._buffer
         return self
 
     def __exit__(self, *exc: object) -> None:
-        for stream in (sys.stdout, sys.stderr):
-            if stream is not None:
-                try:
-                    stream.flush()
-                except (OSError, ValueError):  # pragma: no cover - a closed stream
-                    pass
+        sys.stdout, sys.stderr = self._streams
+        self._streams = []
         if _LIBC is not None:
             _LIBC.fflush(None)
         for fd, saved in zip(self._fds, self._saved):
@@ -199,11 +205,8 @@ class CapturedOutput:
             os.close(saved)
         self._saved = []
         size = self._file.tell()
-        if size:
-            self._file.seek(0)
-            self.text = self._file.read(size).decode(errors="replace")
-        else:
-            self.text = ""
+        self._file.seek(0)
+        self.text = self._file.read(size).decode(errors="replace") + self._buffer.getvalue()
 
 
 def _captured_summary(text: str, limit: int = 600) -> str:

@@ -105,7 +105,18 @@ def _load_robot(name: str) -> Any:
     try:
         return load_robot(name)
     except TestbedError as exc:
-        raise UsageError(f"--robot: {exc}") from None
+        shown = name if len(name) <= 60 else f"{name[:40]}... ({len(name)} characters)"
+        raise UsageError(f"--robot: {str(exc).replace(name, shown)}") from None
+
+
+def _make(name: str, robot: Any, argument: str = "--robot", **options: Any) -> Any:
+    """``solvers.make``, its refusal naming ``argument``."""
+    import solvers
+
+    try:
+        return solvers.make(name, robot, **options)
+    except TestbedError as exc:
+        raise UsageError(f"{argument}: {exc}") from None
 
 
 def _run_dir(path: str, argument: str = "RUN_DIR") -> Path:
@@ -220,7 +231,6 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    import solvers
     from testbed import load_robot, random_reachable_targets
     from testbed.simulate import render_path, trajectory_path
 
@@ -229,7 +239,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             raise UsageError("--self-motion sweeps a random target of --robot: give no RUN_DIR, "
                              "--variant or --task with it")
         robot = _load_robot(args.robot)
-        solver = solvers.make("arm_angle", robot)
+        solver = _make("arm_angle", robot)
         targets, qs = random_reachable_targets(robot, 1, seed=args.seed)
         path = solver.self_motion(targets[0], np.linspace(-np.pi, np.pi, 721),
                                   solver.branch_of(qs[0]))
@@ -278,18 +288,21 @@ def _cmd_ros_node(args: argparse.Namespace) -> int:
         except json.JSONDecodeError:
             options[key] = value
     robot = _load_robot(args.robot)
-    solvers.make(args.solver, robot, **options)  # refuse a bad solver or option before ROS starts
+    try:
+        solvers.solver_class(args.solver)
+    except TestbedError as exc:
+        raise UsageError(f"--solver: {exc}") from None
+    _make(args.solver, robot, "--solver/--option", **options)  # refused before ROS starts
     run_node(args.robot, args.solver, options)
     return 0
 
 
 def _cmd_feasible(args: argparse.Namespace) -> int:
-    import solvers
     from testbed import random_reachable_targets
     from testbed.feasible_figure import plot_feasible_arm_angles
 
     robot = _load_robot(args.robot)
-    solver = solvers.make("arm_angle", robot)
+    solver = _make("arm_angle", robot)
     out = _writable_file(args.out, "--out")
     targets, _ = random_reachable_targets(robot, 1, seed=args.seed)
     path = plot_feasible_arm_angles(solver, targets[0], out)

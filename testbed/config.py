@@ -45,7 +45,15 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from testbed.errors import ConfigError, SolverError, TestbedError
 from testbed.verify import TOLERANCES
@@ -88,6 +96,28 @@ class SolverSpec(_Strict):
         if name not in registered():
             raise ValueError(f"unknown solver {name!r}; registered: {', '.join(registered())}")
         return name
+
+    @field_validator("options")
+    @classmethod
+    def _valid_options(cls, options: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
+        from solvers.registry import _load
+
+        name = info.data.get("name")
+        if name is None:
+            return options
+        solver = _load(name)[0]
+        sizes = [len(v) if isinstance(v, list) else 1 for v in options.values()]
+        if int(np.prod(sizes)) > MAX_VARIANTS:
+            raise ValueError(f"{int(np.prod(sizes))} variants exceed {MAX_VARIANTS}")
+        if solver is None:
+            return options  # unavailable here: the runner records it, options cannot be checked
+        grids = [v if isinstance(v, list) else [v] for v in options.values()]
+        for values in itertools.product(*grids):
+            try:
+                solver.parse_options(**dict(zip(options, values)))
+            except SolverError as exc:
+                raise ValueError(str(exc)) from None
+        return options
 
     def variants(self) -> list[tuple[str, dict[str, Any]]]:
         """(variant name, options) for every grid point."""
@@ -230,32 +260,34 @@ class ExperimentConfig(_Strict):
             raise ValueError(f"unknown tolerance profile {name!r}; known: {', '.join(TOLERANCES)}")
         return name
 
-    @model_validator(mode="after")
-    def _options_and_baseline(self) -> ExperimentConfig:
-        from solvers.registry import _load, solver_class
-
-        for i, spec in enumerate(self.solvers):
-            if _load(spec.name)[0] is None:
-                continue  # unavailable here: the runner records it, options cannot be checked
-            cls = solver_class(spec.name)
-            for _, options in spec.variants():
-                try:
-                    cls.parse_options(**options)
-                except SolverError as exc:
-                    raise ValueError(f"solvers[{i}].options: {exc}") from None
-        count = sum(int(np.prod([len(v) if isinstance(v, list) else 1
-                                 for v in s.options.values()])) for s in self.solvers)
-        if count > MAX_VARIANTS:
-            raise ValueError(f"solvers: {count} variants exceed {MAX_VARIANTS}")
-        tasks = [t.name for t in self.tasks]
-        if len(set(tasks)) != len(tasks):
-            raise ValueError(f"task names are not unique: {tasks}; give tasks a name")
-        names = [v for s in self.solvers for v, _ in s.variants()]
+    @field_validator("solvers")
+    @classmethod
+    def _unique_variants(cls, specs: list[SolverSpec]) -> list[SolverSpec]:
+        names = [v for s in specs for v, _ in s.variants()]
+        if len(names) > MAX_VARIANTS:
+            raise ValueError(f"{len(names)} variants exceed {MAX_VARIANTS}")
         if len(set(names)) != len(names):
             raise ValueError(f"variant names are not unique: {names}; give solvers a label")
-        if self.baseline is not None and self.baseline not in names:
-            raise ValueError(f"baseline {self.baseline!r} is not a variant; variants: {names}")
-        return self
+        return specs
+
+    @field_validator("tasks")
+    @classmethod
+    def _unique_tasks(cls, tasks: list[Any]) -> list[Any]:
+        names = [t.name for t in tasks]
+        if len(set(names)) != len(names):
+            raise ValueError(f"task names are not unique: {names}; give tasks a name")
+        return tasks
+
+    @field_validator("baseline")
+    @classmethod
+    def _baseline_is_a_variant(cls, baseline: str | None, info: ValidationInfo) -> str | None:
+        specs = info.data.get("solvers")
+        if baseline is None or specs is None:
+            return baseline
+        names = [v for s in specs for v, _ in s.variants()]
+        if baseline not in names:
+            raise ValueError(f"baseline {baseline!r} is not a variant; variants: {names}")
+        return baseline
 
     def variants(self) -> list[tuple[str, str, dict[str, Any]]]:
         """(variant name, solver name, options) of every solver variant."""
@@ -289,7 +321,8 @@ def _describe(error: ValidationError) -> str:
         elif item["type"] == "string_pattern_mismatch":
             message = "expected a name of letters, digits and ._- (at most 100 characters)"
         given = item.get("input")
-        if item["type"] != "extra_forbidden" and isinstance(given, (bool, int, float, str)):
+        if item["type"] not in ("extra_forbidden", "value_error") and \
+                isinstance(given, (bool, int, float, str)):
             shown = repr(given) if len(repr(given)) <= 40 else repr(given)[:37] + "..."
             message += f" (got {shown})"
         lines.append(f"config key '{key}': {message}")

@@ -254,19 +254,28 @@ def as_pose(value: ArrayLike, name: str = "pose") -> Pose:
     return check_pose(value, name)
 
 
+def _matrix(value: ArrayLike, shape: tuple[int, ...], name: str) -> NDArray[np.float64]:
+    """``value`` as a float64 array of ``shape`` (real numbers; not checked for finiteness)."""
+    arr = _real_array(value, name, "pose")
+    if arr.shape != shape:
+        raise InvalidPoseError(f"{name}: expected shape {shape}, got {arr.shape}")
+    return arr
+
+
 def make_pose(rotation: ArrayLike | None = None, translation: ArrayLike | None = None) -> Pose:
-    """Build a pose from a 3×3 rotation (default identity) and a translation in metres."""
+    """Build a pose from a 3×3 rotation (default identity) and a translation in metres (not
+    checked for rigidity: :func:`check_pose` does that)."""
     pose = np.eye(4)
     if rotation is not None:
-        pose[:3, :3] = np.asarray(rotation, dtype=np.float64)
+        pose[:3, :3] = _matrix(rotation, (3, 3), "rotation")
     if translation is not None:
-        pose[:3, 3] = np.asarray(translation, dtype=np.float64)
+        pose[:3, 3] = _matrix(translation, (3,), "translation")
     return pose
 
 
 def rotation_angle(rotation: ArrayLike) -> float:
     """Angle in ``[0, π]`` of a rotation matrix, robust near 0 and π."""
-    rot = np.asarray(rotation, dtype=np.float64)
+    rot = _matrix(rotation, (3, 3), "rotation")
     cos = 0.5 * (np.trace(rot) - 1.0)
     axis_sin = 0.5 * np.array(
         [rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]]
@@ -276,17 +285,19 @@ def rotation_angle(rotation: ArrayLike) -> float:
 
 def position_error(pose: ArrayLike, target: ArrayLike) -> float:
     """``‖p − p*‖`` in metres between ``pose`` and ``target``."""
-    return float(np.linalg.norm(np.asarray(pose)[:3, 3] - np.asarray(target)[:3, 3]))
+    return float(np.linalg.norm(_matrix(pose, (4, 4), "pose")[:3, 3]
+                                - _matrix(target, (4, 4), "target")[:3, 3]))
 
 
 def rotation_error(pose: ArrayLike, target: ArrayLike) -> float:
     """Angle of ``R*ᵀ R`` in radians between ``pose`` (R) and ``target`` (R*)."""
-    return rotation_angle(np.asarray(target)[:3, :3].T @ np.asarray(pose)[:3, :3])
+    return rotation_angle(_matrix(target, (4, 4), "target")[:3, :3].T
+                          @ _matrix(pose, (4, 4), "pose")[:3, :3])
 
 
 def quat_to_rotation(quat_wxyz: ArrayLike) -> NDArray[np.float64]:
-    """Rotation matrix of a unit quaternion ordered ``(w, x, y, z)``."""
-    w, x, y, z = np.asarray(quat_wxyz, dtype=np.float64)
+    """Rotation matrix of a unit quaternion ordered ``(w, x, y, z)`` (not normalised here)."""
+    w, x, y, z = _matrix(quat_wxyz, (4,), "quaternion")
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -298,7 +309,7 @@ def quat_to_rotation(quat_wxyz: ArrayLike) -> NDArray[np.float64]:
 
 def rotation_to_quat(rotation: ArrayLike) -> NDArray[np.float64]:
     """Unit quaternion ``(w, x, y, z)`` with ``w ≥ 0`` of a rotation matrix (Shepperd's method)."""
-    r = np.asarray(rotation, dtype=np.float64)
+    r = _matrix(rotation, (3, 3), "rotation")
     trace = np.trace(r)
     if trace > 0.0:
         s = 2.0 * np.sqrt(1.0 + trace)

@@ -93,7 +93,8 @@ def verify(robot: Robot, target: ArrayLike, q: ArrayLike | None,
     if target is None or not np.all(np.isfinite(target)):
         return Verdict(False, np.inf, np.inf, robot.limit_violation(qv), str(defect))
     pose = robot.fk(qv)
-    perr, rerr = position_error(pose, target), rotation_error(pose, target)
+    with np.errstate(over="ignore", invalid="ignore"):  # a non-rigid target may overflow
+        perr, rerr = position_error(pose, target), rotation_error(pose, target)
     violation = robot.limit_violation(qv)
     if tol.twist is not None:
         twist = pin.log6(pin.SE3(target).inverse() * pin.SE3(pose)).vector

@@ -84,7 +84,11 @@ class Robot:
     # ----------------------------------------------------------------- kinematics
     def check_q(self, q: ArrayLike, name: str = "q") -> NDArray[np.float64]:
         """Return ``q`` as a float64 vector of length ``nq`` or raise ``InvalidJointsError``."""
-        arr = np.asarray(q, dtype=np.float64).reshape(-1)
+        try:
+            arr = np.asarray(q, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise InvalidJointsError(f"{name}: expected {self.nq} real joint values, got "
+                                     f"{type(q).__name__}") from None
         if arr.shape != (self.nq,):
             raise InvalidJointsError(f"{name}: expected {self.nq} joint values, got shape "
                                      f"{np.shape(q)}")
