@@ -205,6 +205,7 @@ def test_every_solver_refuses_every_hostile_target(variant, nero, capfd):
     for what, value in _hostile_targets(nero).items():
         with pytest.raises(InvalidPoseError):
             solver.solve(value)
+            pytest.fail(f"{label} accepted {what}")
         with pytest.raises(InvalidPoseError):
             solver.solve_trajectory([nero.fk(nero.neutral), value])
     for seed in (np.zeros(6), np.full(7, np.nan), np.full(7, 1e200), "seed"):
@@ -330,7 +331,7 @@ def test_foreign_exception_becomes_an_error_result(nero):
 
 
 def test_foreign_exception_at_construction_is_a_refusal(nero):
-    with pytest.raises(SolverError, match="cannot be built.*unsupported kinematic family"):
+    with pytest.raises(SolverError, match=r"cannot be built.*unsupported kinematic family"):
         _BadInit(nero)
 
 
