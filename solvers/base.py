@@ -302,28 +302,31 @@ class Solver(ABC):
         return self._run(target, seed_q)
 
     def _run(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
-        """``_solve`` on validated input, with foreign exceptions and stdout noise contained.
-        numpy's floating-point warnings (overflow on a target 1e300 m away) are not printed:
-        the answer is verified by the harness either way."""
+        """``_solve`` on validated input, with foreign exceptions and stdout noise contained
+        and the answer's form checked (:func:`_checked_result`). numpy's floating-point
+        warnings (overflow on a target 1e300 m away) are not printed: the answer is verified by
+        the harness either way."""
         capture = None
         try:
             with np.errstate(all="ignore"):
-                if not self.captures_stdout:
-                    return self._solve(target, seed)
-                capture = self.__dict__.get("_capture")
-                if capture is None:
-                    capture = self.__dict__["_capture"] = CapturedOutput()
-                with capture:
+                if self.captures_stdout:
+                    capture = self.__dict__.get("_capture")
+                    if capture is None:
+                        capture = self.__dict__["_capture"] = CapturedOutput()
+                    with capture:
+                        result = self._solve(target, seed)
+                else:
                     result = self._solve(target, seed)
-            if capture.text:
-                result = IKResult(result.q, result.status, result.iterations, result.message,
-                                  {**result.info, "stdout": _captured_summary(capture.text)})
-            return result
         except Exception as exc:  # the solver's failure, not the caller's: a result
             info = {"exception": type(exc).__name__}
             if capture is not None and capture.text:
                 info["stdout"] = _captured_summary(capture.text)
             return IKResult(None, Status.ERROR, 0, f"{type(exc).__name__}: {exc}", info)
+        result = _checked_result(result, self.robot.nq)
+        if capture is not None and capture.text:
+            result = IKResult(result.q, result.status, result.iterations, result.message,
+                              {**result.info, "stdout": _captured_summary(capture.text)})
+        return result
 
     @abstractmethod
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
@@ -390,6 +393,27 @@ class Solver(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.robot.name!r}, {self.options})"
+
+
+def _checked_result(result: Any, nq: int) -> IKResult:
+    """The output contract of ``_solve``: an :class:`IKResult` whose ``q`` is None or a finite
+    float64 vector of ``nq`` joints. Joints that are not are dropped (``q = None``, with the
+    reason appended to the message); a success claimed with them becomes ``Status.ERROR``."""
+    if not isinstance(result, IKResult):
+        return IKResult(None, Status.ERROR, 0, f"solver returned {type(result).__name__}, not "
+                        "an IKResult")
+    if result.q is None:
+        return result
+    try:
+        q = np.asarray(result.q, dtype=np.float64)
+    except (TypeError, ValueError):
+        q = np.full(1, np.nan)
+    if q.shape == (nq,) and np.isfinite(q).all():
+        return result
+    status = Status.ERROR if result.status is Status.SOLVED else result.status
+    return IKResult(None, status, result.iterations,
+                    f"{result.message}; joints dropped: not {nq} finite values",
+                    result.info)
 
 
 def _refusing_foreign(init: Any, owner: type) -> Any:

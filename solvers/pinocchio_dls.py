@@ -65,7 +65,10 @@ class PinocchioDLS(Solver):
             jac = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
             jac = -pin.Jlog6(current_to_target.inverse()) @ jac
             v = -jac.T @ np.linalg.solve(jac @ jac.T + opt.damping * eye6, err)
-            q = np.clip(pin.integrate(model, q, v * opt.step), lower, upper)
+            stepped = np.clip(pin.integrate(model, q, v * opt.step), lower, upper)
+            if not np.isfinite(stepped).all():  # the error overflowed (a target far away)
+                return q, False, it
+            q = stepped
         pin.framesForwardKinematics(model, data, q)
         err = pin.log6(data.oMf[fid].actInv(target)).vector
         return q, bool(np.linalg.norm(err) < opt.eps), opt.max_iterations
