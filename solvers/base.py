@@ -122,9 +122,7 @@ def option(default: Any, help: str, choices: Sequence[Any] | None = None,
     optional inclusive ``bounds=(lo, hi)`` (None for an open end). The bounds are appended to
     the help text; every float option must be finite whatever its bounds."""
     if bounds is not None:
-        lo, hi = bounds
-        help = f"{help}; {'−∞' if lo is None else f'{lo:g}'} ≤ value ≤ " \
-               f"{'∞' if hi is None else f'{hi:g}'}"
+        help = f"{help}; {_span('value', bounds)}"
     return field(default=default, metadata={"help": help, "choices": choices,
                                             "bounds": bounds})
 
@@ -451,9 +449,15 @@ def _check_bounds(solver: str, key: str, value: Any,
         return
     lo, hi = bounds
     if (lo is not None and value < lo) or (hi is not None and value > hi):
-        span = f"{'−∞' if lo is None else f'{lo:g}'} ≤ {key} ≤ {'∞' if hi is None else f'{hi:g}'}"
         raise SolverError(f"solver {solver!r}: option {key}={value!r} is out of bounds; "
-                          f"expected {span}")
+                          f"expected {_span(key, bounds)}")
+
+
+def _span(key: str, bounds: tuple[float | None, float | None]) -> str:
+    """``lo ≤ key ≤ hi`` (integers in full, floats in %g)."""
+    def shown(v: float | None, open_end: str) -> str:
+        return open_end if v is None else str(v) if isinstance(v, int) else f"{v:g}"
+    return f"{shown(bounds[0], '−∞')} ≤ {key} ≤ {shown(bounds[1], '∞')}"
 
 
 def _coerce(solver: str, key: str, value: Any, default: Any) -> Any:

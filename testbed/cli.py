@@ -145,8 +145,16 @@ def _cmd_list(args: argparse.Namespace) -> int:
     for name in solvers.registered():
         if name in missing:
             print(f"  {name:<16} UNAVAILABLE: {missing[name]}")
-        else:
-            print(f"  {name:<16} {solver_class(name).description}")
+            continue
+        cls = solver_class(name)
+        print(f"  {name:<16} {cls.description}")
+        if args.options:
+            import dataclasses
+
+            for f in dataclasses.fields(cls.Options):
+                choices = f.metadata.get("choices")
+                extra = f" (one of {', '.join(map(str, choices))})" if choices else ""
+                print(f"      {f.name} = {f.default!r}: {f.metadata.get('help', '')}{extra}")
     return 0
 
 
@@ -324,7 +332,9 @@ def build_parser() -> argparse.ArgumentParser:
         cmd.set_defaults(func=func)
         return cmd
 
-    command("list", "list robots and solvers", _cmd_list)
+    listing = command("list", "list robots and solvers", _cmd_list)
+    listing.add_argument("--options", action="store_true",
+                         help="also each solver's options: default, meaning and bounds")
     demo = command("demo", "solve a few NERO targets with every solver", _cmd_demo)
     demo.add_argument("--robot", default="nero")
     demo.add_argument("-n", type=_int_in(1, 10_000), default=20, help="number of targets")

@@ -148,6 +148,9 @@ def pose_defect(pose: NDArray[np.float64]) -> str | None:
                 f"[{', '.join(f'{v:.6g}' for v in bottom)}]")
     deviation, det = _scalar_checks(rows)
     if not deviation <= POSE_TOLERANCE:
+        if deviation == float("inf"):  # RᵀR overflows: entries far beyond a rotation's
+            largest = max(abs(v) for row in rows[:3] for v in row[:3])
+            return f"rotation block is not orthonormal: entries up to {largest:.3g}"
         return (f"rotation block is not orthonormal: max |RᵀR − I| = {deviation:.3g} > "
                 f"{POSE_TOLERANCE:g} (scaled or sheared)")
     if not det > 0.0:
