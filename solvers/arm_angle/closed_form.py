@@ -59,10 +59,14 @@ ST_SOLVED, ST_UNREACHABLE, ST_JOINT_LIMITS, ST_SINGULAR, ST_BAD_INPUT = 0, 1, 2,
 # geo[115:117] cos and sin of q4 at straight elbow
 # geo[117]    what a solve computes (MODE_* of kernels.py), geo[118] its grid step (rad)
 # geo[119:128] M0_Rᵀ ω7, M0_Rᵀ ω6, M0_Rᵀ (ω6 × ω7): the wrist's right-hand vectors in the tip frame
+# geo[128:135] per joint 1.0 if it is continuous (any angle is an angle of the joint), else 0.0
+# geo[135:142] a reference configuration, geo[142] 1.0 when it is used: at an exact singularity
+#             of a triple the outer joints are then chosen nearest to it (tracking), not qa = 0
 G_AX, G_PT, G_S, G_W0, G_WT, G_RM, G_PM = 0, 21, 42, 45, 48, 51, 60
 G_PHI_S, G_PHI_W, G_K, G_RSW, G_Q4S, G_REF = 63, 64, 65, 66, 67, 68
-G_LO, G_HI, G_OPT, G_TRIG, G_Q4CS, G_MODE, G_WV = 69, 76, 83, 87, 115, 117, 119
-GEO_SIZE = 128
+G_LO, G_HI, G_OPT, G_TRIG, G_Q4CS, G_MODE, G_WV, G_CONT = 69, 76, 83, 87, 115, 117, 119, 128
+G_NEAR, G_NEAR_ON = 135, 142
+GEO_SIZE = 143
 
 # ------------------------------------------------------------------ ψ-table layout
 T_COEF, T_Q4, T_U, T_RREF, T_ROT4, T_RT = 0, 30, 31, 34, 43, 52
@@ -248,7 +252,9 @@ def _triple_at(tab, geo, t, sigma, s, c, q):
     nearly coupled and ``atan2(σN, σD)`` loses digits, so the last joint is instead solved exactly
     from rotations. At the singularity itself (|sin| < SINGULAR_EPS), where only their
     combination is defined, the documented choice is ``qa = 0``, and the answer is flagged
-    singular.
+    singular; when ``geo`` carries a reference configuration (``G_NEAR_ON``, set by the
+    tracking kernels) the outer joints are instead those of the family nearest to it: the
+    change of their combination split evenly between them.
     """
     j0 = 4 * t
     x = sinusoid(tab, 5 * t, s, c)
@@ -261,8 +267,32 @@ def _triple_at(tab, geo, t, sigma, s, c, q):
         q[j0 + 2] = math.atan2(sigma * sinusoid(tab, 5 * t + 3, s, c),
                                sigma * sinusoid(tab, 5 * t + 4, s, c))
         return False
-    _coupled_last(tab, geo, t, s, c, q)
+    if sn < SINGULAR_EPS and geo[G_NEAR_ON] != 0.0:
+        _nearest_in_family(tab, geo, t, s, c, q)
+    else:
+        _coupled_last(tab, geo, t, s, c, q)
     return sn < SINGULAR_EPS
+
+
+@kernel
+def _nearest_in_family(tab, geo, t, s, c, q):
+    """At an exact singularity of triple ``t`` only ``qa ± qc`` is defined: with ``qa`` at the
+    reference ``ra``, solve ``qc``; its distance Δ to the reference ``rc`` is then split: ``qa``
+    moved by ±Δ/2 (whichever sign brings ``qc`` towards ``rc``), ``qc`` solved again exactly.
+    Both outer joints then differ from the reference by |Δ|/2, the least L∞ change."""
+    j0 = 4 * t
+    ra, rc = geo[G_NEAR + j0], geo[G_NEAR + j0 + 2]
+    q[j0] = ra
+    _coupled_last(tab, geo, t, s, c, q)
+    half = 0.5 * wrap(q[j0 + 2] - rc)
+    best_a, best_c, best_d = ra, q[j0 + 2], abs(2.0 * half)
+    for sign in (1.0, -1.0):
+        q[j0] = ra + sign * half
+        _coupled_last(tab, geo, t, s, c, q)
+        d = max(abs(sign * half), abs(wrap(q[j0 + 2] - rc)))
+        if d < best_d:
+            best_a, best_c, best_d = q[j0], q[j0 + 2], d
+    q[j0], q[j0 + 2] = best_a, best_c
 
 
 @kernel

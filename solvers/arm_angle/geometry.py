@@ -138,6 +138,8 @@ def srs_geometry(robot: Robot, tol: float = 1e-9, reference_side: float = 1.0) -
     geo[K.G_Q4S] = math.pi - beta
     geo[K.G_REF] = reference_side
     geo[K.G_LO:K.G_LO + 7] = robot.lower
+    geo[K.G_CONT:K.G_CONT + 7] = np.asarray(getattr(robot, "continuous", np.zeros(7, bool)),
+                                            dtype=np.float64)
     geo[K.G_HI:K.G_HI + 7] = robot.upper
     for j in range(7):
         ends = [float(robot.lower[j]), float(robot.upper[j])]

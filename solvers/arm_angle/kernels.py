@@ -19,10 +19,13 @@ from numba import njit, prange
 
 from solvers.arm_angle.closed_form import (  # noqa: F401  (re-exported for solver.py)
     G_AX,
+    G_CONT,
     G_HI,
     G_K,
     G_LO,
     G_MODE,
+    G_NEAR,
+    G_NEAR_ON,
     G_OPT,
     G_PHI_S,
     G_PHI_W,

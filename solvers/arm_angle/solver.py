@@ -24,6 +24,7 @@ Conventions
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import product
 
@@ -31,8 +32,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from solvers.arm_angle import kernels as K
+from solvers.arm_angle import trajectory as tracking
 from solvers.arm_angle.geometry import SRSGeometry, srs_geometry
+from solvers.arm_angle.trajectory import MODES as TRACKING_MODES
 from solvers.base import IKResult, Solver, Status, check_target, option
+from testbed.errors import SolverError
 from testbed.poses import wrap_angle
 from testbed.robots import Robot
 
@@ -65,6 +69,18 @@ class ArmAngleOptions:
         "info['dangerous_joints'] (bit j for joint j + 1). The optimum is always moved into "
         "the full feasible set, which implies the paper's rule for the dangerous joints")
     axis_tolerance: float = option(1e-9, "distance (m) within which axes must meet (S-R-S test)")
+    continuity: str = option(
+        "greedy", "solve_trajectory: 'greedy' (each step at most the smallest possible plus "
+        "tie_tolerance, over all branches and ψ), 'global' (the whole path's largest step "
+        "minimised), 'none' (each sample solved from the previous answer, Hu 2020's rule)",
+        choices=TRACKING_MODES)
+    tie_tolerance: float = option(
+        0.01, "rad: greedy tracking keeps Hu's answer, or lets Hu's objective choose, among "
+        "continuations whose step is within this of the smallest possible")
+    jump_threshold: float = option(
+        0.1, "rad: a step is reported as an unavoidable discontinuity (info['discontinuity']) "
+        "when the smallest possible step exceeds this")
+    beam_width: int = option(6, "global tracking: configurations kept per branch per sample")
 
 
 class ArmAngleSolver(Solver):
@@ -154,6 +170,29 @@ class ArmAngleSolver(Solver):
             raise ValueError(f"targets[{bad}] or seeds[{bad}]: contains NaN or infinite values")
         q[status == K.ST_UNREACHABLE] = np.nan
         return q, status
+
+    def solve_trajectory(self, targets: Sequence[ArrayLike] | NDArray[np.float64],
+                         seed: ArrayLike | None = None, continuity: str | None = None
+                         ) -> list[IKResult]:
+        """Solve ``targets`` in order from ``seed`` (the configuration before the first
+        target; default mid-range) with the continuity mode ``continuity`` (default: the
+        ``continuity`` option): ``"greedy"``, ``"global"`` or ``"none"``; see
+        :mod:`solvers.arm_angle.trajectory` for what each guarantees. Steps are L∞ joint
+        distances (rad); ``info`` reports each step, and ``discontinuity`` where a jump larger
+        than ``jump_threshold`` could not be avoided."""
+        mode = self.options.continuity if continuity is None else continuity
+        if mode not in TRACKING_MODES:
+            raise SolverError(f"continuity: expected one of {TRACKING_MODES}, got {mode!r}")
+        if mode == "none" or self._mode != K.MODE_OPTIMAL:
+            return super().solve_trajectory(targets, seed)
+        arr = tracking.as_targets(targets)
+        start = self._neutral if seed is None else self.robot.check_q(seed, "seed")
+        opt = self.options
+        if mode == "greedy":
+            return tracking.greedy_results(self._geo, arr, start, opt.tie_tolerance,
+                                           opt.jump_threshold)
+        return tracking.global_results(self, arr, start, opt.tie_tolerance,
+                                       opt.jump_threshold, opt.beam_width)
 
     # ------------------------------------------------------------------ closed-form tools
     def _table(self, target: NDArray[np.float64], s4: int) -> NDArray[np.float64] | None:

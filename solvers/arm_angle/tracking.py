@@ -1,0 +1,655 @@
+"""Continuity of arm-angle paths (numba kernels, ``cache=True``): the smallest joint step that
+reaches a target from a previous configuration, greedy tracking, and whole-path tracking.
+
+Step metric
+-----------
+The step between two configurations is the L∞ joint distance ``max_j |a_j − b_j|`` (rad), the
+difference of a continuous joint (``G_CONT``) wrapped to (−π, π]. A joint whose range is at
+least 2π is represented by the value within its limits nearest the previous one.
+
+Box sets (the tool behind everything here)
+------------------------------------------
+For a previous configuration ``c`` and a radius ``d``, the configurations of a branch within
+``d`` of ``c`` are the ψ at which every joint lies in ``[lo_j, hi_j] ∩ [c_j − d, c_j + d]``: the
+feasible-arc computation of :mod:`intervals` (Hu 2020 eq. 13-17, closed-form roots) run with
+those boxes as limits. This is exact — no sampling — and stays exact at shoulder and wrist
+singularities, where the outer joints turn at ~1/|sin q_mid| rad per rad of ψ and any ψ grid
+misses the continuation. The smallest step to a target over all 8 branches and all ψ is then
+the smallest ``d`` whose box set is not empty (monotone in ``d``: bisection).
+"""
+
+from __future__ import annotations
+
+import math
+
+from solvers.arm_angle.closed_form import (
+    G_CONT,
+    G_HI,
+    G_LO,
+    G_NEAR,
+    G_NEAR_ON,
+    G_PHI_S,
+    G_PHI_W,
+    G_TRIG,
+    GEO_SIZE,
+    ST_BAD_INPUT,
+    ST_JOINT_LIMITS,
+    ST_SINGULAR,
+    ST_SOLVED,
+    ST_UNREACHABLE,
+    TAB_SIZE,
+    TWO_PI,
+    branch_tables,
+    joints_at,
+    wrap,
+)
+from solvers.arm_angle.intervals import BUF_SIZE, ROOTS_SIZE, branch_arcs, radians
+from solvers.arm_angle.jit import kernel
+from solvers.arm_angle.kernels import S_BUF, S_CACHE, S_ROOTS, branch_solution, solve_one
+
+STEP_RESOLUTION = 1e-6  # rad: bisection stops when the bracket of the smallest step is this narrow
+BIG_STEP = 8.0  # rad: larger than any step between configurations within limits of range < 2π
+
+# out[] of one tracked sample
+O_PSI, O_S2, O_S4, O_S6, O_STEP, O_MIN, O_SEARCHED = 0, 1, 2, 3, 4, 5, 6
+OUT_SIZE = 8
+
+
+# ------------------------------------------------------------------ metric and representation
+@kernel
+def joint_step(geo, a, b):
+    """L∞ step between configurations ``a`` and ``b`` (continuous joints wrapped)."""
+    m = 0.0
+    for j in range(7):
+        d = a[j] - b[j]
+        if geo[G_CONT + j] != 0.0:
+            d = wrap(d)
+        m = max(m, abs(d))
+    return m
+
+
+@kernel
+def nearest_representatives(geo, q_prev, q):
+    """For each joint whose range is at least 2π, replace ``q[j]`` by its representative
+    (mod 2π) within the limits nearest ``q_prev[j]``; other joints have one representative."""
+    for j in range(7):
+        lo, hi = geo[G_LO + j], geo[G_HI + j]
+        if hi - lo < TWO_PI:
+            continue
+        v = q_prev[j] + wrap(q[j] - q_prev[j])
+        if v > hi:
+            v -= TWO_PI
+        elif v < lo:
+            v += TWO_PI
+        if lo <= v <= hi:
+            q[j] = v
+
+
+@kernel
+def _branch_signs(e):
+    """(s2, s4, s6) of branch index ``e`` ∈ 0..7, in the order of ``BRANCH_LABELS``."""
+    return 1.0 - 2.0 * (e // 2 % 2), 1.0 - 2.0 * (e // 4), 1.0 - 2.0 * (e % 2)
+
+
+@kernel
+def branch_index(s2, s4, s6):
+    """Inverse of :func:`_branch_signs`."""
+    return int(4 * (s4 < 0.0) + 2 * (s2 < 0.0) + (s6 < 0.0))
+
+
+# ------------------------------------------------------------------ box sets
+@kernel
+def _set_end_trig(work, j, k, end):
+    """cos and sin of limit ``end`` of joint ``j`` into slot ``k`` (0 lower, 2 upper) of the
+    trig table, as ``geometry.srs_geometry`` stores them (middle joints shifted by φ, their sine
+    set to 0 where the shifted limit is 0 or π and cannot bound a branch)."""
+    i = G_TRIG + 4 * j + k
+    if j == 1 or j == 5:
+        e = wrap(end + (work[G_PHI_S] if j == 1 else work[G_PHI_W]))
+        work[i] = math.cos(e)
+        work[i + 1] = 0.0 if (e == 0.0 or abs(e) >= math.pi) else math.sin(e)
+    else:
+        work[i] = math.cos(end)
+        work[i + 1] = math.sin(end)
+
+
+@kernel
+def box_limits(geo, centre, d, work):
+    """``work`` = ``geo`` with the limits of each joint j narrowed to ``[lo_j, hi_j] ∩
+    [centre_j − d, centre_j + d]`` (a continuous joint: the window ``centre_j ± d`` on the
+    circle). Returns False when some joint's box is empty."""
+    return _narrow(geo, centre, d, centre, work, False)
+
+
+@kernel
+def box_between(geo, a, b, r, work):
+    """``work`` = ``geo`` with each joint's limits narrowed to the configurations within ``r``
+    of both ``a`` and ``b``: the window of half-width ``r − |a_j − b_j| / 2`` about their
+    midpoint, within the limits. Returns False when it is empty."""
+    return _narrow(geo, a, r, b, work, True)
+
+
+@kernel
+def _narrow(geo, a, r, b, work, two):
+    """Shared body of :func:`box_limits` (``two`` False: centre ``a``, radius ``r``) and
+    :func:`box_between` (centre midway between ``a`` and ``b``)."""
+    for i in range(GEO_SIZE):
+        work[i] = geo[i]
+    for j in range(7):  # an exact singularity resolves nearest to a (closed_form._triple_at)
+        work[G_NEAR + j] = a[j]
+    work[G_NEAR_ON] = 1.0
+    for j in range(7):
+        lo, hi = geo[G_LO + j], geo[G_HI + j]
+        c, d = a[j], r
+        if two:
+            half = b[j] - a[j]
+            if geo[G_CONT + j] != 0.0:
+                half = wrap(half)
+            half *= 0.5
+            c += half
+            d -= abs(half)
+            if d < 0.0:
+                return False
+        if geo[G_CONT + j] != 0.0:
+            if 2.0 * d >= TWO_PI:
+                continue
+            low, high = c - d, c + d
+        else:
+            low, high = max(lo, c - d), min(hi, c + d)
+            if low > high:
+                return False
+            if low == lo and high == hi:
+                continue
+        work[G_LO + j], work[G_HI + j] = low, high
+        _set_end_trig(work, j, 0, low)
+        _set_end_trig(work, j, 2, high)
+    return True
+
+
+@kernel
+def _flip_possible(geo, centre, d, s2, s6, c2, c6):
+    """Whether a branch with middle signs (s2, s6) can hold a configuration within ``d`` of
+    ``centre`` whose own signs are (c2, c6): a middle joint changes sign only through its
+    singular value (q_mid + φ ≡ 0 mod π), so a flipped sign needs that value within ``d``."""
+    if s2 != c2:
+        x = (centre[1] + geo[G_PHI_S]) % math.pi
+        if min(x, math.pi - x) > d:
+            return False
+    if s6 != c6:
+        x = (centre[5] + geo[G_PHI_W]) % math.pi
+        if min(x, math.pi - x) > d:
+            return False
+    return True
+
+
+@kernel
+def _signs_of(geo, q):
+    s2 = 1.0 if math.sin(q[1] + geo[G_PHI_S]) >= 0.0 else -1.0
+    s6 = 1.0 if math.sin(q[5] + geo[G_PHI_W]) >= 0.0 else -1.0
+    return s2, s6
+
+
+@kernel
+def _arc_holds(tab, work, s2, s6, buf, row, n, cand):
+    """Whether the middle of one of the ``n`` box arcs (from ``row`` of ``buf``) gives joints
+    within the box. The arcs treat each joint alone; at an exact singularity of a triple its
+    two outer joints are coupled (only their combination is defined), so an isolated arc
+    point there must be checked with the joints themselves."""
+    for a in range(n):
+        lo, hi = buf[2 * (row + a)], buf[2 * (row + a) + 1]
+        if hi > lo:
+            return True
+        ok, _ = joints_at(tab, work, s2, s6, radians(lo), cand)
+        if ok:
+            return True
+    return False
+
+
+@kernel
+def singular_arm_angle(tab, t, k):
+    """The arm angle at which triple ``t`` (0 shoulder, 1 wrist) of the table is singular
+    (its middle joint's ``x = cos(q_mid + φ)`` reaching +1 for ``k = 0`` or −1 for ``k = 1``,
+    the extremes of the sinusoid ``x(ψ)``), or NaN when it does not get there (to 1e-12).
+    There the outer joints form a one-parameter family that the feasible arcs, which treat
+    joints one by one, cannot see; the tracking kernels test that point separately."""
+    x0, x1, x2 = tab[15 * t], tab[15 * t + 1], tab[15 * t + 2]
+    rho = math.sqrt(x0 * x0 + x1 * x1)
+    if k == 0:
+        if x2 + rho < 1.0 - 1e-12:
+            return math.nan
+        return math.atan2(x0, x1)
+    if x2 - rho > -1.0 + 1e-12:
+        return math.nan
+    return math.atan2(-x0, -x1)
+
+
+@kernel
+def _box_feasible(geo, centre, d, work, tabs, buf, roots, first, cand):
+    """Whether some branch has a configuration within ``d`` of ``centre`` within limits; the
+    branch ``first`` is tried first. Returns the branch index found, or −1."""
+    if not box_limits(geo, centre, d, work):
+        return -1
+    c2, c6 = _signs_of(geo, centre)
+    for k in range(8):
+        e = (first + k) % 8
+        s2, s4, s6 = _branch_signs(e)
+        if not _flip_possible(geo, centre, d, s2, s6, c2, c6):
+            continue
+        tab = tabs[:TAB_SIZE] if s4 > 0.0 else tabs[TAB_SIZE:]
+        row, n = branch_arcs(tab, work, s2, s6, buf, roots)
+        if n > 0 and _arc_holds(tab, work, s2, s6, buf, row, n, cand):
+            return e
+        if _singular_holds(tab, work, s2, s6, cand):
+            return e
+    return -1
+
+
+@kernel
+def _singular_holds(tab, work, s2, s6, cand):
+    """Whether a singular arm angle of the branch (:func:`singular_arm_angle`) gives joints
+    within the box of ``work`` (the family member nearest its reference)."""
+    for t in range(2):
+        for k in range(2):
+            psi = singular_arm_angle(tab, t, k)
+            if psi == psi:
+                ok, _ = joints_at(tab, work, s2, s6, psi, cand)
+                if ok:
+                    return True
+    return False
+
+
+@kernel
+def smallest_step(geo, target, centre, upper, work, tabs, buf, roots, first, cand):
+    """The smallest L∞ step from ``centre`` to a within-limits solution of ``target`` over all
+    branches and ψ (tables already in ``tabs``), to :data:`STEP_RESOLUTION`, given that
+    ``upper`` is feasible. Returns (smallest step, a branch that attains it)."""
+    lo, hi = 0.0, upper
+    best = first
+    while hi - lo > STEP_RESOLUTION:
+        mid = 0.5 * (lo + hi)
+        e = _box_feasible(geo, centre, mid, work, tabs, buf, roots, best, cand)
+        if e >= 0:
+            hi, best = mid, e
+        else:
+            lo = mid
+    return hi, best
+
+
+# ------------------------------------------------------------------ greedy tracking
+@kernel
+def greedy_step(geo, target, q_prev, tol, q_out, state, work, tabs, cand, out):
+    """One greedy tracking step from ``q_prev`` (the previous answer) to ``target``.
+
+    1. Hu 2020's answer from ``q_prev`` (:func:`kernels.solve_one`: its branch, optimal ψ).
+    2. If its step exceeds ``tol``, the smallest step over all 8 branches and all feasible ψ
+       is computed exactly (:func:`smallest_step`). Hu's answer stands when its step is within
+       ``tol`` of it; otherwise, among the configurations within (smallest + ``tol``), each
+       branch's Hu optimum restricted to that box set (eq. 30-33 and Fig. 7 on the box arcs) is
+       formed and the one of least weighted objective (eq. 19) is taken. A branch-label flip
+       at a shoulder or wrist singularity is thus an ordinary candidate.
+
+    ``out`` receives ψ, s2, s4, s6, the step taken, the smallest step (−1 when not computed:
+    then it is ≤ the step ≤ ``tol``) and whether the search ran. Returns a status code.
+    """
+    code = solve_one(geo, target, q_prev, q_out, state)
+    for i in range(OUT_SIZE):
+        out[i] = -1.0
+    out[O_SEARCHED] = 0.0
+    if code == ST_BAD_INPUT or code == ST_UNREACHABLE:
+        return code
+    out[O_PSI], out[O_S2], out[O_S4], out[O_S6] = state[0], state[1], state[2], state[3]
+    if code == ST_JOINT_LIMITS:
+        return code
+    nearest_representatives(geo, q_prev, q_out)
+    d_hu = joint_step(geo, q_out, q_prev)
+    out[O_STEP] = d_hu
+    if d_hu <= tol:
+        return code
+    out[O_SEARCHED] = 1.0
+    branch_tables(geo, target, 1.0, tabs[:TAB_SIZE])
+    branch_tables(geo, target, -1.0, tabs[TAB_SIZE:])
+    buf = state[S_BUF:S_BUF + BUF_SIZE]
+    roots = state[S_ROOTS:S_ROOTS + ROOTS_SIZE]
+    first = branch_index(out[O_S2], out[O_S4], out[O_S6])
+    smallest, _ = smallest_step(geo, target, q_prev, d_hu, work, tabs, buf, roots, first,
+                                 cand)
+    out[O_MIN] = smallest
+    if d_hu <= smallest + tol:
+        return code
+    box_limits(geo, q_prev, smallest + tol, work)
+    cache = state[S_CACHE:S_CACHE + 19]
+    psi_prev = cache[7]
+    weights = cache[11:18]
+    c2, c6 = _signs_of(geo, q_prev)
+    best_f = 1e300
+    status = code
+    for e in range(8):
+        s2, s4, s6 = _branch_signs(e)
+        if not _flip_possible(geo, q_prev, smallest + tol, s2, s6, c2, c6):
+            continue
+        tab = tabs[:TAB_SIZE] if s4 > 0.0 else tabs[TAB_SIZE:]
+        for c in range(5):  # Hu's optimum on the box arcs, then the singular arm angles
+            if c == 0:
+                ok, psi, sing = branch_solution(tab, work, s2, s6, q_prev, weights, psi_prev,
+                                                cand, state, True)
+            else:
+                psi = singular_arm_angle(tab, (c - 1) // 2, (c - 1) % 2)
+                if psi != psi:
+                    continue
+                ok, sing = joints_at(tab, work, s2, s6, psi, cand)
+            if not ok:
+                continue
+            nearest_representatives(geo, q_prev, cand)
+            f = 0.0
+            for j in range(7):
+                dj = cand[j] - q_prev[j]
+                if geo[G_CONT + j] != 0.0:
+                    dj = wrap(dj)
+                f += weights[j] * dj * dj
+            step = joint_step(geo, cand, q_prev)
+            if f == 0.0:  # flat objective (every weight zero): the nearer one
+                f = 1e-300 * step
+            if f < best_f:
+                best_f = f
+                for j in range(7):
+                    q_out[j] = cand[j]
+                out[O_PSI], out[O_S2], out[O_S4], out[O_S6] = psi, s2, s4, s6
+                out[O_STEP] = step
+                status = ST_SINGULAR if sing else ST_SOLVED
+    return status
+
+
+@kernel
+def greedy_path(geo, targets, seed, tol, q_out, codes, out, state, work, tabs, cand):
+    """:func:`greedy_step` along ``targets`` (T, 4, 4) from ``seed``; each step starts from the
+    last configuration returned. Fills ``q_out`` (T, 7), ``codes`` (T,) and ``out``
+    (T, OUT_SIZE)."""
+    prev = seed
+    for t in range(targets.shape[0]):
+        code = greedy_step(geo, targets[t], prev, tol, q_out[t], state, work, tabs, cand, out[t])
+        codes[t] = code
+        if code == ST_SOLVED or code == ST_SINGULAR:
+            prev = q_out[t]
+
+
+# ------------------------------------------------------------------ whole-path tracking
+# beam layout: per layer, per probe: q (7), branch, ψ, parent, largest step, sum of steps,
+# singular flag
+P_Q, P_BRANCH, P_PSI, P_PARENT, P_MAX, P_SUM, P_SING = 0, 7, 8, 9, 10, 11, 12
+PROBE_SIZE = 13
+CHILDREN_PER_ARC = 3  # the box arc's two ends (pulled 5 % inside) and its middle
+
+
+@kernel
+def any_feasible(geo, tabs, buf, roots):
+    """Whether any branch of the tables ``tabs`` has a feasible ψ (true limits)."""
+    for e in range(8):
+        s2, s4, s6 = _branch_signs(e)
+        tab = tabs[:TAB_SIZE] if s4 > 0.0 else tabs[TAB_SIZE:]
+        _, n = branch_arcs(tab, geo, s2, s6, buf, roots)
+        if n > 0:
+            return True
+    return False
+
+
+@kernel
+def _better(a, b):
+    """Whether probe ``a`` has a better (largest step, then sum) cost than probe ``b``."""
+    return a[P_MAX] < b[P_MAX] or (a[P_MAX] == b[P_MAX] and a[P_SUM] < b[P_SUM])
+
+
+@kernel
+def _expand(geo, tabs, probe, index, d, work, buf, roots, children, n_children, cand):
+    """Append to ``children`` every child of ``probe`` (row ``index`` of its layer) within
+    ``d``: on each branch that can hold one, three configurations of each box arc. Returns the
+    new count (children beyond the array's capacity are dropped)."""
+    centre = probe[P_Q:P_Q + 7]
+    if not box_limits(geo, centre, d, work):
+        return n_children
+    c2, c6 = _signs_of(geo, centre)
+    for e in range(8):
+        s2, s4, s6 = _branch_signs(e)
+        if not _flip_possible(geo, centre, d, s2, s6, c2, c6):
+            continue
+        tab = tabs[:TAB_SIZE] if s4 > 0.0 else tabs[TAB_SIZE:]
+        row, n = branch_arcs(tab, work, s2, s6, buf, roots)
+        for a in range(n + 4):
+            if a < n:
+                lo = radians(buf[2 * (row + a)])
+                hi = radians(buf[2 * (row + a) + 1])
+                per_arc = CHILDREN_PER_ARC
+            else:  # the singular arm angles, which the arcs cannot show
+                lo = hi = singular_arm_angle(tab, (a - n) // 2, (a - n) % 2)
+                per_arc = 0 if lo != lo else 1
+            for k in range(per_arc):
+                if n_children >= children.shape[0]:
+                    return n_children
+                psi = lo + (0.05 + 0.45 * k) * (hi - lo)
+                ok, sing = joints_at(tab, work, s2, s6, psi, cand)
+                if not ok:
+                    continue
+                nearest_representatives(geo, centre, cand)
+                step = joint_step(geo, cand, centre)
+                if step > d:
+                    continue
+                child = children[n_children]
+                for j in range(7):
+                    child[P_Q + j] = cand[j]
+                child[P_BRANCH] = e
+                child[P_PSI] = psi
+                child[P_PARENT] = index
+                child[P_MAX] = max(probe[P_MAX], step)
+                child[P_SUM] = probe[P_SUM] + step
+                child[P_SING] = 1.0 if sing else 0.0
+                n_children += 1
+    return n_children
+
+
+@kernel
+def _select(children, n_children, layer, per_branch, order, keep):
+    """Copy at most ``per_branch`` children of each branch into ``layer``: near-duplicates
+    (ψ within 1e-9) keep the better cost; of the rest, the two ends of the widest gap in ψ
+    (the frontier of the reachable set, which moves fastest towards or away from closing arcs),
+    the best-cost child and evenly spaced others. Returns the layer's probe count."""
+    count = 0
+    for e in range(8):
+        m = 0
+        for i in range(n_children):
+            if children[i, P_BRANCH] == e:
+                order[m] = i
+                m += 1
+        if m == 0:
+            continue
+        for i in range(1, m):  # insertion sort by ψ
+            key = order[i]
+            k = i - 1
+            while k >= 0 and children[order[k], P_PSI] > children[key, P_PSI]:
+                order[k + 1] = order[k]
+                k -= 1
+            order[k + 1] = key
+        u = 0  # merge near-duplicates
+        for i in range(m):
+            if u > 0 and children[order[i], P_PSI] - children[order[u - 1], P_PSI] < 1e-9:
+                if _better(children[order[i]], children[order[u - 1]]):
+                    order[u - 1] = order[i]
+                continue
+            order[u] = order[i]
+            u += 1
+        for i in range(u):
+            keep[i] = u <= per_branch
+        if u > per_branch:
+            gap_at, gap = 0, -1.0  # widest circular gap: between order[gap_at - 1] and it
+            for i in range(u):
+                prev = children[order[i - 1], P_PSI] - (TWO_PI if i == 0 else 0.0)
+                g = children[order[i], P_PSI] - prev
+                if g > gap:
+                    gap, gap_at = g, i
+            best = 0
+            for i in range(1, u):
+                if _better(children[order[i]], children[order[best]]):
+                    best = i
+            keep[gap_at] = True
+            keep[(gap_at - 1) % u] = True
+            keep[best] = True
+            spare = per_branch - 3
+            for s in range(spare):
+                keep[(gap_at + (s + 1) * u // (spare + 1)) % u] = True
+        for i in range(u):
+            if keep[i]:
+                for f in range(PROBE_SIZE):
+                    layer[count, f] = children[order[i], f]
+                count += 1
+    return count
+
+
+@kernel
+def beam_path(geo, tabs_all, usable, seed_probe, d, d_first, per_branch, history, counts,
+              children, order, keep, work, buf, roots, cand):
+    """Forward pass of whole-path tracking at threshold ``d``: layer 0 of ``history`` is the
+    seed, layer t + 1 holds probes of target t reachable from layer t by steps ≤ ``d`` (the
+    first step, from the seed, by ≤ max(d, ``d_first``)). A target with ``usable[t]`` False
+    (unreachable, or no feasible ψ on any branch) is skipped: its layer repeats the previous
+    one. Returns the first target at which the beam died, or −1 when it reached the end."""
+    for f in range(PROBE_SIZE):
+        history[0, 0, f] = seed_probe[f]
+    counts[0] = 1
+    radius = max(d, d_first)
+    for t in range(tabs_all.shape[0]):
+        prev, nxt = history[t], history[t + 1]
+        if not usable[t]:
+            for p in range(counts[t]):
+                for f in range(PROBE_SIZE):
+                    nxt[p, f] = prev[p, f]
+                nxt[p, P_PARENT] = p
+            counts[t + 1] = counts[t]
+            continue
+        n_children = 0
+        for p in range(counts[t]):
+            n_children = _expand(geo, tabs_all[t], prev[p], p, radius, work, buf, roots,
+                                 children, n_children, cand)
+        if n_children == 0:
+            return t
+        radius = d
+        counts[t + 1] = _select(children, n_children, nxt, per_branch, order, keep)
+    return -1
+
+
+@kernel
+def path_tables(geo, targets, tabs_all, usable, buf, roots):
+    """ψ-tables of both elbow branches of every target into ``tabs_all`` (T, 2·TAB_SIZE), and
+    whether each target has a feasible configuration at all (``usable``)."""
+    for t in range(targets.shape[0]):
+        tabs = tabs_all[t]
+        ok = branch_tables(geo, targets[t], 1.0, tabs[:TAB_SIZE]) == ST_SOLVED
+        if ok:
+            branch_tables(geo, targets[t], -1.0, tabs[TAB_SIZE:])
+            ok = any_feasible(geo, tabs, buf, roots)
+        usable[t] = ok
+
+
+@kernel
+def _feasible_between(geo, a, b, r, work, tabs, buf, roots, first, cand):
+    """Branch index with a configuration within ``r`` of both ``a`` and ``b`` (tried from
+    ``first``), or −1."""
+    if not box_between(geo, a, b, r, work):
+        return -1
+    a2, a6 = _signs_of(geo, a)
+    for k in range(8):
+        e = (first + k) % 8
+        s2, s4, s6 = _branch_signs(e)
+        if not _flip_possible(geo, a, r, s2, s6, a2, a6):
+            continue
+        tab = tabs[:TAB_SIZE] if s4 > 0.0 else tabs[TAB_SIZE:]
+        row, n = branch_arcs(tab, work, s2, s6, buf, roots)
+        if n > 0 and _arc_holds(tab, work, s2, s6, buf, row, n, cand):
+            return e
+        if _singular_holds(tab, work, s2, s6, cand):
+            return e
+    return -1
+
+
+@kernel
+def smooth_sample(geo, tabs, a, b, q, info, work, buf, roots, cand):
+    """Move sample ``q`` (between neighbours ``a`` and ``b``; ``info`` = its ψ, branch index and
+    singular flag) to the configuration that minimises the larger of its two steps (exactly:
+    bisection on the radius of :func:`box_between`, then the middle of the box arc). Never
+    increases that larger step. Returns the new larger step."""
+    current = max(joint_step(geo, q, a), joint_step(geo, q, b))
+    lo = 0.5 * joint_step(geo, a, b)
+    hi = current
+    first = int(info[1])
+    e_best = -1
+    while hi - lo > STEP_RESOLUTION:
+        mid = 0.5 * (lo + hi)
+        e = _feasible_between(geo, a, b, mid, work, tabs, buf, roots, first, cand)
+        if e >= 0:
+            hi, first, e_best = mid, e, e
+        else:
+            lo = mid
+    if e_best < 0:
+        return current
+    box_between(geo, a, b, hi, work)
+    s2, s4, s6 = _branch_signs(e_best)
+    tab = tabs[:TAB_SIZE] if s4 > 0.0 else tabs[TAB_SIZE:]
+    row, n = branch_arcs(tab, work, s2, s6, buf, roots)
+    for k in range(n):
+        psi = 0.5 * (radians(buf[2 * (row + k)]) + radians(buf[2 * (row + k) + 1]))
+        ok, sing = joints_at(tab, work, s2, s6, psi, cand)
+        if not ok:
+            continue
+        nearest_representatives(geo, a, cand)
+        new = max(joint_step(geo, cand, a), joint_step(geo, cand, b))
+        if new <= current:
+            for j in range(7):
+                q[j] = cand[j]
+            info[0], info[1], info[2] = psi, e_best, 1.0 if sing else 0.0
+            return new
+    return current
+
+
+@kernel
+def _smooth_at(geo, tabs, seed, path, info, i, work, buf, roots, cand):
+    """:func:`smooth_sample` of sample ``i`` between its neighbours (the seed before the
+    first; the last one takes the smallest step from its predecessor)."""
+    a = seed if i == 0 else path[i - 1]
+    b = path[i + 1] if i + 1 < path.shape[0] else a
+    smooth_sample(geo, tabs[i], a, b, path[i], info[i], work, buf, roots, cand)
+
+
+@kernel
+def smooth_path(geo, tabs, seed, path, info, full_sweeps, hot_rounds, skip_first, steps, work,
+                buf, roots, cand):
+    """Lower the steps of a path (T, 7) whose samples all have a feasible configuration
+    (``tabs`` their ψ-tables) without raising its largest step: ``full_sweeps`` passes of
+    :func:`smooth_sample` over every sample, then up to ``hot_rounds`` passes over the samples
+    next to a step within 10 % of the largest, which spreads a peak over its neighbours,
+    until the largest step stops falling. With ``skip_first`` the first sample stays (its step
+    from the seed is then not part of the minimax). ``steps`` (T,) receives each sample's
+    step from its predecessor."""
+    count = path.shape[0]
+    start = 1 if skip_first else 0
+    for _ in range(full_sweeps):
+        for i in range(start, count):
+            _smooth_at(geo, tabs, seed, path, info, i, work, buf, roots, cand)
+    largest = 0.0
+    for i in range(count):
+        steps[i] = joint_step(geo, path[i], seed if i == 0 else path[i - 1])
+        if i >= start:
+            largest = max(largest, steps[i])
+    for _ in range(hot_rounds):
+        if largest == 0.0:
+            break
+        for i in range(start, count):
+            if steps[i] >= 0.9 * largest or (i + 1 < count and steps[i + 1] >= 0.9 * largest):
+                _smooth_at(geo, tabs, seed, path, info, i, work, buf, roots, cand)
+                steps[i] = joint_step(geo, path[i], seed if i == 0 else path[i - 1])
+                if i + 1 < count:
+                    steps[i + 1] = joint_step(geo, path[i + 1], path[i])
+        new = 0.0
+        for i in range(start, count):
+            new = max(new, steps[i])
+        if new > 0.999 * largest:
+            largest = new
+            break
+        largest = new
+    return largest

@@ -1,0 +1,251 @@
+"""Trajectory tracking with the arm-angle closed form: greedy (sample by sample) and global
+(whole path) continuity, with every unavoidable jump reported.
+
+Step metric: the L∞ joint distance ``max_j |Δq_j|`` in rad (a continuous joint's difference
+wrapped to (−π, π]); see :mod:`solvers.arm_angle.tracking`.
+
+Modes (``continuity``):
+
+* ``"greedy"`` (default): at every sample, Hu 2020's answer from the previous configuration
+  (its branch and the optimal ψ of eq. 30-33), unless its step exceeds ``tie_tolerance``; then
+  the smallest step over all 8 branches and every feasible ψ is computed exactly (box sets,
+  bisection to 1e-6 rad) and the configuration is chosen among those within
+  ``tie_tolerance`` of it, by Hu's weighted objective (eq. 19). Hence every step is at most
+  the smallest step any branch and ψ allows at that sample plus ``tie_tolerance``, and a
+  branch-label flip at a shoulder or wrist singularity (the configuration moving through it
+  continuously) is taken like any other continuation.
+* ``"global"``: the whole path is planned. A beam of configurations (at most ``beam_width``
+  per branch: the two ends of the reachable ψ set, the best so far and evenly spaced others)
+  is propagated through the exact box sets of radius d; the smallest d for which the beam
+  reaches the last sample is found by bisection (to 1 % of d), the path is read back through
+  the beam, then each sample is moved to the configuration that minimises the larger of its
+  two steps (exact, box sets), which never raises the largest step and lowers the others.
+  What is optimal: the largest step, among the paths the beam represents, to 1 %; every
+  step of the returned path is checked exactly. It is never worse than greedy (greedy's path
+  is returned if the beam does no better). The first step, from the seed, is the smallest
+  possible and is not part of the minimax.
+* ``"none"``: every sample solved by :meth:`ArmAngleSolver.solve` from the previous answer
+  (Hu 2020's rule as published: the previous branch, else the nearest feasible one).
+
+Every result's ``info`` has ``step`` (rad, from the previous configuration), ``discontinuity``
+(True when the jump could not be avoided: greedy, the smallest possible step exceeds
+``jump_threshold``; global, the step exceeds it and so does the path's optimal largest step),
+``psi`` and ``branch``; greedy adds ``min_step`` where it was computed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from solvers.arm_angle import kernels as K
+from solvers.arm_angle import tracking as TR
+from solvers.base import IKResult, Status
+
+MODES = ("greedy", "global", "none")
+
+_STATUS = {K.ST_SOLVED: Status.SOLVED, K.ST_UNREACHABLE: Status.UNREACHABLE,
+           K.ST_JOINT_LIMITS: Status.JOINT_LIMITS, K.ST_SINGULAR: Status.SINGULAR}
+_FAILURE_MESSAGES = {K.ST_UNREACHABLE: "wrist centre out of reach",
+                     K.ST_JOINT_LIMITS: "no branch has a feasible arm angle"}
+BISECTION_RELATIVE = 0.01  # global: the bisection on the largest step stops at 1 % of it
+SMOOTHING_SWEEPS = 2  # global: passes over every sample after the beam
+HOT_ROUNDS = 50  # global: passes over the samples next to the largest steps
+
+
+def _label(index: int) -> tuple[int, int, int]:
+    """(s2, s4, s6) of a branch index (the order of ``BRANCH_LABELS``)."""
+    return (1 - 2 * (index // 2 % 2), 1 - 2 * (index // 4), 1 - 2 * (index % 2))
+
+
+def _scratch() -> dict[str, NDArray]:
+    return {"state": np.full(K.STATE_SIZE, np.nan), "work": np.empty(K.GEO_SIZE),
+            "tabs": np.empty(2 * K.TAB_SIZE), "cand": np.empty(7),
+            "buf": np.empty(K.BUF_SIZE), "roots": np.empty(K.ROOTS_SIZE)}
+
+
+def greedy_arrays(geo: NDArray, targets: NDArray, seed: NDArray, tie_tolerance: float
+                  ) -> tuple[NDArray, NDArray, NDArray]:
+    """Compiled greedy tracking: ``(q (T, 7), status codes (T,), out (T, OUT_SIZE))``."""
+    count = targets.shape[0]
+    q = np.full((count, 7), np.nan)
+    codes = np.empty(count, dtype=np.int64)
+    out = np.empty((count, TR.OUT_SIZE))
+    s = _scratch()
+    TR.greedy_path(geo, targets, seed, float(tie_tolerance), q, codes, out, s["state"],
+                   s["work"], s["tabs"], s["cand"])
+    return q, codes, out
+
+
+def greedy_results(geo: NDArray, targets: NDArray, seed: NDArray, tie_tolerance: float,
+                   jump_threshold: float) -> list[IKResult]:
+    """Greedy tracking as :class:`IKResult` objects (see the module docstring)."""
+    q, codes, out = greedy_arrays(geo, targets, seed, tie_tolerance)
+    results = []
+    previous_branch = None
+    for t in range(targets.shape[0]):
+        code = int(codes[t])
+        if code == K.ST_UNREACHABLE:
+            results.append(IKResult(None, Status.UNREACHABLE, 0, _FAILURE_MESSAGES[code],
+                                    {"continuity": "greedy"}))
+            continue
+        row = out[t]
+        branch = (int(row[TR.O_S2]), int(row[TR.O_S4]), int(row[TR.O_S6]))
+        if code == K.ST_JOINT_LIMITS:
+            results.append(IKResult(q[t].copy(), Status.JOINT_LIMITS, 0,
+                                    _FAILURE_MESSAGES[code],
+                                    {"continuity": "greedy", "psi": float(row[TR.O_PSI]),
+                                     "branch": branch}))
+            continue
+        smallest = float(row[TR.O_MIN])
+        info = {"continuity": "greedy", "psi": float(row[TR.O_PSI]), "branch": branch,
+                "step": float(row[TR.O_STEP]),
+                "discontinuity": bool(smallest > jump_threshold),
+                "branch_switched": previous_branch is not None and branch != previous_branch}
+        if row[TR.O_SEARCHED]:
+            info["min_step"] = smallest
+        message = "closed form, greedy tracking"
+        if info["discontinuity"]:
+            message += f"; unavoidable jump: the smallest possible step is {smallest:.3g} rad"
+        results.append(IKResult(q[t].copy(), _STATUS[code], 0, message, info))
+        previous_branch = branch
+    return results
+
+
+class _Beam:
+    """Buffers of :func:`tracking.beam_path` for one path."""
+
+    def __init__(self, count: int, per_branch: int) -> None:
+        width = 8 * per_branch
+        self.per_branch = per_branch
+        self.history = np.zeros((count + 1, width, TR.PROBE_SIZE))
+        self.counts = np.zeros(count + 1, dtype=np.int64)
+        self.children = np.zeros((width * 8 * 16 * TR.CHILDREN_PER_ARC // 4, TR.PROBE_SIZE))
+        self.order = np.zeros(self.children.shape[0], dtype=np.int64)
+        self.keep = np.zeros(self.children.shape[0], dtype=np.bool_)
+
+    def run(self, geo, tabs_all, usable, seed_probe, d, d_first, s) -> bool:
+        died = TR.beam_path(geo, tabs_all, usable, seed_probe, float(d), float(d_first),
+                            self.per_branch, self.history, self.counts, self.children,
+                            self.order, self.keep, s["work"], s["buf"], s["roots"], s["cand"])
+        return died < 0
+
+    def read_back(self, count: int) -> tuple[NDArray, NDArray]:
+        """The path of the best last probe: (q (T, 7), info (T, 3) = ψ, branch, singular)."""
+        last = self.history[count, :self.counts[count]]
+        p = int(np.lexsort((last[:, TR.P_SUM], last[:, TR.P_MAX]))[0])
+        path = np.empty((count, 7))
+        info = np.empty((count, 3))
+        for layer in range(count, 0, -1):
+            probe = self.history[layer, p]
+            path[layer - 1] = probe[TR.P_Q:TR.P_Q + 7]
+            info[layer - 1] = probe[TR.P_PSI], probe[TR.P_BRANCH], probe[TR.P_SING]
+            p = int(probe[TR.P_PARENT])
+        return path, info
+
+
+def global_results(solver, targets: NDArray, seed: NDArray, tie_tolerance: float,
+                   jump_threshold: float, beam_width: int) -> list[IKResult]:
+    """Whole-path tracking (see the module docstring) as :class:`IKResult` objects."""
+    geo = solver._geo
+    count = targets.shape[0]
+    greedy = greedy_results(geo, targets, seed, tie_tolerance, jump_threshold)
+    s = _scratch()
+    tabs_all = np.empty((count, 2 * K.TAB_SIZE))
+    usable = np.zeros(count, dtype=np.bool_)
+    TR.path_tables(geo, targets, tabs_all, usable, s["buf"], s["roots"])
+    used = np.flatnonzero(usable)
+    if used.size == 0 or any(greedy[t].q is None for t in used):
+        return _relabel(greedy, "global", "greedy kept: no usable sample")
+    tabs = np.ascontiguousarray(tabs_all[used])
+    d_first, _ = TR.smallest_step(geo, targets[used[0]], seed, TR.BIG_STEP, s["work"], tabs[0],
+                                  s["buf"], s["roots"], 0, s["cand"])
+    d_first += TR.STEP_RESOLUTION
+    greedy_steps = np.array([greedy[t].info.get("step", 0.0) for t in used[1:]])
+    upper = float(greedy_steps.max(initial=0.0))
+    path, info, largest = _plan(solver, tabs, seed, d_first, greedy_steps, beam_width, s)
+    if path is None or largest > upper:  # never worse than greedy
+        return _relabel(greedy, "global", "greedy kept: the beam did not beat its largest step")
+    steps = _steps(geo, seed, path)
+    results = list(greedy)
+    for k, t in enumerate(used):
+        step = float(steps[k])
+        unavoidable = bool(k > 0 and step > jump_threshold and largest > jump_threshold)
+        status = Status.SINGULAR if info[k, 2] else Status.SOLVED
+        message = "closed form, global tracking"
+        if unavoidable:
+            message += f"; jump: the whole path's smallest largest step is {largest:.3g} rad"
+        results[t] = IKResult(path[k].copy(), status, 0, message, {
+            "continuity": "global", "psi": float(info[k, 0]), "branch": _label(int(info[k, 1])),
+            "step": step, "discontinuity": unavoidable, "path_largest_step": largest})
+    for t in np.flatnonzero(~usable):
+        results[t] = _relabel([greedy[t]], "global", "")[0]
+    return results
+
+
+def _plan(solver, tabs: NDArray, seed: NDArray, d_first: float, greedy_steps: NDArray,
+          beam_width: int, s: dict) -> tuple[NDArray | None, NDArray | None, float]:
+    """Beam search for the smallest threshold (exponential search up from twice greedy's
+    median step, then bisection to :data:`BISECTION_RELATIVE`), read-back, smoothing. Returns
+    (path, info, largest step after the first) or (None, None, inf)."""
+    geo = solver._geo
+    count = tabs.shape[0]
+    usable = np.ones(count, dtype=np.bool_)
+    seed_probe = np.zeros(TR.PROBE_SIZE)
+    seed_probe[TR.P_Q:TR.P_Q + 7] = seed
+    branch = solver.branch_of(seed)
+    seed_probe[TR.P_BRANCH] = 4 * (branch[1] < 0) + 2 * (branch[0] < 0) + (branch[2] < 0)
+    seed_probe[TR.P_PSI] = solver.arm_angle(seed)
+    seed_probe[TR.P_PARENT] = -1
+    beam = _Beam(count, beam_width)
+    upper = float(greedy_steps.max(initial=0.0))
+    if count < 2 or upper <= 0.0:
+        d = lo = hi = max(upper, TR.STEP_RESOLUTION)
+    else:
+        lo, d = 0.0, max(2.0 * float(np.median(greedy_steps)), TR.STEP_RESOLUTION)
+        while not beam.run(geo, tabs, usable, seed_probe, d, d_first, s):
+            lo = d
+            if d >= 4.0 * upper:
+                return None, None, np.inf
+            d *= 2.0
+        hi = d
+        while hi - lo > max(BISECTION_RELATIVE * hi, 2 * TR.STEP_RESOLUTION):
+            mid = 0.5 * (lo + hi)
+            if beam.run(geo, tabs, usable, seed_probe, mid, d_first, s):
+                hi = mid
+            else:
+                lo = mid
+    beam.run(geo, tabs, usable, seed_probe, hi, d_first, s)
+    path, info = beam.read_back(count)
+    largest = TR.smooth_path(geo, tabs, seed, path, info, SMOOTHING_SWEEPS, HOT_ROUNDS,
+                             d_first > hi, np.empty(count), s["work"], s["buf"], s["roots"],
+                             s["cand"])
+    return path, info, float(largest)
+
+
+def _steps(geo: NDArray, seed: NDArray, path: NDArray) -> NDArray:
+    """Step of every sample of ``path`` from the previous one (the seed before the first)."""
+    previous = np.vstack([seed[None], path[:-1]])
+    return np.array([TR.joint_step(geo, a, b) for a, b in zip(path, previous)])
+
+
+def _relabel(results: Sequence[IKResult], mode: str, note: str) -> list[IKResult]:
+    """The same answers with ``info['continuity']`` set to ``mode`` and a note."""
+    out = []
+    for r in results:
+        info = dict(r.info)
+        info["continuity"] = mode
+        if note:
+            info["note"] = note
+        out.append(IKResult(r.q, r.status, r.iterations, r.message, info))
+    return out
+
+
+def as_targets(targets: Sequence[ArrayLike] | NDArray) -> NDArray[np.float64]:
+    """Targets as one C-contiguous float64 array (T, 4, 4)."""
+    from solvers.base import check_target
+
+    arr = np.ascontiguousarray(np.asarray([check_target(t) for t in targets], dtype=np.float64))
+    return arr.reshape(-1, 4, 4)
