@@ -3,7 +3,9 @@
 Each iteration solves mink's QP for a velocity with one ``FrameTask`` on the tip body (position
 and orientation cost 1) and a ``ConfigurationLimit``, then integrates it over ``dt`` and clamps
 to the limits (the QP's limit constraint alone lets q overshoot by up to ~1e-6 rad). The MuJoCo
-model is compiled from the robot's own chain URDF (see :mod:`testbed.robots.mujoco_model`).
+model is compiled from the robot's own chain URDF (see :mod:`testbed.robots.mujoco_model`);
+continuous joints are unlimited there and wrapped into their range after each step
+(``Robot.into_limits``), so they may cross ±π.
 """
 
 from __future__ import annotations
@@ -72,7 +74,7 @@ class MinkSolver(Solver):
         deadline = time.perf_counter() + opt.time_budget
         conf, task = self._configuration, self._task
         task.set_target(mink.SE3.from_matrix(target))
-        q = np.clip(seed, self.robot.lower, self.robot.upper)
+        q = self.robot.into_limits(seed)
         conf.update(q)
         for it in range(opt.max_iterations + 1):
             err = task.compute_error(conf)
@@ -84,7 +86,6 @@ class MinkSolver(Solver):
             velocity = mink.solve_ik(conf, [task], opt.dt, opt.qp_solver, opt.damping,
                                      limits=self._limits)
             # mink's ConfigurationLimit lets q overshoot a limit by ~1e-7 rad: clamp like DLS
-            conf.update(np.clip(conf.integrate(velocity, opt.dt), self.robot.lower,
-                                self.robot.upper))
+            conf.update(self.robot.into_limits(conf.integrate(velocity, opt.dt)))
         return IKResult(conf.q.copy(), Status.NOT_CONVERGED, it,
                         "iteration or time budget exhausted")

@@ -1,6 +1,7 @@
 """``pinocchio_dls``: damped least squares on the SE(3) log error (Pinocchio's documented IK
 example, applied to the tip frame), joint limits enforced by clamping, optional random restarts
-within the limits under a time budget (TRAC-IK style).
+within the limits under a time budget (TRAC-IK style). Continuous joints are wrapped into their
+range instead of clamped (``Robot.into_limits``), so an iteration may cross ±π.
 
 Iteration (Pinocchio docs, "Inverse kinematics (clik)"): with ``M`` the tip pose and ``M*`` the
 target, ``e = log(M⁻¹M*)``, ``J = −Jlog6(M*⁻¹M) · J_tip^local``,
@@ -43,7 +44,7 @@ class PinocchioDLS(Solver):
                  deadline: float) -> tuple[NDArray[np.float64], bool, int]:
         model, data, fid, opt = self.robot.model, self.robot.data, self.robot.tip_frame_id, \
             self.options
-        lower, upper = self.robot.lower, self.robot.upper
+        into_limits = self.robot.into_limits
         eye6 = np.eye(6)
         for it in range(1, opt.max_iterations + 1):
             pin.framesForwardKinematics(model, data, q)
@@ -56,7 +57,7 @@ class PinocchioDLS(Solver):
             jac = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
             jac = -pin.Jlog6(current_to_target.inverse()) @ jac
             v = -jac.T @ np.linalg.solve(jac @ jac.T + opt.damping * eye6, err)
-            q = np.clip(pin.integrate(model, q, v * opt.step), lower, upper)
+            q = into_limits(pin.integrate(model, q, v * opt.step))
         pin.framesForwardKinematics(model, data, q)
         err = pin.log6(data.oMf[fid].actInv(target)).vector
         return q, bool(np.linalg.norm(err) < opt.eps), opt.max_iterations
@@ -66,7 +67,7 @@ class PinocchioDLS(Solver):
         deadline = time.perf_counter() + opt.time_budget
         goal = pin.SE3(target)
         rng = np.random.default_rng(opt.random_seed)
-        start = np.clip(seed, self.robot.lower, self.robot.upper)
+        start = self.robot.into_limits(seed)
         total = 0
         for attempt in range(opt.restarts + 1):
             q, converged, iterations = self._attempt(goal, start, deadline)

@@ -62,7 +62,9 @@ def verify(robot: Robot, target: ArrayLike, q: ArrayLike | None,
            tol: Tolerance | str = "default") -> Verdict:
     """Check ``q`` against ``target`` with the robot's own Pinocchio FK and limits.
 
-    ``q = None`` (no answer) and non-finite ``q`` are failures with infinite errors.
+    ``q = None`` (no answer) and non-finite ``q`` are failures with infinite errors. A continuous
+    joint (``robot.continuous``) is never beyond its limits: any finite angle is a valid angle
+    of it, whether or not it lies in ``±robot.continuous_range`` (``Robot.limit_violation``).
     """
     tol = TOLERANCES[tol] if isinstance(tol, str) else tol
     if q is None:

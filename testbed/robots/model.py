@@ -3,6 +3,12 @@
 Frames: the *base* frame is the chain's first link, the *tip* frame its last link. ``fk(q)``
 returns ``transform_tip_to_base`` (4×4, metres). Joint frames are whatever the URDF says; nothing
 here assumes a DH convention.
+
+Continuous joints (URDF ``continuous``) are revolute joints of the model limited to
+``±continuous_range`` (default π: angles represented in (−π, π]); :attr:`Robot.continuous` marks
+them. Limits never bind them: :meth:`Robot.limit_violation` and :meth:`Robot.within_limits`
+accept any finite angle of a continuous joint, and :meth:`Robot.into_limits` wraps it into its
+range (a multiple of 2π, the same pose) where other joints are clipped.
 """
 
 from __future__ import annotations
@@ -24,7 +30,8 @@ class Robot:
         name: short name (built-in name or the URDF's robot name).
         chain: the :class:`SerialChain` it was built from (its ``urdf`` is kinematics only).
         model, data: Pinocchio model and data of the chain (root = base link).
-        tip_frame_id: Pinocchio frame index of the tip link.
+        tip_frame_id: Pinocchio frame index of the tip link (its BODY frame: a joint may
+            share the link's name, e.g. Sawyer's fixed joint ``right_hand``).
     """
 
     def __init__(self, name: str, chain: SerialChain) -> None:
@@ -34,13 +41,19 @@ class Robot:
         self.data = self.model.createData()
         if self.model.nq != self.model.nv or self.model.nq != len(chain.joint_names):
             raise RobotModelError(f"{name}: joint count mismatch while building the model")
-        if not self.model.existFrame(chain.tip):
+        if not self.model.existFrame(chain.tip, pin.BODY):
             raise RobotModelError(f"{name}: tip frame {chain.tip!r} missing in the model")
-        self.tip_frame_id = self.model.getFrameId(chain.tip)
+        self.tip_frame_id = self.model.getFrameId(chain.tip, pin.BODY)
         self._lower = np.array(self.model.lowerPositionLimit, dtype=np.float64)
         self._upper = np.array(self.model.upperPositionLimit, dtype=np.float64)
-        self._lower.setflags(write=False)
-        self._upper.setflags(write=False)
+        flags = chain.continuous or (False,) * self.model.nq
+        if len(flags) != self.model.nq:
+            raise RobotModelError(f"{name}: {len(flags)} continuous flags for {self.model.nq} "
+                                  "joints")
+        self._continuous = np.array(flags, dtype=np.bool_)
+        self._any_continuous = bool(self._continuous.any())
+        for array in (self._lower, self._upper, self._continuous):
+            array.setflags(write=False)
 
     # ----------------------------------------------------------------- description
     @property
@@ -72,6 +85,17 @@ class Robot:
     def upper(self) -> NDArray[np.float64]:
         """Upper joint limits (rad), read-only."""
         return self._upper
+
+    @property
+    def continuous(self) -> NDArray[np.bool_]:
+        """Per joint, base → tip, whether it is a continuous joint (no position limits), shape
+        ``(nq,)``, read-only. Its ``lower``/``upper`` are ``∓continuous_range``."""
+        return self._continuous
+
+    @property
+    def continuous_range(self) -> float:
+        """Half-range (rad) in which continuous joints' angles are represented (default π)."""
+        return self.chain.continuous_range
 
     @cached_property
     def neutral(self) -> NDArray[np.float64]:
@@ -108,14 +132,30 @@ class Robot:
         return np.stack([self.data.oMi[i].homogeneous for i in range(1, self.nq + 1)])
 
     def within_limits(self, q: ArrayLike, tol: float = 0.0) -> bool:
-        """Whether ``lower − tol ≤ q ≤ upper + tol`` for every joint."""
-        qv = np.asarray(q, dtype=np.float64)
-        return bool(np.all(qv >= self._lower - tol) and np.all(qv <= self._upper + tol))
+        """Whether ``lower − tol ≤ q ≤ upper + tol`` for every joint; a continuous joint only
+        needs a finite angle."""
+        return self.limit_violation(q) <= tol
 
     def limit_violation(self, q: ArrayLike) -> float:
-        """Largest amount (rad, ≥ 0) by which ``q`` leaves its limits."""
+        """Largest amount (rad, ≥ 0) by which ``q`` leaves its limits; ``inf`` if an entry is
+        not finite. A continuous joint is never beyond its limits (any finite angle is valid)."""
         qv = np.asarray(q, dtype=np.float64)
-        return float(max(0.0, np.max(self._lower - qv), np.max(qv - self._upper)))
+        if not np.all(np.isfinite(qv)):
+            return float("inf")
+        excess = np.maximum(self._lower - qv, qv - self._upper)
+        return float(max(0.0, np.max(np.where(self._continuous, 0.0, excess))))
+
+    def into_limits(self, q: ArrayLike) -> NDArray[np.float64]:
+        """``q`` (shape ``(nq,)`` or ``(n, nq)``) with every joint clipped to its limits, except
+        continuous joints outside ``±continuous_range``, which are wrapped into (−π, π] (the
+        same angle; a solver iterating on them may cross ±π)."""
+        if not self._any_continuous:  # the common case, as cheap as np.clip
+            return np.clip(q, self._lower, self._upper)
+        qv = np.asarray(q, dtype=np.float64)
+        clipped = np.clip(qv, self._lower, self._upper)
+        wrapped = np.pi - np.mod(np.pi - qv, 2.0 * np.pi)  # in (−π, π]
+        outside = (qv < self._lower) | (qv > self._upper)
+        return np.where(self._continuous & outside, wrapped, clipped)
 
     def random_q(self, rng: np.random.Generator, n: int | None = None) -> NDArray[np.float64]:
         """Configurations drawn uniformly within the limits, shape ``(nq,)`` or ``(n, nq)``."""
