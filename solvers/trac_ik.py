@@ -4,7 +4,9 @@ TRAC-IK runs KDL's Newton solver and an SQP solver concurrently until ``timeout`
 an answer when every twist component is within ``eps``. Its joint limits are stored in single
 precision, so an answer may lie up to ~5e-8 rad beyond a float64 limit: this wrapper clips
 the returned q to the robot's limits (a change far below the pose tolerances), and the harness
-then verifies the clipped q with its usual ±1e-9 rad.
+then verifies the clipped q with its usual ±1e-9 rad. A continuous joint is a revolute joint
+limited to ``±continuous_range`` in the chain URDF, so KDL keeps it in that range (it does not
+cross ±π); the few float32 ulps beyond are wrapped (``Robot.into_limits``), the same angle.
 """
 
 from __future__ import annotations
@@ -55,10 +57,10 @@ class TracIKSolver(Solver):
 
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
         w, x, y, z = rotation_to_quat(target[:3, :3])
-        start = np.clip(seed, self._lo32, self._hi32)
+        start = np.clip(self.robot.into_limits(seed), self._lo32, self._hi32)
         out = pytracik.ik(self._solver, start, target[0, 3], target[1, 3], target[2, 3],
                           x, y, z, w)  # pytracik takes the quaternion as (x, y, z, w)
         if out[0] < 0:
             return IKResult(None, Status.NOT_CONVERGED, 0, f"TRAC-IK returned {int(out[0])}")
-        q = np.clip(out[1:], self.robot.lower, self.robot.upper)
+        q = self.robot.into_limits(out[1:])  # a continuous joint is wrapped, not clipped
         return IKResult(q, Status.SOLVED, 0, "TRAC-IK converged")

@@ -38,7 +38,8 @@ from testbed.errors import RobotModelError
 
 MAX_MOVABLE_JOINTS = 64
 """Most movable (revolute or continuous) joints a chain may have. Pinocchio's model data grows
-with the cube of the joint count (a 500-joint chain took 7.9 GB); 64 joints take about 20 MB."""
+with the cube of the joint count (200 joints: 0.5 GB; 500 joints: 7.9 GB, issue 12); 64 joints
+take about 20 MB (``docs/urdf_errors.md``)."""
 
 _MOVABLE_TYPES = ("revolute", "continuous")
 _ALLOWED_JOINT_TYPES = (*_MOVABLE_TYPES, "fixed")
