@@ -334,11 +334,15 @@ def extract_chain(
     joint on the path that is neither revolute, continuous nor fixed, a mimic joint, bad
     numbers or limits, no movable joint, or more than :data:`MAX_MOVABLE_JOINTS` of them.
     """
-    if not (isinstance(continuous_range, (int, float)) and math.isfinite(continuous_range)
-            and continuous_range >= math.pi):
+    try:
+        half_range = float(continuous_range)
+    except (TypeError, ValueError):
+        half_range = math.nan
+    if isinstance(continuous_range, bool) or not (math.isfinite(half_range)
+                                                  and half_range >= math.pi):
         raise RobotModelError(f"continuous_range is {continuous_range!r}; expected a finite "
                               f"number ≥ π ({math.pi!r}) so that every angle is represented")
-    continuous_range = float(continuous_range)
+    continuous_range = half_range
     root, label = _parse(source)
     problems = _Problems(label)
     links, parent_joint = _tree(root, problems)

@@ -37,7 +37,11 @@ class Robot:
     def __init__(self, name: str, chain: SerialChain) -> None:
         self.name = name
         self.chain = chain
-        self.model = pin.buildModelFromXML(chain.urdf)
+        try:
+            self.model = pin.buildModelFromXML(chain.urdf)
+        except (ValueError, RuntimeError) as exc:  # validated before: should not happen
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise RobotModelError(f"{name}: Pinocchio cannot build the chain: {first}") from None
         self.data = self.model.createData()
         if self.model.nq != self.model.nv or self.model.nq != len(chain.joint_names):
             raise RobotModelError(f"{name}: joint count mismatch while building the model")
