@@ -22,8 +22,11 @@ xacro file, links or joints without names or with duplicate names, a joint witho
 or ``<child>`` or naming an undeclared link, a link with two parent joints, a cycle of joints,
 and, on the chain itself, an unsupported joint type, a mimic joint, non-numeric or non-finite
 numbers in ``<origin>``, ``<axis>`` or ``<limit>``, an axis of zero length, a missing limit or
-``lower > upper``, and more than :data:`MAX_MOVABLE_JOINTS` movable joints. All problems found
-in one pass are listed in one message. Checks are linear in the size of the file.
+``lower > upper``, and more than :data:`MAX_MOVABLE_JOINTS` movable joints. The checks run in
+two passes, each listing all its problems in one message: first the structure of the whole file
+(names, parents and children, tree, cycles), then every joint of the chain (types and numbers);
+reading errors (empty, encoding, XML, root) stop at once. Every check is linear in the size of
+the file.
 """
 
 from __future__ import annotations
