@@ -503,13 +503,18 @@ def _select(children, n_children, layer, per_branch, order, keep):
 
 
 @kernel
-def beam_path(geo, tabs_all, usable, seed_probe, d, d_first, per_branch, history, counts,
-              children, order, keep, work, buf, roots, cand):
+def beam_path(geo, tabs_all, usable, seed_probe, d, d_first, per_branch, anchor, anchor_info,
+              history, counts, children, order, keep, work, buf, roots, cand):
     """Forward pass of whole-path tracking at threshold ``d``: layer 0 of ``history`` is the
     seed, layer t + 1 holds probes of target t reachable from layer t by steps ≤ ``d`` (the
     first step, from the seed, by ≤ max(d, ``d_first``)). A target with ``usable[t]`` False
     (unreachable, or no feasible ψ on any branch) is skipped: its layer repeats the previous
-    one. Returns the first target at which the beam died, or −1 when it reached the end."""
+    one. ``anchor`` (T, 7) is a reference path (exact smallest-step greedy tracking; rows of
+    NaN where it has none) with ``anchor_info`` (T, 3: ψ, branch index, singular flag): its
+    configuration at each target is also a child of every probe within ``d`` of it, so the
+    beam can follow it through narrow passages (near-singular crossings) that its own probes
+    may straddle. Returns the first target at which the beam died, or −1 when it reached the
+    end."""
     for f in range(PROBE_SIZE):
         history[0, 0, f] = seed_probe[f]
     counts[0] = 1
@@ -527,6 +532,20 @@ def beam_path(geo, tabs_all, usable, seed_probe, d, d_first, per_branch, history
         for p in range(counts[t]):
             n_children = _expand(geo, tabs_all[t], prev[p], p, radius, work, buf, roots,
                                  children, n_children, cand)
+            a = anchor[t]
+            if a[0] == a[0] and n_children < children.shape[0]:
+                step = joint_step(geo, a, prev[p, P_Q:P_Q + 7])
+                if step <= radius:
+                    child = children[n_children]
+                    for j in range(7):
+                        child[P_Q + j] = a[j]
+                    child[P_BRANCH] = anchor_info[t, 1]
+                    child[P_PSI] = anchor_info[t, 0]
+                    child[P_PARENT] = p
+                    child[P_MAX] = max(prev[p, P_MAX], step)
+                    child[P_SUM] = prev[p, P_SUM] + step
+                    child[P_SING] = anchor_info[t, 2]
+                    n_children += 1
         if n_children == 0:
             return t
         radius = d

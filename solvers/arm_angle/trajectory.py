@@ -52,7 +52,7 @@ _FAILURE_MESSAGES = {K.ST_UNREACHABLE: "wrist centre out of reach",
                      K.ST_JOINT_LIMITS: "no branch has a feasible arm angle"}
 BISECTION_RELATIVE = 0.01  # global: the bisection on the largest step stops at 1 % of it
 SMOOTHING_SWEEPS = 2  # global: passes over every sample after the beam
-HOT_ROUNDS = 50  # global: passes over the samples next to the largest steps
+HOT_ROUNDS = 2000  # global: passes over the samples next to the largest steps
 
 
 def _label(index: int) -> tuple[int, int, int]:
@@ -126,10 +126,12 @@ class _Beam:
         self.order = np.zeros(self.children.shape[0], dtype=np.int64)
         self.keep = np.zeros(self.children.shape[0], dtype=np.bool_)
 
-    def run(self, geo, tabs_all, usable, seed_probe, d, d_first, s) -> bool:
+    def run(self, geo, tabs_all, usable, seed_probe, d, d_first, anchor, anchor_info, s
+            ) -> bool:
         died = TR.beam_path(geo, tabs_all, usable, seed_probe, float(d), float(d_first),
-                            self.per_branch, self.history, self.counts, self.children,
-                            self.order, self.keep, s["work"], s["buf"], s["roots"], s["cand"])
+                            self.per_branch, anchor, anchor_info, self.history, self.counts,
+                            self.children, self.order, self.keep, s["work"], s["buf"],
+                            s["roots"], s["cand"])
         return died < 0
 
     def read_back(self, count: int) -> tuple[NDArray, NDArray]:
@@ -160,12 +162,23 @@ def global_results(solver, targets: NDArray, seed: NDArray, tie_tolerance: float
     if used.size == 0 or any(greedy[t].q is None for t in used):
         return _relabel(greedy, "global", "greedy kept: no usable sample")
     tabs = np.ascontiguousarray(tabs_all[used])
+    anchor_q, anchor_codes, anchor_out = greedy_arrays(geo, np.ascontiguousarray(targets[used]),
+                                                       seed, 0.0)
+    solved = (anchor_codes == K.ST_SOLVED) | (anchor_codes == K.ST_SINGULAR)
+    anchor_q[~solved] = np.nan
+    anchor_info = np.column_stack([
+        anchor_out[:, TR.O_PSI],
+        [4 * (r[TR.O_S4] < 0) + 2 * (r[TR.O_S2] < 0) + (r[TR.O_S6] < 0) for r in anchor_out],
+        anchor_codes == K.ST_SINGULAR]).astype(np.float64)
+    anchor = (np.ascontiguousarray(anchor_q), np.ascontiguousarray(anchor_info))
     d_first, _ = TR.smallest_step(geo, targets[used[0]], seed, TR.BIG_STEP, s["work"], tabs[0],
                                   s["buf"], s["roots"], 0, s["cand"])
     d_first += TR.STEP_RESOLUTION
     greedy_steps = np.array([greedy[t].info.get("step", 0.0) for t in used[1:]])
     upper = float(greedy_steps.max(initial=0.0))
-    path, info, largest = _plan(solver, tabs, seed, d_first, greedy_steps, beam_width, s)
+    anchor_steps = anchor_out[1:, TR.O_STEP][solved[1:]]
+    path, info, largest = _plan(solver, tabs, seed, d_first, anchor_steps, anchor, beam_width,
+                                s)
     if path is None or largest > upper:  # never worse than greedy
         return _relabel(greedy, "global", "greedy kept: the beam did not beat its largest step")
     steps = _steps(geo, seed, path)
@@ -186,7 +199,8 @@ def global_results(solver, targets: NDArray, seed: NDArray, tie_tolerance: float
 
 
 def _plan(solver, tabs: NDArray, seed: NDArray, d_first: float, greedy_steps: NDArray,
-          beam_width: int, s: dict) -> tuple[NDArray | None, NDArray | None, float]:
+          anchor: tuple[NDArray, NDArray], beam_width: int, s: dict
+          ) -> tuple[NDArray | None, NDArray | None, float]:
     """Beam search for the smallest threshold (exponential search up from twice greedy's
     median step, then bisection to :data:`BISECTION_RELATIVE`), read-back, smoothing. Returns
     (path, info, largest step after the first) or (None, None, inf)."""
@@ -205,7 +219,7 @@ def _plan(solver, tabs: NDArray, seed: NDArray, d_first: float, greedy_steps: ND
         d = lo = hi = max(upper, TR.STEP_RESOLUTION)
     else:
         lo, d = 0.0, max(2.0 * float(np.median(greedy_steps)), TR.STEP_RESOLUTION)
-        while not beam.run(geo, tabs, usable, seed_probe, d, d_first, s):
+        while not beam.run(geo, tabs, usable, seed_probe, d, d_first, *anchor, s):
             lo = d
             if d >= 4.0 * upper:
                 return None, None, np.inf
@@ -213,11 +227,11 @@ def _plan(solver, tabs: NDArray, seed: NDArray, d_first: float, greedy_steps: ND
         hi = d
         while hi - lo > max(BISECTION_RELATIVE * hi, 2 * TR.STEP_RESOLUTION):
             mid = 0.5 * (lo + hi)
-            if beam.run(geo, tabs, usable, seed_probe, mid, d_first, s):
+            if beam.run(geo, tabs, usable, seed_probe, mid, d_first, *anchor, s):
                 hi = mid
             else:
                 lo = mid
-    beam.run(geo, tabs, usable, seed_probe, hi, d_first, s)
+    beam.run(geo, tabs, usable, seed_probe, hi, d_first, *anchor, s)
     path, info = beam.read_back(count)
     largest = TR.smooth_path(geo, tabs, seed, path, info, SMOOTHING_SWEEPS, HOT_ROUNDS,
                              d_first > hi, np.empty(count), s["work"], s["buf"], s["roots"],
