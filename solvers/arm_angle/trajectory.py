@@ -14,16 +14,29 @@ Modes (``continuity``):
   the smallest step any branch and ψ allows at that sample plus ``tie_tolerance``, and a
   branch-label flip at a shoulder or wrist singularity (the configuration moving through it
   continuously) is taken like any other continuation.
-* ``"global"``: the whole path is planned. A beam of configurations (at most ``beam_width``
-  per branch: the two ends of the reachable ψ set, the best so far and evenly spaced others)
-  is propagated through the exact box sets of radius d; the smallest d for which the beam
-  reaches the last sample is found by bisection (to 1 % of d), the path is read back through
-  the beam, then each sample is moved to the configuration that minimises the larger of its
-  two steps (exact, box sets), which never raises the largest step and lowers the others.
-  What is optimal: the largest step, among the paths the beam represents, to 1 %; every
-  step of the returned path is checked exactly. It is never worse than greedy (greedy's path
-  is returned if the beam does no better). The first step, from the seed, is the smallest
-  possible and is not part of the minimax.
+* ``"global"``: the whole path is planned for the smallest largest step (then small steps).
+  Two searches over the exact box sets of radius d, each run at the smallest d for which it
+  reaches the last sample (exponential search up from twice the median step of the
+  anchor below, then bisection to 1 % of d):
+
+  - *reachable sets*: per sample and branch, the ψ intervals reachable from the seed; an
+    interval's interior is carried over by continuity from the box sets of its two ends
+    (and of its least singular point near a singularity, where branch labels flip), then
+    the path is read back from the last sample through exact box sets (a hull that
+    over-approximated shows as a failed read-back, so that d counts as infeasible);
+  - *beam*: at most ``beam_width`` configurations per branch per sample (the two ends of
+    the reachable ψ set, the best so far and evenly spaced others), each child exactly
+    within d of its parent.
+
+  Both also follow an anchor path (exact smallest-step greedy tracking), which carries them
+  through near-singular crossings that their own probes may straddle. The better result is
+  then smoothed: each sample moved to the configuration minimising the larger of its two
+  steps (exact), which never raises the largest step. What is optimal: the largest step
+  among the paths these searches represent, to 1 %; not proven globally optimal (measured
+  against the generating paths of ``experiments/harsh_paths.toml``: see the README). Every
+  step is checked exactly, and the result is never worse than greedy's (greedy's path is
+  returned otherwise). The first step, from the seed, is the smallest possible and is not
+  part of the minimax.
 * ``"none"``: every sample solved by :meth:`ArmAngleSolver.solve` from the previous answer
   (Hu 2020's rule as published: the previous branch, else the nearest feasible one).
 
@@ -177,8 +190,11 @@ def global_results(solver, targets: NDArray, seed: NDArray, tie_tolerance: float
     greedy_steps = np.array([greedy[t].info.get("step", 0.0) for t in used[1:]])
     upper = float(greedy_steps.max(initial=0.0))
     anchor_steps = anchor_out[1:, TR.O_STEP][solved[1:]]
-    path, info, largest = _plan(solver, tabs, seed, d_first, anchor_steps, anchor, beam_width,
-                                s)
+    path, info, largest = None, None, np.inf
+    for planner in (_plan_reach, _plan):  # two searches with different blind spots: the better
+        p, i, lg = planner(solver, tabs, seed, d_first, anchor_steps, anchor, beam_width, s)
+        if p is not None and lg < largest:
+            path, info, largest = p, i, lg
     if path is None or largest > upper:  # never worse than greedy
         return _relabel(greedy, "global", "greedy kept: the beam did not beat its largest step")
     steps = _steps(geo, seed, path)
@@ -196,6 +212,53 @@ def global_results(solver, targets: NDArray, seed: NDArray, tie_tolerance: float
     for t in np.flatnonzero(~usable):
         results[t] = _relabel([greedy[t]], "global", "")[0]
     return results
+
+
+def _plan_reach(solver, tabs: NDArray, seed: NDArray, d_first: float, greedy_steps: NDArray,
+                anchor, beam_width: int, s: dict
+                ) -> tuple[NDArray | None, NDArray | None, float]:
+    """Reachable-set search for the smallest threshold (exponential search up from twice
+    greedy's median step, then bisection to :data:`BISECTION_RELATIVE`), read-back,
+    smoothing. Returns (path, info, largest step after the first) or (None, None, inf)."""
+    geo = solver._geo
+    count = tabs.shape[0]
+    sets = np.zeros((count, 8, TR.MAX_R, TR.R_SIZE))
+    counts = np.zeros((count, 8), dtype=np.int64)
+    pieces = np.zeros((4096, TR.PC_SIZE))
+    hull = np.zeros((2, 3))
+    order = np.zeros(4096, dtype=np.int64)
+    cand = np.empty(14)
+    path = np.empty((count, 7))
+    info = np.empty((count, 3))
+
+    def feasible(d: float) -> bool:
+        died = TR.reach_forward(geo, tabs, seed, d, d_first, *anchor, sets, counts, pieces,
+                                hull, order, s["work"], s["buf"], s["roots"], cand)
+        if died >= 0:
+            return False
+        return TR.reach_back(geo, tabs, seed, d, d_first, sets, counts, path, info,
+                             s["work"], s["buf"], s["roots"], cand) < 0
+
+    upper = float(greedy_steps.max(initial=0.0))
+    lo, d = 0.0, max(2.0 * float(np.median(greedy_steps)) if count > 1 else 0.0,
+                     4 * TR.STEP_RESOLUTION)
+    while not feasible(d):
+        lo = d
+        if d >= 4.0 * max(upper, TR.STEP_RESOLUTION):
+            return None, None, np.inf
+        d *= 2.0
+    hi = d
+    while hi - lo > max(BISECTION_RELATIVE * hi, 2 * TR.STEP_RESOLUTION):
+        mid = 0.5 * (lo + hi)
+        if feasible(mid):
+            hi = mid
+        else:
+            lo = mid
+    feasible(hi)
+    largest = TR.smooth_path(geo, tabs, seed, path, info, SMOOTHING_SWEEPS, HOT_ROUNDS,
+                             d_first > hi, np.empty(count), s["work"], s["buf"], s["roots"],
+                             s["cand"])
+    return path, info, float(largest)
 
 
 def _plan(solver, tabs: NDArray, seed: NDArray, d_first: float, greedy_steps: NDArray,
