@@ -10,11 +10,17 @@ from testbed.robots import Robot
 
 
 def limit_margin(robot: Robot, q: ArrayLike) -> tuple[float, float]:
-    """Joint-limit margin of ``q``: min over joints of the distance to the nearer limit, in rad
-    and as a fraction of that joint's range (negative when outside the limits)."""
+    """Joint-limit margin of ``q``: min over the joints that have limits of the distance to the
+    nearer limit, in rad and as a fraction of that joint's range (negative when outside the
+    limits). Continuous joints have no limits and do not count; an arm of only continuous
+    joints has an infinite margin."""
     qv = np.asarray(q, dtype=np.float64)
-    distance = np.minimum(qv - robot.lower, robot.upper - qv)
-    return float(distance.min()), float((distance / (robot.upper - robot.lower)).min())
+    limited = ~np.asarray(getattr(robot, "continuous", np.zeros(robot.nq, bool)))
+    if not limited.any():
+        return float("inf"), float("inf")
+    lower, upper = robot.lower[limited], robot.upper[limited]
+    distance = np.minimum(qv[limited] - lower, upper - qv[limited])
+    return float(distance.min()), float((distance / (upper - lower)).min())
 
 
 def joint_path(rows) -> NDArray[np.float64]:
@@ -24,12 +30,31 @@ def joint_path(rows) -> NDArray[np.float64]:
     return np.array([np.full(width, np.nan) if v is None else v for v in rows], dtype=float)
 
 
-def wrapped_jumps(path: ArrayLike) -> NDArray[np.float64]:
-    """Per-step joint jump along a joint path (n, nq): the L∞ norm of the step with each joint
-    difference wrapped to (−π, π]. Length n − 1; NaN where either end is missing."""
+def joint_steps(robot: Robot, path: ArrayLike) -> NDArray[np.float64]:
+    """Per-step joint jump along a joint path (n, nq): the L∞ norm (rad) of each step.
+
+    A joint moves by the raw difference of its values: one whose range is shorter than 2π
+    cannot turn through ±π, so a move of 5.51 rad is 5.51 rad. Only a joint that can really
+    turn through ±π may be wrapped: a continuous joint counts its difference wrapped to
+    (−π, π]; a joint with a range of at least 2π counts the step to the representative of the
+    new value (mod 2π) within its limits nearest the previous value (the one the robot can
+    reach). Length n − 1; NaN where either end is missing.
+    """
     q = np.asarray(path, dtype=np.float64)
+    if q.ndim != 2 or len(q) < 2:
+        return np.empty(0)
     step = np.diff(q, axis=0)
-    step = wrap_angle(step)
+    continuous = np.asarray(getattr(robot, "continuous", np.zeros(q.shape[1], bool)))
+    wide = (robot.upper - robot.lower >= 2.0 * np.pi) & ~continuous
+    if continuous.any():
+        step[:, continuous] = wrap_angle(step[:, continuous])
+    for j in np.flatnonzero(wide):
+        prev, new = q[:-1, j], q[1:, j]
+        candidates = new[:, None] + 2.0 * np.pi * np.arange(-2, 3)[None, :]
+        reachable = (candidates >= robot.lower[j]) & (candidates <= robot.upper[j])
+        moves = np.where(reachable, np.abs(candidates - prev[:, None]), np.inf)
+        best = moves.min(axis=1)
+        step[:, j] = np.where(np.isfinite(best), best, np.abs(new - prev))
     return np.max(np.abs(step), axis=1)
 
 

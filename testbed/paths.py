@@ -7,6 +7,8 @@ as in Hu et al. 2020, Sec. 4 (one trapezoidal profile for position and orientati
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
@@ -83,3 +85,25 @@ def arc_path(points: NDArray, r0: NDArray, r1: NDArray, n: int,
         make_pose(rot, centre + radius * (np.cos(si * total) * e1 + np.sin(si * total) * e2))
         for rot, si in zip(rotations, s)
     ])
+
+
+def joint_space_path(waypoints: NDArray, max_step: float) -> NDArray[np.float64]:
+    """Configurations along the piecewise-linear joint path through ``waypoints`` (k, nq),
+    sampled so that no joint moves more than ``max_step`` (rad) between samples; the first
+    waypoint is row 0. Targets defined as the FK of such a path have a continuous solution by
+    construction, with steps ≤ ``max_step``."""
+    points = np.asarray(waypoints, dtype=np.float64)
+    rows = [points[:1]]
+    for a, b in itertools.pairwise(points):
+        count = max(1, int(np.ceil(np.abs(b - a).max() / max_step - 1e-9)))
+        s = np.arange(1, count + 1)[:, None] / count
+        rows.append(a + s * (b - a))
+    return np.vstack(rows)
+
+
+def random_waypoints(lower: NDArray, upper: NDArray, count: int, margin: float,
+                     rng: np.random.Generator) -> NDArray[np.float64]:
+    """``count`` configurations drawn uniformly within the limits shrunk by ``margin`` (rad)."""
+    lo = np.asarray(lower) + margin
+    hi = np.maximum(np.asarray(upper) - margin, lo)
+    return rng.uniform(lo, hi, size=(count, len(lo)))

@@ -32,8 +32,14 @@ import solvers
 from testbed.config import ExperimentConfig, RandomPosesTask, SelfMotionTask, TrajectoryTask
 from testbed.errors import TestbedError
 from testbed.metadata import system_metadata
-from testbed.metrics import elbow_steps, limit_margin, wrapped_jumps
-from testbed.paths import arc_path, circle_path, line_path
+from testbed.metrics import elbow_steps, joint_steps, limit_margin
+from testbed.paths import (
+    arc_path,
+    circle_path,
+    joint_space_path,
+    line_path,
+    random_waypoints,
+)
 from testbed.poses import wrap_angle
 from testbed.robots import Robot, load_robot
 from testbed.targets import random_reachable_targets
@@ -50,6 +56,7 @@ class TaskInstance:
     seeds: NDArray[np.float64] | None = None  # random poses: one per target
     start: NDArray[np.float64] | None = None  # trajectories: the first seed
     psis: NDArray[np.float64] | None = None  # self-motion sweep
+    reference: NDArray[np.float64] | None = None  # trajectories: the generating joint path
     jump_threshold: float = 0.1
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -84,6 +91,8 @@ def build_task(robot: Robot, task: Any, base_seed: int) -> TaskInstance:
         psis = np.linspace(-np.pi, np.pi, task.n_psi)
         return TaskInstance(task.name, task.kind, targets, psis=psis)
     assert isinstance(task, TrajectoryTask)
+    if task.path in ("joints", "random_joints"):
+        return _joint_path_task(robot, task, rng)
     start_q = robot.check_q(task.start_q, "start_q") if task.start_q is not None else \
         robot.random_q(rng) * 0.5 + robot.neutral * 0.5
     start_pose = robot.fk(start_q)
@@ -105,6 +114,22 @@ def build_task(robot: Robot, task: Any, base_seed: int) -> TaskInstance:
         start = dict(helper.branches(targets[0], task.initial_psi, labels=True))[branch]
     return TaskInstance(task.name, task.kind, targets, start=start,
                         jump_threshold=task.jump_threshold)
+
+
+def _joint_path_task(robot: Robot, task: TrajectoryTask, rng: np.random.Generator
+                     ) -> TaskInstance:
+    """Targets = FK of a joint path sampled at ``max_step`` (a continuous in-limits solution
+    exists by construction): through ``waypoints``, or ``waypoint_count`` random in-limit
+    configurations (limits shrunk by ``margin``). The first waypoint is the start."""
+    if task.path == "joints":
+        points = np.asarray(task.waypoints, dtype=np.float64)
+    else:
+        points = random_waypoints(robot.lower, robot.upper, task.waypoint_count, task.margin,
+                                  rng)
+    reference = joint_space_path(points, task.max_step)
+    targets = np.stack([robot.fk(q) for q in reference[1:]])
+    return TaskInstance(task.name, task.kind, targets, start=reference[0],
+                        reference=reference[1:], jump_threshold=task.jump_threshold)
 
 
 def _row(robot: Robot, variant: str, solver_name: str, inst: TaskInstance, rep: int, index: int,
@@ -168,6 +193,7 @@ def _verified_rows(solver, variant, inst, rep, tol, tick, timed) -> list[dict]:
 
 
 def _run_random(solver, variant, inst, rep, tol, tick) -> list[dict]:
+    """Random poses: every solve timed alone, back to back, verified after the block."""
     _warm(solver, inst.targets[0], inst.seeds[0])
     with _gc_paused():
         timed = [_timed_solve(solver, target, seed)
@@ -176,29 +202,44 @@ def _run_random(solver, variant, inst, rep, tol, tick) -> list[dict]:
 
 
 def _run_trajectory(solver, variant, inst, rep, tol, tick, helper) -> list[dict]:
+    """A trajectory solved by ``solver.solve_trajectory`` (each solver's own tracking: the
+    base class warm-starts every target from the previous answer; arm_angle applies its
+    ``continuity`` mode), timed as one call: each row's time is the call's time / n."""
     robot = solver.robot
-    _warm(solver, inst.targets[0], inst.start)
-    timed, path = [], []
-    current = inst.start
+    count = len(inst.targets)
+    try:
+        solver.solve_trajectory(inst.targets[:2], inst.start)  # warm-up, untimed
+    except Exception:
+        pass
     with _gc_paused():
-        for target in inst.targets:
-            timed.append(_timed_solve(solver, target, current))
-            q = None if timed[-1][0] is None else timed[-1][0].q
-            path.append(q)
-            if q is not None:
-                current = q
+        start = time.perf_counter_ns()
+        try:
+            results, error = solver.solve_trajectory(inst.targets, inst.start), ""
+        except Exception as exc:  # a solver that raises is recorded, the run goes on
+            results, error = [None] * count, f"{type(exc).__name__}: {exc}"
+        elapsed = time.perf_counter_ns() - start
+    timed = [(r, elapsed // count, error) for r in results]
     rows = _verified_rows(solver, variant, inst, rep, tol, tick, timed)
-    path = np.asarray([np.full(robot.nq, np.nan) if q is None else q for q in path])
-    jumps = np.concatenate([[np.nan], wrapped_jumps(path)])
+    path = np.asarray([np.full(robot.nq, np.nan) if r is None or r.q is None else r.q
+                       for r in results])
+    jumps = np.concatenate([[np.nan], joint_steps(robot, path)])
     elbow = np.concatenate([[np.nan], elbow_steps(robot, path)])
+    if inst.reference is not None:
+        reference = np.concatenate([[np.nan], joint_steps(robot, inst.reference)])
+    else:
+        reference = np.full(count, np.nan)
     if helper is not None:
         psi = np.array([helper.arm_angle(q) if np.all(np.isfinite(q)) else np.nan for q in path])
         dpsi = np.concatenate([[np.nan], wrap_angle(np.diff(psi))])
     else:
-        psi = dpsi = np.full(len(path), np.nan)
-    for row, jump, el, p, d in zip(rows, jumps, elbow, psi, dpsi):
-        row.update(step_jump=jump, elbow_step=el, psi=p, psi_step=d,
-                   jump_exceeds=bool(jump > inst.jump_threshold))
+        psi = dpsi = np.full(count, np.nan)
+    for row, result, jump, el, p, d, ref in zip(rows, results, jumps, elbow, psi, dpsi,
+                                                reference):
+        info = {} if result is None else result.info
+        row.update(step_jump=jump, elbow_step=el, psi=p, psi_step=d, reference_step=ref,
+                   jump_exceeds=bool(jump > inst.jump_threshold),
+                   claimed_discontinuity=bool(info.get("discontinuity", False)),
+                   min_step=float(info.get("min_step", np.nan)))
     return rows
 
 
@@ -218,7 +259,7 @@ def _run_self_motion(solver, variant, inst, rep, tol, tick) -> list[dict]:
         start = time.perf_counter_ns()
         path = solver.self_motion(target, inst.psis)
         elapsed = time.perf_counter_ns() - start
-        jumps = np.concatenate([[np.nan], wrapped_jumps(path)])
+        jumps = np.concatenate([[np.nan], joint_steps(robot, path)])
         for k, (psi, q) in enumerate(zip(inst.psis, path)):
             feasible = bool(np.all(np.isfinite(q)))
             verdict = verify(robot, target, q if feasible else None, tol)

@@ -10,9 +10,10 @@ import pytest
 
 import solvers
 from solvers.base import IKResult, Solver, Status
+from testbed import load_robot
 from testbed.cli import main
 from testbed.config import load_config
-from testbed.metrics import elbow_steps, limit_margin, shifted_geometric_mean, wrapped_jumps
+from testbed.metrics import elbow_steps, joint_steps, limit_margin, shifted_geometric_mean
 from testbed.paths import arc_path, trapezoidal_profile
 from testbed.poses import rot_x
 from testbed.report import write_report
@@ -115,8 +116,7 @@ def test_runner_recomputes_verdicts_and_survives_errors(tmp_path, doubles):
 def test_continuity_metrics_on_a_hand_made_path(nero):
     path = np.zeros((5, 7))
     path[3:, 1] = 0.5  # one jump of joint 2 by 0.5 rad between steps 2 and 3
-    path[4, 0] = 2 * np.pi  # a 2π wrap is not a jump
-    jumps = wrapped_jumps(path)
+    jumps = joint_steps(nero, path)
     np.testing.assert_allclose(jumps, [0, 0, 0.5, 0], atol=1e-12)
     steps = elbow_steps(nero, path)
     assert steps[0] == 0 and steps[2] > 0.0 and steps[3] == pytest.approx(0.0, abs=1e-12)
@@ -124,6 +124,36 @@ def test_continuity_metrics_on_a_hand_made_path(nero):
     assert margin == pytest.approx(0.5 * min(nero.upper - nero.lower))
     assert fraction == pytest.approx(0.5)
     assert shifted_geometric_mean([1.0, 1.0], 0.5) == pytest.approx(1.0)
+
+
+def test_a_joint_that_cannot_turn_through_pi_counts_its_raw_step(nero):
+    """NERO's joint 5 has a ±2.758 rad range: −2.755 → +2.758 is a 5.51 rad move, not 0.77."""
+    path = np.tile(nero.neutral, (2, 1))
+    path[0, 4], path[1, 4] = -2.755, 2.758
+    assert joint_steps(nero, path)[0] == pytest.approx(5.513, abs=1e-12)
+
+
+def test_a_continuous_joint_crossing_pi_counts_its_true_step():
+    from pathlib import Path
+
+    robot = load_robot(Path(__file__).parent / "data" / "srs7_continuous_wrist.urdf")
+    assert robot.continuous[6] and not robot.continuous[:6].any()
+    path = np.tile(robot.neutral, (3, 1))
+    path[0, 6], path[1, 6], path[2, 6] = 3.1, -3.1, -3.0
+    np.testing.assert_allclose(joint_steps(robot, path), [2 * np.pi - 6.2, 0.1], atol=1e-12)
+    path[1, 0] = 2.9  # a limited joint beside it still counts its raw step
+    assert joint_steps(robot, path)[0] == pytest.approx(2.9 - robot.neutral[0])
+    margin, _ = limit_margin(robot, path[0])  # the continuous joint has no limit to be near
+    assert margin == pytest.approx(min(robot.upper[:6] - robot.neutral[:6]))
+
+
+def test_a_joint_with_a_range_of_two_turns_steps_to_its_nearest_reachable_value():
+    robot = load_robot("ur5")  # joints 1, 2, 4-6 have ±2π
+    path = np.zeros((3, robot.nq))
+    path[0, 0], path[1, 0], path[2, 0] = 3.1, -3.1, -3.0  # −3.1 ≡ 3.183: 0.083 rad away
+    np.testing.assert_allclose(joint_steps(robot, path), [2 * np.pi - 6.2, 0.1], atol=1e-12)
+    path[0, 0], path[1, 0] = 6.2, 0.1  # 0.1 + 2π is beyond +2π: the joint must go back
+    assert joint_steps(robot, path)[0] == pytest.approx(6.1)
 
 
 def test_trapezoidal_arc_reaches_its_ends():

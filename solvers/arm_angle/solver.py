@@ -119,6 +119,10 @@ class ArmAngleSolver(Solver):
         self.solve_batch(target[None], self.robot.neutral[None])
         self.feasible_intervals(target)
         self.branches(target, 0.0)
+        if self._mode == K.MODE_OPTIMAL:  # the tracking kernels of solve_trajectory
+            path = np.stack([target, self.robot.fk(self.robot.neutral + 0.01)])
+            for mode in ("greedy", "global"):
+                self.solve_trajectory(path, self.robot.neutral, continuity=mode)
         self.compile_seconds = time.perf_counter() - start
 
     # ------------------------------------------------------------------ solving
