@@ -314,9 +314,12 @@ def greedy_step(geo, target, q_prev, tol, q_out, state, work, tabs, cand, out):
     smallest, _ = smallest_step(geo, target, q_prev, d_hu, work, tabs, buf, roots, first,
                                  cand)
     out[O_MIN] = smallest
-    if d_hu <= smallest + tol:
+    # ``smallest`` is above the true smallest step by at most STEP_RESOLUTION: the tolerance
+    # is applied from below it, so a step never exceeds the true smallest + ``tol``
+    radius = max(smallest, smallest + tol - STEP_RESOLUTION)
+    if d_hu <= radius:
         return code
-    box_limits(geo, q_prev, smallest + tol, work)
+    box_limits(geo, q_prev, radius, work)
     cache = state[S_CACHE:S_CACHE + 19]
     psi_prev = cache[7]
     weights = cache[11:18]
@@ -325,7 +328,7 @@ def greedy_step(geo, target, q_prev, tol, q_out, state, work, tabs, cand, out):
     status = code
     for e in range(8):
         s2, s4, s6 = _branch_signs(e)
-        if not _flip_possible(geo, q_prev, smallest + tol, s2, s6, c2, c6):
+        if not _flip_possible(geo, q_prev, radius, s2, s6, c2, c6):
             continue
         tab = tabs[:TAB_SIZE] if s4 > 0.0 else tabs[TAB_SIZE:]
         for c in range(5):  # Hu's optimum on the box arcs, then the singular arm angles

@@ -1,0 +1,153 @@
+"""Continuity of arm-angle trajectories: greedy steps against dense sampling of every branch,
+global tracking against the generating joint path, unavoidable jumps reported."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import solvers
+from solvers.arm_angle import BRANCH_LABELS
+from testbed import load_robot, verify
+from testbed.errors import SolverError
+from testbed.metrics import joint_steps
+from testbed.paths import joint_space_path
+
+TIE = 0.01  # the default tie_tolerance (rad)
+
+# (robot, name, waypoints): paths through the degenerate places of each arm, continuous by
+# construction (targets = FK of the joint path, steps ≤ 0.002 rad)
+HARSH = [
+    ("nero", "shoulder singularity, flipped shoulder within limits",
+     [[-0.8, 0.3, -0.5, 1, 0.4, 0.3, 0.2], [-0.8, -0.3, -0.5, 1, 0.4, 0.3, 0.2]]),
+    ("nero", "shoulder singularity, flipped shoulder beyond limits",
+     [[0.3, 0.3, -0.5, 1, 0.4, 0.3, 0.2], [0.3, -0.3, -0.5, 1, 0.4, 0.3, 0.2]]),
+    ("nero", "straight elbow",
+     [[0.2, 0.5, 0.3, 0.6, 0.4, 0.3, 0.2], [0.2, 0.5, 0.3, -0.6, 0.4, 0.3, 0.2]]),
+    ("nero", "wrist centre over axis 1",
+     [[0.3, -0.2, 0.0, 1.083, 0.4, 0.3, 0.2], [0.3, -0.8, 0.0, 1.083, 0.4, 0.3, 0.2]]),
+    ("iiwa14", "wrist singularity",
+     [[0.3, 0.6, -0.5, 1, 0.4, 0.3, 0.2], [0.3, 0.6, -0.5, 1, 0.4, -0.3, 0.2]]),
+    ("iiwa14", "shoulder singularity",
+     [[-0.8, 0.3, -0.5, 1, 0.4, 0.3, 0.2], [-0.8, -0.3, -0.5, 1, 0.4, 0.3, 0.2]]),
+]
+
+
+def _path(robot_name, waypoints):
+    robot = load_robot(robot_name)
+    reference = joint_space_path(np.array(waypoints, dtype=float), 0.002)
+    targets = np.stack([robot.fk(q) for q in reference[1:]])
+    return robot, reference, targets
+
+
+def _all_verified(robot, targets, results):
+    """Every answer verified by the harness (FK and limits), whatever the solver claims."""
+    return all(r.q is not None and verify(robot, t, r.q).success
+               for t, r in zip(targets, results))
+
+
+def _dense_smallest_step(solver, target, previous, count=20001):
+    """The smallest L∞ step from ``previous`` over every branch at ``count`` arm angles."""
+    psis = np.linspace(-np.pi, np.pi, count)
+    best = np.inf
+    for branch in BRANCH_LABELS:
+        q, within = solver.sweep(target, psis, branch)
+        if within.any():
+            best = min(best, float(np.abs(q[within] - previous).max(axis=1).min()))
+    return best
+
+
+@pytest.mark.parametrize("robot_name, name, waypoints", HARSH, ids=[h[1] for h in HARSH])
+def test_greedy_never_steps_more_than_any_branch_and_arm_angle_allow(robot_name, name,
+                                                                   waypoints):
+    robot, reference, targets = _path(robot_name, waypoints)
+    solver = solvers.make("arm_angle", robot)
+    results = solver.solve_trajectory(targets, reference[0], continuity="greedy")
+    assert _all_verified(robot, targets, results)
+    path = np.vstack([reference[:1], [r.q for r in results]])
+    steps = joint_steps(robot, path)
+    # a step ≤ the tolerance cannot break the rule: check the 12 largest others, and 4 more
+    over = np.flatnonzero(steps > TIE)
+    largest = over[np.argsort(steps[over])[::-1][:12]]
+    for t in largest:
+        dense = _dense_smallest_step(solver, targets[t], path[t])
+        assert steps[t] <= dense + TIE, f"sample {t}: step {steps[t]:.4f} > {dense:.4f} + tol"
+        assert results[t].info["min_step"] <= dense + 1e-6  # the exact smallest, not above
+    for t in np.random.default_rng(0).choice(len(targets), 4, replace=False):
+        assert steps[t] <= _dense_smallest_step(solver, targets[t], path[t]) + TIE
+    assert not any(r.info["discontinuity"] for r in results)
+
+
+@pytest.mark.parametrize("robot_name, name, waypoints", HARSH, ids=[h[1] for h in HARSH])
+def test_global_tracking_stays_within_twice_the_generating_step(robot_name, name, waypoints):
+    robot, reference, targets = _path(robot_name, waypoints)
+    solver = solvers.make("arm_angle", robot)
+    results = solver.solve_trajectory(targets, reference[0], continuity="global")
+    assert _all_verified(robot, targets, results)
+    path = np.vstack([reference[:1], [r.q for r in results]])
+    generating = joint_steps(robot, reference).max()
+    assert joint_steps(robot, path)[1:].max() <= 2.0 * generating
+    assert all(r.info["continuity"] == "global" for r in results)
+
+
+def test_one_millimetre_through_the_shoulder_singularity_is_a_small_step():
+    """The issue's example: q2 from +0.001 to −0.001 (a 1 mm tip move) moved 1.41 rad."""
+    robot = load_robot("nero")
+    solver = solvers.make("arm_angle", robot)
+    seed = np.array([-0.8, 0.001, -0.5, 1, 0.4, 0.3, 0.2])
+    moved = seed.copy()
+    moved[1] = -0.001
+    (greedy,) = solver.solve_trajectory([robot.fk(moved)], seed, continuity="greedy")
+    (planned,) = solver.solve_trajectory([robot.fk(moved)], seed, continuity="global")
+    assert verify(robot, robot.fk(moved), greedy.q) and verify(robot, robot.fk(moved), planned.q)
+    assert np.abs(greedy.q - seed).max() <= 0.002 + TIE
+    assert np.abs(planned.q - seed).max() == pytest.approx(0.002, abs=1e-4)
+    assert greedy.info["branch"][0] == -1  # the shoulder label flipped with q2
+    (old,) = solver.solve_trajectory([robot.fk(moved)], seed, continuity="none")
+    assert np.abs(old.q - seed).max() > 1.0  # Hu's rule as published keeps the label: a jump
+
+
+def test_an_unavoidable_jump_is_reported_with_the_smallest_possible_step():
+    robot = load_robot("nero")
+    solver = solvers.make("arm_angle", robot)
+    a = np.array([2.5, 0.3, -0.5, 1.0, 0.4, 0.3, 0.2])
+    b = np.array([-2.5, 0.3, -0.5, 1.0, 0.4, 0.3, 0.2])  # far in task space too
+    results = solver.solve_trajectory([robot.fk(a), robot.fk(b)], a, continuity="greedy")
+    jump = results[1]
+    assert verify(robot, robot.fk(b), jump.q) and jump.info["discontinuity"]
+    assert jump.info["min_step"] > 0.1
+    assert jump.info["step"] <= jump.info["min_step"] + TIE
+    assert "unavoidable jump" in jump.message
+    assert not results[0].info["discontinuity"]
+    planned = solver.solve_trajectory([robot.fk(a), robot.fk(b)], a, continuity="global")
+    assert planned[1].info["discontinuity"] and verify(robot, robot.fk(b), planned[1].q)
+
+
+def test_continuity_none_is_solve_from_the_previous_answer():
+    robot, reference, targets = _path("nero", HARSH[2][2])
+    solver = solvers.make("arm_angle", robot)
+    results = solver.solve_trajectory(targets[:50], reference[0], continuity="none")
+    current = reference[0]
+    for target, result in zip(targets[:50], results):
+        expected = solver.solve(target, current)
+        np.testing.assert_array_equal(result.q, expected.q)
+        current = expected.q
+
+
+def test_unreachable_samples_are_results_and_tracking_resumes():
+    robot, reference, targets = _path("nero", HARSH[2][2])
+    far = targets[10].copy()
+    far[:3, 3] += 5.0
+    targets = np.concatenate([targets[:10], far[None], targets[11:40]])
+    solver = solvers.make("arm_angle", robot)
+    for mode in ("greedy", "global"):
+        results = solver.solve_trajectory(targets, reference[0], continuity=mode)
+        assert results[10].status.value == "unreachable" and results[10].q is None
+        assert all(verify(robot, targets[i], r.q) for i, r in enumerate(results) if i != 10)
+        assert np.abs(results[11].q - results[9].q).max() < 0.01
+
+
+def test_an_unknown_continuity_mode_is_refused():
+    solver = solvers.make("arm_angle", load_robot("nero"))
+    with pytest.raises(SolverError, match="continuity"):
+        solver.solve_trajectory([solver.robot.fk(solver.robot.neutral)], continuity="smooth")
