@@ -1,31 +1,66 @@
-"""``eaik``: EAIK (analytical IK by subproblem decomposition) on the 6R arm left when one joint
-is locked; see :mod:`solvers.locked_joint` for the conventions and the lock policy."""
+"""``eaik``: EAIK (Ostermeier et al., "Automatic geometric decomposition for analytical inverse
+kinematics", IEEE RA-L 2025; analytical IK by subproblem decomposition) on a 7-DoF arm with one
+joint locked; see :mod:`solvers.locked_joint` for the conventions and the lock policy.
+
+Settings from EAIK's documentation (``eaik.IK_HP.HPRobot`` and the C++ ``EAIK.Robot`` it wraps):
+the whole 7R arm is given as ``H`` (7, 3) and ``P`` (8, 3) with the tip's zero-configuration
+rotation ``R6T`` and EAIK's own joint locking (``fixed_axes = [(j, value)]``), in double
+precision. EAIK remodels the reference points itself and flags least-squares solutions
+(``is_LS``): only the others are kept. One EAIK robot is built per locked value and cached.
+"""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from solvers.arm_angle.geometry import axes_at_zero
 from solvers.base import missing_package, optional_import
-from solvers.locked_joint import LockedJointSolver
+from solvers.locked_joint import LockedJointSolver, full_offsets
+from testbed.robots import Robot
 
-_eaik_hp, _IMPORT_ERROR = optional_import("eaik.IK_HP")  # optional extra "peers"
+_eaik, _IMPORT_ERROR = optional_import("eaik.pybindings.EAIK")  # optional extra "peers"
+
+
+def _eaik_robot(axes: NDArray, points: NDArray, home: NDArray, locked: int, value: float) -> Any:
+    """EAIK's robot for the 7R arm (axes, points at q = 0, tip pose) with joint ``locked``
+    (0-based) fixed at ``value``."""
+    return _eaik.Robot(np.ascontiguousarray(axes.T), np.ascontiguousarray(
+        full_offsets(points, home).T), home[:3, :3], [(locked, value)], True)
 
 
 class EAIKSolver(LockedJointSolver):
-    """EAIK on the locked-joint 6R chain (H, P from the model)."""
+    """EAIK on the arm with one joint locked by EAIK's ``fixed_axes``."""
 
     name = "eaik"
-    description = "EAIK subproblem-decomposition IK, one joint locked (extra: peers)"
+    description = "EAIK subproblem-decomposition IK, one joint locked natively (extra: peers)"
 
     @classmethod
     def skip(cls) -> str | None:
         return missing_package("EAIK", _IMPORT_ERROR)
 
-    def _candidates(self, value: float, target: NDArray[np.float64]) -> list[NDArray]:
-        axes, offsets, home = self.locked_chain(value)
-        robot = _eaik_hp.HPRobot(axes, offsets)  # EAIK remodels the reference points itself
-        goal = target.copy()
-        goal[:3, :3] = target[:3, :3] @ home[:3, :3].T
-        solution = robot.IK(goal)
-        return [q for q, ls in zip(np.asarray(solution.Q), solution.is_LS) if not ls]
+    @classmethod
+    def decomposition_problem(cls, robot: Robot, locked: int) -> str | None:
+        axes, points, home = axes_at_zero(robot)
+        lower, upper = robot.lower[locked], robot.upper[locked]
+        for value in (0.5 * (lower + upper), lower + 0.3 * (upper - lower)):
+            library = _eaik_robot(axes, points, home, locked, float(value))
+            if not library.has_known_decomposition():
+                return (f"EAIK knows no geometric decomposition of the remaining 6R arm "
+                        f"(kinematic family {library.get_kinematic_family()!r}); it would "
+                        f"raise at solve time")
+        return None
+
+    def _build(self, value: float) -> Any:
+        return _eaik_robot(self._axes, self._points, self._home, self._locked, value)
+
+    def _exact_solutions(self, library: Any, value: float,
+                         target: NDArray[np.float64]) -> NDArray[np.float64]:
+        solution = library.calculate_IK(target)
+        qs = solution.Q
+        ls = solution.is_LS
+        if any(ls):
+            return qs[~np.asarray(ls, dtype=bool)]
+        return qs

@@ -1,24 +1,56 @@
-"""``ik_geo``: ik-geo (Elias & Wen's subproblem IK, Rust) on the 6R arm left when one joint is
-locked; see :mod:`solvers.locked_joint`. For an S-R-S arm with joint 3 locked the chain is
-"spherical wrist, first two axes intersecting", which needs reference points at the
-intersections. ik-geo takes and returns rotations transposed relative to the usual
-``R_tip_to_base`` (checked by forward kinematics), so the target rotation is passed as ``Rᵀ``.
-Other locked joints or arms use its general 6R solver."""
+"""``ik_geo``: ik-geo (Elias & Wen, "IK-Geo: Unified robot inverse kinematics using subproblem
+decomposition", Mechanism and Machine Theory 2025; Rust, Python bindings) on a 7-DoF arm with one
+joint locked; see :mod:`solvers.locked_joint` for the conventions and the lock policy.
+
+ik-geo has no joint locking, so the 6R arm left at each locked value is built here (Rodrigues
+rotation of the later axes, :meth:`LockedJointSolver.locked_chain`) and cached per value. For an
+S-R-S arm with joint 1, 2 or 3 locked the chain is "spherical wrist, first two axes
+intersecting", the kinematic family ik-geo's documentation lists as
+``Robot.spherical_two_intersecting``; it needs reference points at the axis intersections.
+Other arms and locked joints are refused: ik-geo's general 6R solver ``Robot.gen_six_dof``
+returned no correct solution here (panda, joint 3 locked: 30 solutions flagged exact on 20
+targets, none within 1e-6 of the target by FK; NERO, joint 4 locked: none). ik-geo takes and
+returns rotations
+transposed relative to the usual ``R_tip_to_base`` (checked by forward kinematics), so the target
+rotation is passed as ``Rᵀ``; solutions it flags as least-squares are dropped.
+"""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from solvers.arm_angle.geometry import srs_geometry
 from solvers.base import missing_package, optional_import
-from solvers.locked_joint import LockedJointSolver, LockedOptions, intersection_points
+from solvers.locked_joint import LockedJointSolver, LockedOptions
+from testbed.errors import SolverError
 from testbed.robots import Robot
 
 ik_geo, _IMPORT_ERROR = optional_import("ik_geo")  # optional extra "peers"
+SPHERICAL_LOCKS = (0, 1, 2)
+"""Locked joints (0-based) of an S-R-S arm that leave a spherical-wrist 6R arm whose first two
+axes intersect (at the shoulder)."""
+
+
+def intersection_points(robot: Robot, axes: NDArray, points: NDArray) -> NDArray | None:
+    """Reference points at the axis intersections of an S-R-S arm (S for joints 1-3, the point
+    of axis 4 nearest S, W for joints 5-7), as subproblem decompositions need; None if the
+    robot is not S-R-S."""
+    try:
+        geometry = srs_geometry(robot)
+    except SolverError:
+        return None
+    out = points.copy()
+    out[0:3] = geometry.shoulder
+    out[4:7] = geometry.wrist0
+    out[3] = points[3] + axes[3] * ((geometry.shoulder - points[3]) @ axes[3])
+    return out
 
 
 class IKGeoSolver(LockedJointSolver):
-    """ik-geo on the locked-joint 6R chain."""
+    """ik-geo on the locked-joint 6R chain, one ik-geo robot per locked value (cached)."""
 
     name = "ik_geo"
     description = "ik-geo subproblem IK (Rust), one joint locked (extra: peers)"
@@ -27,17 +59,35 @@ class IKGeoSolver(LockedJointSolver):
     def skip(cls) -> str | None:
         return missing_package("ik-geo", _IMPORT_ERROR)
 
+    @classmethod
+    def decomposition_problem(cls, robot: Robot, locked: int) -> str | None:
+        try:
+            srs_geometry(robot)
+        except SolverError as exc:
+            return (f"the arm is not S-R-S ({exc}), and ik-geo's general 6R solver gave no "
+                    f"correct solution in our tests")
+        if locked not in SPHERICAL_LOCKS:
+            return (f"only joints {[j + 1 for j in SPHERICAL_LOCKS]} (shoulder) leave ik-geo's "
+                    f"'spherical wrist, first two axes intersecting' family; its general 6R "
+                    f"solver gave no correct solution in our tests")
+        return None
+
     def __init__(self, robot: Robot, options: LockedOptions | None = None) -> None:
         super().__init__(robot, options)
-        points = intersection_points(robot, self._axes, self._points)
-        self._spherical = points is not None and self._locked == 2
-        self._ref_points = points if self._spherical else None
+        self._ref_points = intersection_points(robot, self._axes, self._points)
 
-    def _candidates(self, value: float, target: NDArray[np.float64]) -> list[NDArray]:
+    def _build(self, value: float) -> tuple[Any, NDArray]:
         axes, offsets, home = self.locked_chain(value, self._ref_points)
-        factory = ik_geo.Robot.spherical_two_intersecting if self._spherical else \
-            ik_geo.Robot.gen_six_dof
-        robot = factory(axes, offsets)
-        rotation = target[:3, :3] @ home[:3, :3].T
+        return ik_geo.Robot.spherical_two_intersecting(axes, offsets), home[:3, :3].T.copy()
+
+    def _exact_solutions(self, library: tuple[Any, NDArray], value: float,
+                         target: NDArray[np.float64]) -> NDArray[np.float64]:
+        robot, home_rotation_t = library
+        rotation = target[:3, :3] @ home_rotation_t
         solutions = robot.get_ik(rotation.T, target[:3, 3])  # ik-geo's transposed convention
-        return [np.asarray(q) for q, ls in solutions if not ls]
+        exact = [q for q, ls in solutions if not ls]
+        qs = np.empty((len(exact), 7))
+        if exact:
+            qs[:, self._keep] = exact
+            qs[:, self._locked] = value
+        return qs

@@ -1,33 +1,41 @@
 """Shared machinery of the 6R analytical peers (EAIK, ik-geo) on 7-DoF arms: one joint locked.
 
-The locked arm is described in the product-of-exponentials convention those libraries use:
-unit axes ``H`` (6, 3) and offsets ``P`` (7, 3) between consecutive reference points on the
-axes at q = 0, in the base frame, with the tool frame's zero-configuration rotation assumed
-to be the identity. Locking joint j at value v rotates every later axis, point and the tool
-about axis j; the tool rotation is then removed from the target
-(``R_target · R_tool(v)ᵀ``). Geometry comes from the robot model (Pinocchio at q = 0), never
-from the libraries' URDF loaders (which assume a DH-aligned tip frame).
+The arm is described in the product-of-exponentials convention those libraries use: unit axes
+``H`` (7, 3) and reference points on the axes at q = 0, in the base frame, read from the robot
+model (Pinocchio at q = 0, :func:`solvers.arm_angle.geometry.axes_at_zero`), never from the
+libraries' URDF loaders (which assume a DH-aligned tip frame). The tip's rotation at q = 0 is
+``R_home``; every library is given it (or the target is right-multiplied by ``R_homeᵀ``).
 
 Lock policy (option ``lock``): ``seed`` tries the seed's value of the locked joint only;
-``scan`` tries it first, then values ``seed ± k·step`` within the joint's limits, nearest first.
-At the first value with an in-limits solution, the one nearest the seed is returned.
+``scan`` tries the seed's value first, then a fixed grid ``lower + k·step`` within the joint's
+limits, nearest to the seed first. The grid does not move with the seed, so the library robot
+built for each locked value is reused across solves (a bounded cache; EAIK and ik-geo build a
+robot in a few µs, about as long as they take to solve). At the first value with an in-limits
+exact solution, the one nearest the seed (Euclidean in joint space) is returned.
+
+Candidates are chosen without any forward kinematics: a library's exact (non-least-squares)
+solutions are taken as exact, shifted by 2π into the joint range where needed, and filtered by
+the joint limits in one vectorised pass; the harness verifies every answer afterwards
+(:func:`testbed.verify`), so an inexact "exact" solution shows as a false success.
 """
 
 from __future__ import annotations
 
 from abc import abstractmethod
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import NDArray
 
-from solvers.arm_angle.geometry import axes_at_zero, srs_geometry
+from solvers.arm_angle.geometry import axes_at_zero
 from solvers.base import IKResult, Solver, Status, option
 from testbed.errors import SolverError
 from testbed.robots import Robot
 
 TWO_PI = 2.0 * np.pi
+CACHE_SIZE = 4096
+"""Library robots kept per solver (one per locked value); the cache is emptied when full."""
 
 
 @dataclass(frozen=True)
@@ -36,41 +44,77 @@ class LockedOptions:
 
     locked_joint: int = option(3, "joint (1-based) held fixed; 3 suits an S-R-S arm")
     lock: str = option("seed", "locked value: the seed's only, or a scan", choices=("seed", "scan"))
-    step: float = option(0.05, "scan step of the locked joint (rad)")
-    pose_tolerance: float = option(1e-9, "max FK error (m, rotation-matrix entries) kept")
+    step: float = option(0.05, "spacing of the scan grid of the locked joint (rad)")
 
 
 class LockedJointSolver(Solver):
-    """Base of solvers that lock one joint of a 7-DoF arm and solve the remaining 6R exactly."""
+    """Base of solvers that lock one joint of a 7-DoF arm and solve the remaining 6R exactly.
+
+    Subclasses implement :meth:`_build` (the library object for one locked value) and
+    :meth:`_exact_solutions` (its exact solutions as full 7-joint vectors).
+    """
 
     Options = LockedOptions
 
     def __init__(self, robot: Robot, options: LockedOptions | None = None) -> None:
         super().__init__(robot, options)
-        self._locked = self.options.locked_joint - 1
+        opt = self.options
+        self._locked = opt.locked_joint - 1
         if not 0 <= self._locked < robot.nq:
-            raise SolverError(f"{self.name}: locked_joint must be in 1..{robot.nq}")
+            raise SolverError(f"{self.name}: option locked_joint must be in 1..{robot.nq}, got "
+                              f"{opt.locked_joint}")
+        if not opt.step > 0:
+            raise SolverError(f"{self.name}: option step must be > 0 rad, got {opt.step}")
         self._axes, self._points, self._home = axes_at_zero(robot)
-        self._keep = [i for i in range(robot.nq) if i != self._locked]
+        self._keep = np.array([i for i in range(robot.nq) if i != self._locked])
+        self._cache: dict[float, Any] = {}
+        j = self._locked
+        self._grid = np.arange(robot.lower[j], robot.upper[j] + 1e-12, opt.step)
+        # EAIK and ik-geo answer in (−π, π]: a 2π shift is needed only where a range leaves it
+        self._wrap = bool(np.any(robot.lower < -np.pi) or np.any(robot.upper > np.pi))
+        if opt.locked_joint != LockedOptions().locked_joint:  # the default: check_robot
+            reason = self.decomposition_problem(robot, self._locked)
+            if reason is not None:
+                raise SolverError(f"{self.name} cannot solve {robot.name} with joint "
+                                  f"{opt.locked_joint} locked: {reason}")
 
     @classmethod
     def check_robot(cls, robot: Robot) -> None:
         if robot.nq != 7:
             raise SolverError(f"{cls.name} locks one joint of a 7-DoF arm; {robot.name} has "
                               f"{robot.nq} joints")
+        continuous = getattr(robot, "continuous", None)
+        if continuous is not None and np.any(continuous):
+            raise SolverError(f"{cls.name}: {robot.name} has continuous joints, which the "
+                              f"locked-joint wrapper does not handle")
+        default = LockedOptions().locked_joint
+        reason = cls.decomposition_problem(robot, default - 1)
+        if reason is not None:
+            raise SolverError(f"{cls.name} cannot solve {robot.name} with joint {default} locked "
+                              f"(the default): {reason}")
 
+    @classmethod
+    def decomposition_problem(cls, robot: Robot, locked: int) -> str | None:
+        """Why the library cannot solve the 6R arm left with joint ``locked`` (0-based) fixed,
+        or None (default: no check)."""
+        return None
+
+    # ------------------------------------------------------------------ geometry
     def locked_chain(self, value: float, points: NDArray | None = None
                      ) -> tuple[NDArray, NDArray, NDArray]:
-        """(H (6, 3), P (7, 3), tool pose at q = 0) of the arm with the locked joint at ``value``;
-        ``points`` (7, 3) overrides the reference point on each axis."""
+        """(H (6, 3), P (7, 3), tool pose at q = 0) of the 6R arm with the locked joint at
+        ``value``, for libraries without native locking; ``points`` (7, 3) overrides the
+        reference point on each axis. Every later axis, point and the tool are rotated about
+        the locked axis (Rodrigues)."""
         j = self._locked
-        rot = pin.exp3(self._axes[j] * value)
+        axis = self._axes[j]
+        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        rot = np.eye(3) + np.sin(value) * k + (1 - np.cos(value)) * (k @ k)
         centre = self._points[j]
         axes = self._axes.copy()
         pts = (self._points if points is None else points).copy()
-        for i in range(j + 1, 7):
-            axes[i] = rot @ axes[i]
-            pts[i] = rot @ (pts[i] - centre) + centre
+        axes[j + 1:] = axes[j + 1:] @ rot.T
+        pts[j + 1:] = (pts[j + 1:] - centre) @ rot.T + centre
         home = self._home.copy()
         home[:3, :3] = rot @ self._home[:3, :3]
         home[:3, 3] = rot @ (self._home[:3, 3] - centre) + centre
@@ -78,61 +122,62 @@ class LockedJointSolver(Solver):
         offsets = np.vstack([kept[0], np.diff(kept, axis=0), home[:3, 3] - kept[-1]])
         return axes[self._keep], offsets, home
 
+    # ------------------------------------------------------------------ library hooks
     @abstractmethod
-    def _candidates(self, value: float, target: NDArray[np.float64]) -> list[NDArray]:
-        """Exact 6R solutions (6,) for the locked value (least-squares ones excluded)."""
+    def _build(self, value: float) -> Any:
+        """The library object solving the arm with the locked joint at ``value``."""
 
+    @abstractmethod
+    def _exact_solutions(self, library: Any, value: float,
+                         target: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Exact solutions ``(k, 7)`` (locked joint included, least-squares ones dropped)."""
+
+    def library_for(self, value: float) -> Any:
+        """The cached library object for a locked value (built on first use)."""
+        library = self._cache.get(value)
+        if library is None:
+            if len(self._cache) >= CACHE_SIZE:
+                self._cache.clear()
+            library = self._cache[value] = self._build(value)
+        return library
+
+    # ------------------------------------------------------------------ solving
     def _lock_values(self, seed: NDArray[np.float64]) -> list[float]:
-        j = self._locked
-        lo, hi, start = self.robot.lower[j], self.robot.upper[j], float(seed[j])
+        start = float(seed[self._locked])
         if self.options.lock == "seed":
             return [start]
-        values = [start]
-        count = int(np.ceil((hi - lo) / self.options.step))
-        for k in range(1, count + 1):
-            for v in (start + k * self.options.step, start - k * self.options.step):
-                if lo <= v <= hi:
-                    values.append(v)
-        return values
+        grid = self._grid
+        return [start, *grid[np.argsort(np.abs(grid - start), kind="stable")].tolist()]
 
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
-        robot = self.robot
-        lower, upper = robot.lower, robot.upper
+        lower, upper = self.robot.lower, self.robot.upper
         any_exact = False
-        for attempt, value in enumerate(self._lock_values(seed)):
-            best, best_d = None, np.inf
-            for cand in self._candidates(value, target):
-                q = np.insert(np.asarray(cand, dtype=np.float64), self._locked, value)
-                q = lower + np.mod(q - lower, TWO_PI)  # the 2π representative above lower
-                pose = robot.fk(q)
-                if np.abs(pose - target).max() > self.options.pose_tolerance:
-                    continue
-                any_exact = True
-                if np.any(q > upper):
-                    continue
-                d = float(np.linalg.norm(q - seed))
-                if d < best_d:
-                    best, best_d = q, d
-            if best is not None:
-                return IKResult(best, Status.SOLVED, attempt + 1, "closed form",
-                                {"locked_value": value, "lock_attempts": attempt + 1})
+        attempt = 0
+        for attempt, value in enumerate(self._lock_values(seed), start=1):
+            qs = self._exact_solutions(self.library_for(value), value, target)
+            if not len(qs):
+                continue
+            any_exact = True
+            if self._wrap:
+                qs = lower + np.mod(qs - lower, TWO_PI)  # the 2π representative above lower
+            inside = np.flatnonzero(((qs >= lower) & (qs <= upper)).all(axis=1))
+            if not len(inside):
+                continue
+            if len(inside) > 1:
+                diff = qs[inside] - seed
+                best = qs[inside[np.argmin(np.einsum("ij,ij->i", diff, diff))]]
+            else:
+                best = qs[inside[0]]
+            return IKResult(best, Status.SOLVED, attempt, "closed form",
+                            {"locked_value": value, "lock_attempts": attempt})
         if any_exact:
-            return IKResult(None, Status.JOINT_LIMITS, attempt + 1,
+            return IKResult(None, Status.JOINT_LIMITS, attempt,
                             "exact solutions exist but none within limits")
-        return IKResult(None, Status.UNREACHABLE, attempt + 1,
+        return IKResult(None, Status.UNREACHABLE, attempt,
                         "no exact solution for any locked value tried")
 
 
-def intersection_points(robot: Robot, axes: NDArray, points: NDArray) -> NDArray | None:
-    """Reference points at the axis intersections of an S-R-S arm (S for joints 1-3, the point
-    of axis 4 nearest S, W for joints 5-7), as subproblem decompositions need; None if the
-    robot is not S-R-S."""
-    try:
-        geometry = srs_geometry(robot)
-    except SolverError:
-        return None
-    out = points.copy()
-    out[0:3] = geometry.shoulder
-    out[4:7] = geometry.wrist0
-    out[3] = points[3] + axes[3] * ((geometry.shoulder - points[3]) @ axes[3])
-    return out
+def full_offsets(points: NDArray, home: NDArray) -> NDArray:
+    """P (n+1, 3) of the whole arm from its axis points (n, 3) and tip pose at q = 0: base →
+    point 1, point i → point i+1, point n → tip."""
+    return np.vstack([points[0], np.diff(points, axis=0), home[:3, 3] - points[-1]])

@@ -1,21 +1,34 @@
-"""``trac_ik``: TRAC-IK (pytracik bindings) on the robot's chain URDF (base → tip).
+"""``trac_ik``: TRAC-IK (Beeson & Ames, "TRAC-IK: An open-source library for improved solving of
+generic inverse kinematics", IEEE-RAS Humanoids 2015) through the pytracik bindings, on the
+robot's chain URDF (base → tip).
 
-TRAC-IK runs KDL's Newton solver and an SQP solver concurrently until ``timeout`` and accepts
-an answer when every twist component is within ``eps``. Its joint limits are stored in single
-precision, so an answer may lie up to ~5e-8 rad beyond a float64 limit: this wrapper clips
-the returned q to the robot's limits (a change far below the pose tolerances), and the harness
-then verifies the clipped q with its usual ±1e-9 rad.
+TRAC-IK runs KDL's Newton solver and an SQP solver concurrently until ``timeout`` and accepts a
+configuration when every component of the twist between the reached and the target pose (KDL's
+``diff``: the position difference and the rotation vector, in the base frame) is within ``eps``.
+Settings: the solve type ``Speed`` (return the first solution; TRAC-IK's default and the one its
+paper benchmarks) and its default ``timeout`` of 5 ms. ``eps`` is chosen so that TRAC-IK's own
+acceptance implies the testbed's default tolerance profile: a twist with every component
+≤ ε has ‖Δp‖ ≤ √3·ε and rotation angle ≤ √3·ε, so ε = 5e-6 gives ≤ 8.7e-6 m ≤ 1e-5 m and
+≤ 8.7e-6 rad ≤ 1e-4 rad (TRAC-IK's default 1e-5 allowed up to 1.7e-5 m, which failed the
+profile). Its claims are therefore held to the ``default`` profile.
+
+Joint limits: TRAC-IK stores them in single precision, and a float32 limit can lie up to
+~5e-8 rad outside the float64 one, so an answer at a limit could leave the robot's range. The
+limits given to TRAC-IK are therefore the float32 values nearest *inside* the robot's limits
+(at most ~2e-7 rad of range lost); its answers then respect the robot's limits as returned,
+with no clipping.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from solvers.base import IKResult, Solver, Status, missing_package, option, optional_import
-from testbed.poses import rotation_to_quat
+from testbed.errors import SolverError
 from testbed.robots import Robot
 
 pytracik, _IMPORT_ERROR = optional_import("pytracik")  # optional extra "peers"
@@ -27,9 +40,19 @@ SOLVE_TYPES = ("Speed", "Distance", "Manip1", "Manip2")
 class TracIKOptions:
     """Options of :class:`TracIKSolver`."""
 
-    timeout: float = option(0.005, "time budget of one solve (s)")
-    eps: float = option(1e-5, "acceptance on each twist component")
+    timeout: float = option(0.005, "time budget of one solve (s); TRAC-IK's default")
+    eps: float = option(5e-6, "acceptance on each twist component (m, rad); 5e-6 implies the "
+                              "default tolerance profile")
     solve_type: str = option("Speed", "TRAC-IK solve type", choices=SOLVE_TYPES)
+
+
+def limits_inside_float32(lower: NDArray, upper: NDArray) -> tuple[NDArray, NDArray]:
+    """The float32 values nearest to ``lower``/``upper`` that lie inside ``[lower, upper]``."""
+    lo = lower.astype(np.float32)
+    hi = upper.astype(np.float32)
+    lo = np.where(lo.astype(np.float64) < lower, np.nextafter(lo, np.float32(np.inf)), lo)
+    hi = np.where(hi.astype(np.float64) > upper, np.nextafter(hi, np.float32(-np.inf)), hi)
+    return lo.astype(np.float64), hi.astype(np.float64)
 
 
 class TracIKSolver(Solver):
@@ -39,26 +62,54 @@ class TracIKSolver(Solver):
     description = "TRAC-IK (KDL Newton + SQP, pytracik) on the chain URDF (extra: peers)"
     Options = TracIKOptions
     deterministic = False  # random restarts until a wall-clock timeout
-    tolerance = "trac_ik"  # it accepts each twist component ≤ eps, not ‖p − p*‖ ≤ 1e-5 m
 
     @classmethod
     def skip(cls) -> str | None:
         return missing_package("pytracik", _IMPORT_ERROR)
 
+    @classmethod
+    def check_robot(cls, robot: Robot) -> None:
+        continuous = getattr(robot, "continuous", None)
+        if continuous is not None and np.any(continuous):
+            raise SolverError(f"trac_ik: {robot.name} has continuous joints; this wrapper "
+                              f"passes TRAC-IK finite limits only")
+
     def __init__(self, robot: Robot, options: TracIKOptions | None = None) -> None:
         super().__init__(robot, options)
         opt = self.options
+        if not (opt.timeout > 0 and opt.eps > 0):
+            raise SolverError(f"trac_ik: options timeout and eps must be > 0, got "
+                              f"{opt.timeout} and {opt.eps}")
         self._solver = pytracik.TRAC_IK(robot.base, robot.tip, robot.chain.urdf, opt.timeout,
                                         opt.eps, getattr(pytracik.SolveType, opt.solve_type))
+        lo, hi = limits_inside_float32(robot.lower, robot.upper)
+        pytracik.set_joint_limits(self._solver, lo.tolist(), hi.tolist())
         self._lo32 = np.asarray(pytracik.get_joint_lower_bounds(self._solver))
         self._hi32 = np.asarray(pytracik.get_joint_upper_bounds(self._solver))
 
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
-        w, x, y, z = rotation_to_quat(target[:3, :3])
+        x, y, z, w = _quaternion_xyzw(target)
         start = np.clip(seed, self._lo32, self._hi32)
         out = pytracik.ik(self._solver, start, target[0, 3], target[1, 3], target[2, 3],
-                          x, y, z, w)  # pytracik takes the quaternion as (x, y, z, w)
+                          x, y, z, w)
         if out[0] < 0:
             return IKResult(None, Status.NOT_CONVERGED, 0, f"TRAC-IK returned {int(out[0])}")
-        q = np.clip(out[1:], self.robot.lower, self.robot.upper)
-        return IKResult(q, Status.SOLVED, 0, "TRAC-IK converged")
+        return IKResult(out[1:], Status.SOLVED, 0, "TRAC-IK converged")
+
+
+def _quaternion_xyzw(target: NDArray[np.float64]) -> tuple[float, float, float, float]:
+    """Unit quaternion ``(x, y, z, w)`` of the target's rotation (pytracik's order), by
+    Shepperd's method with plain floats (a few hundred ns, no array allocation)."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = target[:3, :3].tolist()
+    trace = m00 + m11 + m22
+    if trace > 0.0:
+        s = 2.0 * math.sqrt(1.0 + trace)
+        return (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s
+    if m00 >= m11 and m00 >= m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        return 0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s
+    if m11 >= m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        return (m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s
+    s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+    return (m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s
