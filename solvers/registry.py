@@ -21,6 +21,13 @@ REGISTRY: dict[str, str | type[Solver]] = {
     "trac_ik": "solvers.trac_ik:TracIKSolver",
     "eaik": "solvers.eaik_ik:EAIKSolver",
     "ik_geo": "solvers.ik_geo_ik:IKGeoSolver",
+    "rtb_lm": "solvers.rtb_ik:RTBLevenbergMarquardt",
+    "rtb_nr": "solvers.rtb_ik:RTBNewtonRaphson",
+    "rtb_gn": "solvers.rtb_ik:RTBGaussNewton",
+    "ikpy": "solvers.ikpy_ik:IKPySolver",
+    "pybullet": "solvers.pybullet_ik:PyBulletSolver",
+    "pink": "solvers.pink_ik:PinkSolver",
+    "drake": "solvers.drake_ik:DrakeSolver",
 }
 
 
