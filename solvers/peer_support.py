@@ -3,8 +3,8 @@
 - :func:`refuse_continuous`: a peer that passes finite limits only refuses continuous joints.
 - :func:`chain_urdf_file`: the robot's chain URDF written to a temporary file, for libraries
   that load a URDF from a path only (the file is removed afterwards).
-- :func:`quiet_stdout`: silences C/C++ code that prints to file descriptor 1 while a model is
-  loaded (pybullet's importer warnings); Python's own ``sys.stdout`` is untouched.
+- :func:`quiet_stdout`: silences C/C++ code that prints to file descriptors 1 and 2 while a
+  peer is imported or a model loaded (pybullet's banner and importer warnings).
 - :func:`check_library_model`: one forward-kinematics comparison at set-up, so that a library
   that read the URDF differently (another joint order, a dropped fixed joint) is refused with the
   reason instead of producing wrong answers.
@@ -50,18 +50,23 @@ def chain_urdf_file(robot: Robot) -> Iterator[Path]:
 
 @contextlib.contextmanager
 def quiet_stdout() -> Iterator[None]:
-    """Redirect file descriptor 1 to /dev/null for the duration (C-level prints)."""
+    """Redirect file descriptors 1 and 2 to /dev/null for the duration (C-level prints such
+    as pybullet's build banner and URDF importer warnings)."""
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
     try:
         with open(os.devnull, "w") as null:
             os.dup2(null.fileno(), 1)
+            os.dup2(null.fileno(), 2)
             try:
                 yield
             finally:
-                os.dup2(saved, 1)
+                os.dup2(saved[0], 1)
+                os.dup2(saved[1], 2)
     finally:
-        os.close(saved)
+        for fd in saved:
+            os.close(fd)
 
 
 def check_library_model(name: str, robot: Robot, fk: Callable[[NDArray], NDArray],

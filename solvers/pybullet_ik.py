@@ -17,10 +17,10 @@ converged answer off the target (a fixed rest pose kept every answer ~1e-3 m off
 Answers are clamped to the limits after each call (the null-space limits are soft).
 
 Measured (100 random targets, seed mid-range): the null-space form converges slowly (iiwa14
-70 %, NERO 48 % verified in 50 calls, 3-5 ms); without it and with ``joint_damping = 1e-6``
-(option ``null_space = false``) the same loop verifies 85 % / 78 % in ~80 µs, the limits then
-being kept by the clamping alone. The default follows the null-space form the comparison asks
-for; the other is a variant.
+70 %, NERO 48 % verified within 50 calls, 85 % / 71 % within 200, 3-7 ms); without it and with
+``joint_damping = 1e-6`` (options ``null_space = false, joint_damping = 1e-6``) the same loop
+verifies 85 % / 78 % in ~80 µs, the limits then being kept by the clamping alone. The default
+follows the null-space form, with 200 calls; the other is worth running as a variant.
 
 The tolerances are half the default profile's because PyBullet's link frames agree with
 Pinocchio's only to ~3e-8 m; the harness verifies every answer with Pinocchio anyway.
@@ -53,7 +53,7 @@ PACKAGE = MODULE = "pybullet"  # optional extra "peers"
 class PyBulletOptions:
     """Options of :class:`PyBulletSolver`."""
 
-    max_calls: int = option(50, "calculateInverseKinematics calls per solve")
+    max_calls: int = option(200, "calculateInverseKinematics calls per solve")
     iterations: int = option(20, "maxNumIterations of each call (PyBullet's default)")
     residual_threshold: float = option(1e-10, "residualThreshold of each call")
     null_space: bool = option(True, "null-space form with joint limits and ranges")

@@ -3,6 +3,8 @@
 Prints the median and p95 per-solve time of every solver on random reachable targets (seed =
 mid-range configuration), the ratios against ``arm_angle``, the one-time set-up (compile) cost,
 and the throughput of ``solve_batch``. Figures go to the run directory's summary as well.
+``overhead=True`` instead times every peer's wrapper against its bare library call
+(:mod:`testbed.overhead`).
 """
 
 from __future__ import annotations
@@ -21,8 +23,15 @@ from testbed.runner import run_experiment
 BENCH_SOLVERS = ("arm_angle", "pinocchio_dls", "mink")
 
 
-def run_bench(robot: str, n: int, batch: int, out: str | Path) -> dict:
-    """Run the benchmark and print the figures side by side; returns them as a dict."""
+def run_bench(robot: str, n: int, batch: int, out: str | Path, overhead: bool = False) -> dict:
+    """Run the benchmark and print the figures side by side; returns them as a dict.
+
+    With ``overhead``, run the wrapper-vs-bare-library timing of the peers instead
+    (``n`` targets, figures in ``out/overhead.json``)."""
+    if overhead:
+        from testbed.overhead import run_overhead
+
+        return run_overhead(robot, n, out)
     import solvers
     from testbed import load_robot, random_reachable_targets
 

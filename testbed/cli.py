@@ -91,7 +91,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from testbed.bench import run_bench
 
-    run_bench(args.robot, args.n, args.batch, args.out)
+    run_bench(args.robot, args.n, args.batch, args.out, overhead=args.overhead)
     return 0
 
 
@@ -195,6 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("-n", type=int, default=10_000, help="random targets per solver")
     bench.add_argument("--batch", type=int, default=100_000, help="targets in the batch test")
     bench.add_argument("--out", default="results/bench", help="run directory of the bench")
+    bench.add_argument("--overhead", action="store_true", help="peers: wrapper vs bare library")
     bench.set_defaults(func=_cmd_bench)
     repro = sub.add_parser("reproduce", help="reproduce a paper's comparison (hu2020)")
     repro.add_argument("paper", choices=["hu2020"])
