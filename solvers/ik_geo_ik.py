@@ -54,6 +54,7 @@ class IKGeoSolver(LockedJointSolver):
 
     name = "ik_geo"
     description = "ik-geo subproblem IK (Rust), one joint locked (extra: peers)"
+    solutions_include_locked = False
 
     @classmethod
     def skip(cls) -> str | None:
@@ -85,9 +86,4 @@ class IKGeoSolver(LockedJointSolver):
         robot, home_rotation_t = library
         rotation = target[:3, :3] @ home_rotation_t
         solutions = robot.get_ik(rotation.T, target[:3, 3])  # ik-geo's transposed convention
-        exact = [q for q, ls in solutions if not ls]
-        qs = np.empty((len(exact), 7))
-        if exact:
-            qs[:, self._keep] = exact
-            qs[:, self._locked] = value
-        return qs
+        return np.array([q for q, ls in solutions if not ls], dtype=np.float64).reshape(-1, 6)

@@ -53,10 +53,12 @@ class LockedJointSolver(Solver):
     """Base of solvers that lock one joint of a 7-DoF arm and solve the remaining 6R exactly.
 
     Subclasses implement :meth:`_build` (the library object for one locked value) and
-    :meth:`_exact_solutions` (its exact solutions as full 7-joint vectors).
+    :meth:`_exact_solutions` (its exact solutions, rows of 7 joints, or of the 6 unlocked ones
+    when ``solutions_include_locked`` is False).
     """
 
     Options = LockedOptions
+    solutions_include_locked: bool = True
 
     def __init__(self, robot: Robot, options: LockedOptions | None = None) -> None:
         super().__init__(robot, options)
@@ -70,6 +72,7 @@ class LockedJointSolver(Solver):
         self._axes, self._points, self._home = axes_at_zero(robot)
         self._keep = np.array([i for i in range(robot.nq) if i != self._locked])
         self._cache: dict[float, Any] = {}
+        self._columns_locked = -1 if self.solutions_include_locked else self._locked
         j = self._locked
         self._grid = np.arange(robot.lower[j], robot.upper[j] + 1e-12, opt.step)
         # EAIK and ik-geo answer in [−π, π]: a 2π shift is needed only where a range leaves it
@@ -132,7 +135,8 @@ class LockedJointSolver(Solver):
     @abstractmethod
     def _exact_solutions(self, library: Any, value: float,
                          target: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Exact solutions ``(k, 7)`` (locked joint included, least-squares ones dropped)."""
+        """Exact solutions (least-squares ones dropped): ``(k, 7)``, or ``(k, 6)`` without the
+        locked joint when ``solutions_include_locked`` is False."""
 
     def library_for(self, value: float) -> Any:
         """The cached library object for a locked value (built on first use)."""
@@ -160,10 +164,17 @@ class LockedJointSolver(Solver):
             if not len(qs):
                 continue
             any_exact = True
-            best = nearest_inside(qs, lower, upper, seed, self._wrap)
+            best = nearest_inside(qs, lower, upper, seed, self._wrap, self._columns_locked)
             if best < 0:
                 continue
-            q = wrap_above(qs[best], lower) if self._wrap else qs[best].copy()
+            if self._columns_locked < 0:
+                q = qs[best].copy()
+            else:
+                q = np.empty(self.robot.nq)
+                q[self._keep] = qs[best]
+                q[self._locked] = value
+            if self._wrap:
+                q = wrap_above(q, lower)
             return IKResult(q, Status.SOLVED, attempt, "closed form",
                             {"locked_value": value, "lock_attempts": attempt})
         if any_exact:
@@ -181,16 +192,19 @@ def full_offsets(points: NDArray, home: NDArray) -> NDArray:
 
 @njit(cache=True)
 def nearest_inside(qs: NDArray, lower: NDArray, upper: NDArray, seed: NDArray,
-                   wrap: bool) -> int:
-    """Index of the row of ``qs`` (k, n) within ``[lower, upper]`` nearest to ``seed``
-    (Euclidean), or −1 if none. With ``wrap``, each row is judged by its 2π representative
-    above ``lower`` (:func:`wrap_above`); ``qs`` is only read."""
+                   wrap: bool, locked: int) -> int:
+    """Index of the row of ``qs`` within ``[lower, upper]`` nearest to ``seed`` (Euclidean),
+    or −1 if none. Rows are full joint vectors (k, n) when ``locked < 0``, else (k, n − 1)
+    without the locked joint ``locked`` (whose value is the same for every row and so does not
+    change the ranking). With ``wrap``, each value is judged by its 2π representative above
+    its lower limit (:func:`wrap_above`); ``qs`` is only read."""
     best, best_d = -1, np.inf
     for i in range(qs.shape[0]):
         d = 0.0
         inside = True
-        for j in range(qs.shape[1]):
-            v = qs[i, j]
+        for c in range(qs.shape[1]):
+            j = c if locked < 0 or c < locked else c + 1
+            v = qs[i, c]
             if wrap:
                 v = lower[j] + (v - lower[j]) % TWO_PI
             if v < lower[j] or v > upper[j]:
