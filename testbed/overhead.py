@@ -241,7 +241,7 @@ def run_overhead(robot_name: str, n: int, out: str | Path | None = None) -> dict
                       "bare_median_us": bare, "ratio": ratio,
                       "ratio_of_means": float(wrapper_ns.mean() / bare_ns.mean())}
         print(f"{name:<10}{len(targets):>8}{wrapper:>12.1f}{bare:>10.1f}{ratio:>8.2f}  "
-              f"{'met' if ratio <= GOAL else f'missed by {ratio - GOAL:.2f}×'}")
+              f"{'met' if ratio <= GOAL else f'missed by {ratio - GOAL:.3f}×'}")
     for name, reason in skipped.items():
         print(f"{name:<10} skipped: {reason}")
     result = {"robot": robot_name, "goal": GOAL, "peers": rows, "skipped": skipped}
