@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solvers.base import IKResult, Solver, Status, option
-from solvers.peer_support import check_library_model, import_peer, missing_module, refuse_continuous
+from solvers.peer_support import check_library_model, import_peer, missing_module
 from testbed.errors import SolverError, SolverUnavailableError
 from testbed.robots import Robot
 
@@ -49,10 +49,6 @@ class DrakeSolver(Solver):
     @classmethod
     def skip(cls) -> str | None:
         return missing_module(PACKAGE, MODULE)
-
-    @classmethod
-    def check_robot(cls, robot: Robot) -> None:
-        refuse_continuous(cls.name, robot)
 
     def __init__(self, robot: Robot, options: DrakeOptions | None = None) -> None:
         super().__init__(robot, options)

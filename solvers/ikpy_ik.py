@@ -26,7 +26,6 @@ from solvers.peer_support import (
     check_library_model,
     import_peer,
     missing_module,
-    refuse_continuous,
 )
 from testbed.errors import SolverError
 from testbed.poses import position_error, rotation_error
@@ -54,10 +53,6 @@ class IKPySolver(Solver):
     @classmethod
     def skip(cls) -> str | None:
         return missing_module(PACKAGE, MODULE)
-
-    @classmethod
-    def check_robot(cls, robot: Robot) -> None:
-        refuse_continuous(cls.name, robot)
 
     def __init__(self, robot: Robot, options: IKPyOptions | None = None) -> None:
         super().__init__(robot, options)

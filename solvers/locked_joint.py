@@ -88,10 +88,6 @@ class LockedJointSolver(Solver):
         if robot.nq != 7:
             raise SolverError(f"{cls.name} locks one joint of a 7-DoF arm; {robot.name} has "
                               f"{robot.nq} joints")
-        continuous = getattr(robot, "continuous", None)
-        if continuous is not None and np.any(continuous):
-            raise SolverError(f"{cls.name}: {robot.name} has continuous joints, which the "
-                              f"locked-joint wrapper does not handle")
         default = LockedOptions().locked_joint
         reason = cls.decomposition_problem(robot, default - 1)
         if reason is not None:

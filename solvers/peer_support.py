@@ -1,6 +1,5 @@
 """Small helpers shared by the wrappers of third-party IK libraries (the ``peers`` extra).
 
-- :func:`refuse_continuous`: a peer that passes finite limits only refuses continuous joints.
 - :func:`chain_urdf_file`: the robot's chain URDF written to a temporary file, for libraries
   that load a URDF from a path only (the file is removed afterwards).
 - :func:`quiet_stdout`: silences C/C++ code that prints to file descriptors 1 and 2 while a
@@ -29,14 +28,6 @@ from numpy.typing import NDArray
 
 from testbed.errors import SolverError, SolverUnavailableError
 from testbed.robots import Robot
-
-
-def refuse_continuous(name: str, robot: Robot) -> None:
-    """Raise :class:`SolverError` if ``robot`` has continuous joints (``robot.continuous``)."""
-    continuous = getattr(robot, "continuous", None)
-    if continuous is not None and np.any(continuous):
-        raise SolverError(f"{name}: {robot.name} has continuous joints; this wrapper gives the "
-                          f"library finite joint limits only")
 
 
 @contextlib.contextmanager

@@ -21,7 +21,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from solvers.base import IKResult, Solver, Status, option
-from solvers.peer_support import import_peer, missing_module, refuse_continuous
+from solvers.peer_support import import_peer, missing_module
 from testbed.errors import SolverError
 from testbed.robots import Robot
 
@@ -66,10 +66,6 @@ class PinkSolver(Solver):
         if not _QP_SOLVERS:
             return "no supported qpsolvers backend installed (daqp, osqp, proxqp, quadprog)"
         return None
-
-    @classmethod
-    def check_robot(cls, robot: Robot) -> None:
-        refuse_continuous(cls.name, robot)
 
     def __init__(self, robot: Robot, options: PinkOptions | None = None) -> None:
         super().__init__(robot, options)

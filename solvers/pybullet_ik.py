@@ -41,7 +41,6 @@ from solvers.peer_support import (
     import_peer,
     missing_module,
     quiet_stdout,
-    refuse_continuous,
 )
 from testbed.errors import SolverError
 from testbed.robots import Robot
@@ -73,10 +72,6 @@ class PyBulletSolver(Solver):
     @classmethod
     def skip(cls) -> str | None:
         return missing_module(PACKAGE, MODULE)
-
-    @classmethod
-    def check_robot(cls, robot: Robot) -> None:
-        refuse_continuous(cls.name, robot)
 
     def __init__(self, robot: Robot, options: PyBulletOptions | None = None) -> None:
         super().__init__(robot, options)

@@ -35,7 +35,6 @@ from solvers.peer_support import (
     check_library_model,
     import_peer,
     missing_module,
-    refuse_continuous,
 )
 from testbed.errors import SolverError
 from testbed.robots import Robot
@@ -72,10 +71,6 @@ class RTBSolver(Solver):
     @classmethod
     def skip(cls) -> str | None:
         return missing_module(PACKAGE, MODULE)
-
-    @classmethod
-    def check_robot(cls, robot: Robot) -> None:
-        refuse_continuous(cls.name, robot)
 
     def __init__(self, robot: Robot, options: RTBOptions | None = None) -> None:
         super().__init__(robot, options)

@@ -69,13 +69,6 @@ class TracIKSolver(Solver):
     def skip(cls) -> str | None:
         return missing_package("pytracik", _IMPORT_ERROR)
 
-    @classmethod
-    def check_robot(cls, robot: Robot) -> None:
-        continuous = getattr(robot, "continuous", None)
-        if continuous is not None and np.any(continuous):
-            raise SolverError(f"trac_ik: {robot.name} has continuous joints; this wrapper "
-                              f"passes TRAC-IK finite limits only")
-
     def __init__(self, robot: Robot, options: TracIKOptions | None = None) -> None:
         super().__init__(robot, options)
         opt = self.options

@@ -6,7 +6,6 @@ available peer through the common checks as well."""
 from __future__ import annotations
 
 import json
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -17,7 +16,6 @@ from solvers.peer_support import (
     check_library_model,
     import_peer,
     missing_module,
-    refuse_continuous,
 )
 from testbed import load_robot, random_reachable_targets, verify
 from testbed.errors import SolverError, SolverUnavailableError
@@ -57,19 +55,6 @@ def test_ik_geo_refuses_a_lock_outside_its_family(nero):
     with pytest.raises(SolverError, match="only joints"):
         solvers.make("ik_geo", nero, locked_joint=4)
     assert solvers.make("ik_geo", nero, locked_joint=1)  # shoulder locks are in the family
-
-
-@pytest.mark.parametrize("name", ALL_PEERS)
-def test_continuous_joints_are_refused_with_the_reason(name):
-    _need(name)
-    fake = SimpleNamespace(name="wheel_arm", nq=7, continuous=np.array([True] + [False] * 6))
-    with pytest.raises(SolverError, match="continuous"):
-        solvers.solver_class(name).check_robot(fake)
-
-
-def test_refuse_continuous_accepts_robots_without_continuous_joints(nero):
-    refuse_continuous("x", nero)  # no attribute or an all-False mask: accepted
-    refuse_continuous("x", SimpleNamespace(name="arm", continuous=np.zeros(7, dtype=bool)))
 
 
 def test_nearest_inside_matches_a_numpy_reference():

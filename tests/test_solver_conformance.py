@@ -46,7 +46,13 @@ def test_random_reachable_targets_are_solved_and_verified(solver_name, robot_nam
 
 
 def test_deterministic_for_a_given_seed(solver_name):
-    solver = _make(solver_name, "nero")
+    """Equal (target, seed) give equal answers; a solver that also stops on a clock is given a
+    budget it never reaches, so its iteration cap decides (a clock is not deterministic)."""
+    import dataclasses
+
+    fields = {f.name for f in dataclasses.fields(solvers.solver_class(solver_name).Options)}
+    options = {"time_budget": 60.0} if "time_budget" in fields else {}
+    solver = solvers.make(solver_name, load_robot("nero"), **options)
     targets, _ = random_reachable_targets(solver.robot, 3, seed=5)
     for target in targets:
         a = solver.solve(target, solver.robot.neutral)
