@@ -226,7 +226,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from testbed.bench import run_bench
 
     _load_robot(args.robot)
-    run_bench(args.robot, args.n, args.batch, _writable_dir(args.out, "--out"))
+    run_bench(args.robot, args.n, args.batch, _writable_dir(args.out, "--out"),
+              overhead=args.overhead)
     return 0
 
 
@@ -353,6 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--batch", type=_int_in(1, 10_000_000), default=100_000,
                        help="targets in the batch test")
     bench.add_argument("--out", default="results/bench", help="run directory of the bench")
+    bench.add_argument("--overhead", action="store_true", help="peers: wrapper vs bare library")
     repro = command("reproduce", "reproduce a paper's comparison (hu2020)", _cmd_reproduce)
     repro.add_argument("paper", choices=["hu2020"])
     repro.add_argument("--out", help="output directory (default results/<paper>)")

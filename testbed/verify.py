@@ -81,7 +81,9 @@ def verify(robot: Robot, target: ArrayLike, q: ArrayLike | None,
     bottom row exactly [0, 0, 0, 1], RᵀR = I to 1e-9, det R = +1): no configuration reaches a
     scaled, sheared or reflected "pose", so a non-rigid target is never verified (its errors
     are still reported when it is a finite 4×4). ``q = None`` (no answer) and non-finite ``q``
-    are failures with infinite errors.
+    are failures with infinite errors. A continuous joint (``robot.continuous``) is never
+    beyond its limits: any finite angle is a valid angle of it, whether or not it lies in
+    ``±robot.continuous_range`` (``Robot.limit_violation``).
     """
     tol = TOLERANCES[tol] if isinstance(tol, str) else tol
     target, defect = _target_defect(target)
