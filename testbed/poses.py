@@ -14,14 +14,17 @@ The target contract (:func:`check_pose`, :func:`check_poses`, :func:`valid_pose_
 A target is accepted when it is an array of real numbers (integers or floats; not complex,
 bool, strings or objects that do not convert) of shape (4, 4) with
 
-1. every entry finite;
+1. every entry finite, and every translation entry ``|p_i| ≤ MAX_TRANSLATION`` (1e9 m);
 2. the bottom row exactly ``[0, 0, 0, 1]``;
 3. ``|(RᵀR − I)_ij| ≤ POSE_TOLERANCE`` (1e-9) for every entry (orthonormal: no scale, no
    shear), each entry of ``RᵀR`` computed as ``R_0i R_0j + R_1i R_1j + R_2i R_2j`` in that order;
 4. ``det R > 0`` (a rotation, not a reflection), ``det R`` computed by cofactors of row 0.
 
-The translation is not bounded: a rigid target a kilometre away is valid and simply
-unreachable. Anything else raises :class:`InvalidPoseError` saying which rule failed. The
+A rigid target a kilometre (or a million kilometres) away is valid and simply unreachable; the
+bound on the translation only keeps every squared distance a solver forms far from overflow
+(|p|² overflows beyond 1.3e154 m, and roboticstoolbox's compiled Gauss-Newton crashes the
+process on a target 1.7e308 m away). Anything else raises :class:`InvalidPoseError` saying
+which rule failed. The
 arm-angle kernels apply the same rules with the same arithmetic
 (``solvers.arm_angle.kernels.bad_input``), so the compiled and the Python check agree on every
 input. Accepted targets are returned as C-contiguous, aligned, writeable float64 arrays (the
@@ -55,6 +58,9 @@ POSE_TOLERANCE = 1e-9
 
 MAX_JOINT_ABS = 1e6
 """Largest accepted ``|q_i|`` (rad) of a seed or joint vector given to a solver."""
+
+MAX_TRANSLATION = 1e9
+"""Largest accepted ``|p_i|`` (m) of a target's translation (rule 1 above)."""
 
 _REAL_KINDS = "fiu"  # float, signed and unsigned integers
 
@@ -142,6 +148,10 @@ def pose_defect(pose: NDArray[np.float64]) -> str | None:
     if not all(v - v == 0.0 for v in flat):  # NaN and ±inf give NaN
         where = [f"[{k // 4}, {k % 4}]" for k, v in enumerate(flat) if not v - v == 0.0]
         return f"entries {', '.join(where[:4])} are NaN or infinite"
+    far = [k for k in range(3) if not abs(rows[k][3]) <= MAX_TRANSLATION]
+    if far:
+        return (f"translation entry [{far[0]}, 3] = {rows[far[0]][3]:.3g} m is beyond "
+                f"±{MAX_TRANSLATION:g} m")
     bottom = rows[3]
     if bottom != [0.0, 0.0, 0.0, 1.0]:
         return (f"bottom row must be exactly [0, 0, 0, 1], got "
@@ -185,7 +195,8 @@ def valid_pose_rows(values: ArrayLike, name: str = "targets"
     row, whether it meets rules 1-4; a bad row only marks itself."""
     arr = pose_batch(values, name)
     with np.errstate(invalid="ignore", over="ignore"):
-        finite = np.isfinite(arr).all(axis=(1, 2))
+        finite = np.isfinite(arr).all(axis=(1, 2)) & \
+            (np.abs(arr[:, :3, 3]) <= MAX_TRANSLATION).all(axis=1)
         bottom = (arr[:, 3, 0] == 0.0) & (arr[:, 3, 1] == 0.0) & (arr[:, 3, 2] == 0.0) \
             & (arr[:, 3, 3] == 1.0)
         rot = arr[:, :3, :3]

@@ -28,6 +28,7 @@ from testbed.errors import (
 )
 from testbed.poses import (
     MAX_JOINT_ABS,
+    MAX_TRANSLATION,
     POSE_TOLERANCE,
     check_joints,
     check_pose,
@@ -80,6 +81,8 @@ def _hostile_targets(robot) -> dict[str, object]:
     reflected[:3, :3] = reflected[:3, :3] @ np.diag([1.0, 1.0, -1.0])
     out["reflection"] = reflected
     out["overflowing rotation"] = _pose(np.full((3, 3), 1e200))
+    out["translation 1e10 m"] = _pose(translation=[0.0, 1e10, 0.0])
+    out["translation 1.7e308 m"] = _pose(translation=[1.7e308, -1.7e308, 1.7e308])
     return out
 
 
@@ -95,6 +98,8 @@ def _variants():
            ("eaik[lock=scan]", "eaik", {"lock": "scan", "step": 0.2}),
            ("ik_geo[lock=seed]", "ik_geo", {"lock": "seed"}),
            ("ik_geo[lock=scan]", "ik_geo", {"lock": "scan", "step": 0.2})]
+    named = {v[1] for v in out}
+    out += [(name, name, {}) for name in solvers.available() if name not in named]
     return [v for v in out if v[1] in solvers.available()]
 
 
@@ -115,7 +120,8 @@ def test_every_broken_rule_raises_invalid_pose_naming_it(nero):
                 "bottom row [0,0,0,2]": "bottom row", "bottom row [0,0,1e-12,1]": "bottom row",
                 "bottom row zero": "bottom row", "R*2": "orthonormal",
                 "R*(1+1e-8)": "orthonormal", "R*0": "orthonormal", "shear": "orthonormal",
-                "reflection": "reflection", "overflowing rotation": "orthonormal"}
+                "reflection": "reflection", "overflowing rotation": "orthonormal",
+                "translation 1e10 m": "beyond", "translation 1.7e308 m": "beyond"}
     hostile = _hostile_targets(nero)
     assert set(hostile) == set(expected)
     for label, value in hostile.items():
@@ -144,14 +150,16 @@ def test_tolerance_is_1e9_on_each_entry_of_rtr_minus_i():
     # R = diag(1 + ε, 1, 1): (RᵀR − I)_00 = 2ε + ε²
     assert pose_defect(_pose(np.diag([1 + 0.45e-9, 1.0, 1.0]))) is None
     assert "orthonormal" in pose_defect(_pose(np.diag([1 + 0.55e-9, 1.0, 1.0])))
-    far = _pose(translation=[1e300, -1e300, 1e300])  # rigid, finite: valid (and unreachable)
+    far = _pose(translation=[1e9, -1e9, 1e9])  # rigid, within 1e9 m: valid (and unreachable)
     assert pose_defect(far) is None
+    assert "beyond" in pose_defect(_pose(translation=[np.nextafter(1e9, 2e9), 0.0, 0.0]))
 
 
 def test_kernel_check_equals_the_python_check_on_boundary_cases(nero):
     """The compiled ``bad_input`` and ``testbed.poses`` decide alike, bit for bit, on rotations
     perturbed to straddle the tolerance, bottom rows off by one ulp and seeds around 1e6."""
     assert K.POSE_TOLERANCE == POSE_TOLERANCE and K.MAX_JOINT_ABS == MAX_JOINT_ABS
+    assert K.MAX_TRANSLATION == MAX_TRANSLATION
     rng = np.random.default_rng(0)
     targets, _ = random_reachable_targets(nero, 400, seed=2)
     seed = nero.neutral.copy()
@@ -162,6 +170,9 @@ def test_kernel_check_equals_the_python_check_on_boundary_cases(nero):
             t[:3, :3] += rng.normal(size=(3, 3)) * scale
             if k % 5 == 0:
                 t[3, rng.integers(4)] = np.nextafter(t[3, 0], 1.0)
+            if k % 7 == 0:
+                t[rng.integers(3), 3] = rng.choice([-1.0, 1.0]) * np.nextafter(
+                    MAX_TRANSLATION, rng.choice([0.0, np.inf]))
             python_bad = pose_defect(t) is not None
             disagreements += python_bad != K.bad_input(t, seed)
             rejected += python_bad
@@ -353,7 +364,7 @@ def test_peers_on_robots_they_cannot_handle_refuse_at_construction():
 
 def test_far_targets_and_large_seeds_are_results_not_exceptions(nero, capfd):
     for _, solver in [(v[0], solvers.make(v[1], nero, **v[2])) for v in VARIANTS]:
-        for distance in (1e3, 1e100, 1e300):
+        for distance in (1e3, 1e6, MAX_TRANSLATION):
             result = solver.solve(_pose(translation=[distance, 0.0, 0.0]))
             assert result.status is not Status.ERROR, (solver.name, result.message)
             assert not result.success

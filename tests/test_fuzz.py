@@ -3,7 +3,8 @@
 Hostile targets (wrong shapes and types, complex, NaN/inf, overflowing entries, bottom rows
 off, scaled, sheared and reflected rotations, rotations perturbed around the 1e-9 tolerance,
 odd memory layouts) and hostile seeds (wrong length, NaN, beyond ±1e6, outside the limits),
-mixed with valid reachable and valid unreachable (≥ 3 m away) targets. For every case:
+mixed with valid reachable and valid unreachable (3 m to 1e9 m away) targets; translations
+beyond the contract's 1e9 m bound (up to 1.7e308) are among the hostile ones. For every case:
 
 * no exception other than the contract's (``InvalidPoseError`` / ``InvalidJointsError``) leaves
   ``solve``, and the contract's is raised exactly when the input breaks it;
@@ -33,7 +34,7 @@ from solvers import Status
 from solvers.base import BATCH_STATUSES
 from testbed import load_robot, verify
 from testbed.errors import InvalidJointsError, InvalidPoseError, TestbedError
-from testbed.poses import MAX_JOINT_ABS, pose_defect, quat_to_rotation
+from testbed.poses import MAX_JOINT_ABS, MAX_TRANSLATION, pose_defect, quat_to_rotation
 
 SCALE = float(os.environ.get("IK_FUZZ_SCALE", "1"))
 REPORT = os.environ.get("IK_FUZZ_REPORT")
@@ -41,6 +42,7 @@ ROBOT = load_robot("nero")
 UNREACHABLE_DISTANCE = 3.0  # m; NERO reaches 0.74 m
 EXAMPLES = {"arm_angle": 1500, "arm_angle_fixed": 300, "arm_angle_grid": 100,
             "pinocchio_dls": 80, "mink": 60, "trac_ik": 60, "eaik": 80, "ik_geo": 80}
+OTHERS = 30  # examples of every other registered solver (the peers)
 OPTIONS = {"pinocchio_dls": {"time_budget": 0.01}, "mink": {"time_budget": 0.01},
            "trac_ik": {"timeout": 0.002}}
 COUNTS: dict[str, Counter] = defaultdict(Counter)
@@ -73,7 +75,8 @@ def unreachable(draw) -> np.ndarray:
     direction = np.asarray(draw(st.tuples(unit, unit, unit)))
     norm = np.linalg.norm(direction)
     direction = direction / norm if norm > 1e-3 else np.array([1.0, 0, 0])
-    distance = 10.0 ** draw(st.floats(np.log10(UNREACHABLE_DISTANCE), 300.0))
+    distance = 10.0 ** draw(st.floats(np.log10(UNREACHABLE_DISTANCE), np.log10(MAX_TRANSLATION)))
+    direction = direction / max(1.0, np.abs(direction).max())  # every |p_i| ≤ the bound
     pose[:3, 3] = direction * distance
     return pose
 
@@ -83,7 +86,7 @@ def non_rigid(draw) -> np.ndarray:
     """A reachable pose spoilt in one of the ways the contract forbids."""
     pose = draw(reachable())
     how = draw(st.sampled_from(["scale", "shear", "reflect", "bottom", "nan", "inf", "huge",
-                                "zero"]))
+                                "zero", "far"]))
     if how == "scale":
         factor = draw(st.one_of(st.floats(0.0, 0.999), st.floats(1.001, 1e6),
                                 st.floats(-10.0, -0.001), st.sampled_from([1 + 1e-8, 1 - 1e-8])))
@@ -96,6 +99,9 @@ def non_rigid(draw) -> np.ndarray:
     elif how == "reflect":
         pose[:3, :3] = pose[:3, :3] @ np.diag(draw(st.sampled_from(
             [[1.0, 1.0, -1.0], [-1.0, 1.0, 1.0], [-1.0, -1.0, -1.0]])))
+    elif how == "far":  # beyond the translation bound, up to the largest float
+        pose[draw(st.integers(0, 2)), 3] = draw(st.sampled_from([-1.0, 1.0])) * draw(
+            st.floats(MAX_TRANSLATION, 1.7e308, exclude_min=True))
     elif how == "bottom":
         k = draw(st.integers(0, 3))
         pose[3, k] = draw(finite.filter(lambda v, k=k: v != (1.0 if k == 3 else 0.0)))
@@ -238,11 +244,11 @@ def _check_case(name, solver, kind, target, seed_kind, seed) -> None:
         counts["claimed and verified"] += 1
 
 
-@pytest.mark.parametrize("name", [n for n in EXAMPLES if n in solvers.available()])
+@pytest.mark.parametrize("name", solvers.available())
 def test_hostile_inputs(name, capfd):
     solver = _solver(name)
 
-    @settings(max_examples=max(1, int(EXAMPLES[name] * SCALE)), **_settings)
+    @settings(max_examples=max(1, int(EXAMPLES.get(name, OTHERS) * SCALE)), **_settings)
     @given(targets, seeds())
     def run(case, seed_case):
         _check_case(name, solver, *case, *seed_case)

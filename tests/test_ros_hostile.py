@@ -25,9 +25,9 @@ from testbed import load_robot, random_reachable_targets  # noqa: E402
 from testbed.poses import make_pose, rotation_to_quat  # noqa: E402
 from testbed.ros_node import IKNode  # noqa: E402
 
-SOLVERS = [s for s in ("arm_angle", "arm_angle_fixed", "arm_angle_grid", "pinocchio_dls",
-                       "mink", "trac_ik", "eaik", "ik_geo") if s in solvers.available()]
-OPTIONS = {"pinocchio_dls": {"time_budget": 0.02}, "mink": {"time_budget": 0.02}}
+SOLVERS = solvers.available()
+OPTIONS = {"pinocchio_dls": {"time_budget": 0.02}, "mink": {"time_budget": 0.02},
+           "trac_ik": {"timeout": 0.05}}
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +107,10 @@ def test_node_survives_a_burst_of_hostile_messages(ros, name):
         burst(_hostile_angles(), psi_pub)  # before any target: skipped
         assert node.accepted == 0 and received == []
         start_q = node.q.copy()
-        burst([good], pose_pub)
+        for _ in range(1 if node.solver.deterministic else 5):  # random restarts may miss
+            burst([good], pose_pub)
+            if node.accepted:
+                break
         assert _spin_until(executor, lambda: len(received) >= 1), f"{name}: no joint state"
         assert node.accepted == 1 and not np.array_equal(node.q, start_q)
         burst([*_hostile_poses(targets[0]), good], pose_pub)

@@ -227,20 +227,22 @@ def _arcs_of_width(buf, row, n):
 @kernel
 def bad_input(target, seed):
     """True unless ``target`` meets the target contract of :mod:`testbed.poses` and ``seed``
-    the joint-vector contract: a 4×4 with the bottom row exactly [0, 0, 0, 1], a finite
-    translation, |(RᵀR − I)_ij| ≤ :data:`POSE_TOLERANCE` for every entry and det R > 0, and a
-    7-vector with every |q_j| ≤ :data:`MAX_JOINT_ABS`. Each entry of RᵀR and the determinant
-    are computed with the operations and order of ``testbed.poses`` (no fused multiply-add), so
-    the compiled and the Python check decide alike. A non-finite rotation entry makes a
-    diagonal entry of RᵀR non-finite, which the ≤ comparison rejects; a finite x has x − x = 0.
+    the joint-vector contract: a 4×4 with the bottom row exactly [0, 0, 0, 1], every
+    translation entry |p_i| ≤ :data:`MAX_TRANSLATION`, |(RᵀR − I)_ij| ≤ :data:`POSE_TOLERANCE`
+    for every entry and det R > 0, and a 7-vector with every |q_j| ≤ :data:`MAX_JOINT_ABS`.
+    Each entry of RᵀR and the determinant are computed with the operations and order of
+    ``testbed.poses`` (no fused multiply-add), so the compiled and the Python check decide
+    alike. A non-finite rotation entry makes a diagonal entry of RᵀR non-finite, which the ≤
+    comparison rejects (as it rejects NaN everywhere).
     """
     if target.shape[0] != 4 or target.shape[1] != 4 or seed.shape[0] != 7:
         return True
     if target[3, 0] != 0.0 or target[3, 1] != 0.0 or target[3, 2] != 0.0 or \
             target[3, 3] != 1.0:
         return True
-    t0, t1, t2 = target[0, 3], target[1, 3], target[2, 3]
-    if not (t0 - t0) + (t1 - t1) + (t2 - t2) == 0.0:
+    bound = MAX_TRANSLATION
+    if not (abs(target[0, 3]) <= bound and abs(target[1, 3]) <= bound
+            and abs(target[2, 3]) <= bound):
         return True
     a, b, c = target[0, 0], target[0, 1], target[0, 2]
     d, e, f = target[1, 0], target[1, 1], target[1, 2]
@@ -460,6 +462,7 @@ def entry(buffer, target, seed, q_out):
 # ------------------------------------------------------------------ input contract, batches
 POSE_TOLERANCE = 1e-9  # testbed.poses.POSE_TOLERANCE (a test checks they are equal)
 MAX_JOINT_ABS = 1e6  # testbed.poses.MAX_JOINT_ABS (a test checks they are equal)
+MAX_TRANSLATION = 1e9  # testbed.poses.MAX_TRANSLATION (a test checks they are equal)
 
 
 @register
