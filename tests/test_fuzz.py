@@ -33,7 +33,7 @@ import solvers
 from solvers import Status
 from solvers.base import BATCH_STATUSES
 from testbed import load_robot, verify
-from testbed.errors import InvalidJointsError, InvalidPoseError, TestbedError
+from testbed.errors import InvalidJointsError, InvalidPoseError
 from testbed.poses import MAX_JOINT_ABS, MAX_TRANSLATION, pose_defect, quat_to_rotation
 
 SCALE = float(os.environ.get("IK_FUZZ_SCALE", "1"))
@@ -46,6 +46,7 @@ OTHERS = 30  # examples of every other registered solver (the peers)
 OPTIONS = {"pinocchio_dls": {"time_budget": 0.01}, "mink": {"time_budget": 0.01},
            "trac_ik": {"timeout": 0.002}}
 COUNTS: dict[str, Counter] = defaultdict(Counter)
+VIOLATIONS: dict[str, list[str]] = defaultdict(list)
 
 _settings = dict(deadline=None, database=None, derandomize=SCALE == 1,
                  suppress_health_check=[HealthCheck.function_scoped_fixture,
@@ -213,34 +214,55 @@ def _expected_valid(kind: str, target: object) -> bool:
     return False
 
 
+def _violation(name: str, what: str, detail: str) -> None:
+    """A broken property: fails at once in CI (hypothesis then shrinks it to a minimal case);
+    in a scaled run it is counted, its first cases kept, and the test fails at its end, so
+    the counts of the whole run are complete."""
+    if SCALE == 1:
+        pytest.fail(f"{name}: {what}: {detail}")
+    COUNTS[name][f"VIOLATION {what}"] += 1
+    if len(VIOLATIONS[name]) < 5:
+        VIOLATIONS[name].append(f"{what}: {detail}"[:600])
+
+
 def _check_case(name, solver, kind, target, seed_kind, seed) -> None:
     counts = COUNTS[name]
     counts["cases"] += 1
     valid = _expected_valid(kind, target) and seed_kind == "valid"
     counts[f"target {kind}{'' if _expected_valid(kind, target) else ' (invalid)'}"] += 1
     counts[f"seed {seed_kind}"] += 1
+    case = f"{kind} target {np.asarray(target).tolist() if kind != 'malformed' else target!r}, " \
+           f"seed {np.asarray(seed).tolist() if isinstance(seed, np.ndarray) else seed!r}"
     try:
         result = solver.solve(target, seed)
     except (InvalidPoseError, InvalidJointsError) as exc:
         counts[f"refused {type(exc).__name__}"] += 1
-        assert not valid, f"{name} refused a valid {kind} target: {exc}"
+        if valid:
+            _violation(name, "valid input refused", f"{exc}; {case}")
         return
-    except TestbedError as exc:  # pragma: no cover - a failure of the contract
-        pytest.fail(f"{name}: unexpected {type(exc).__name__} on {kind}: {exc}")
-    except Exception as exc:  # pragma: no cover - a foreign exception: the failure sought
+    except Exception as exc:  # a foreign exception (or another TestbedError): the failure sought
         counts["foreign exceptions"] += 1
-        pytest.fail(f"{name}: foreign {type(exc).__name__} on {kind}: {exc}")
-    assert valid, f"{name} returned {result.status} for an invalid {kind} target / {seed_kind}"
+        _violation(name, "foreign exception", f"{type(exc).__name__}: {exc}; {case}")
+        return
+    if not valid:
+        _violation(name, "invalid input accepted", f"{result.status.value}; {case}")
+        return
     counts[f"status {result.status.value}"] += 1
     if result.q is not None:
         q = np.asarray(result.q)
-        assert q.shape == (7,) and np.all(np.isfinite(q))
+        if not (q.shape == (7,) and np.all(np.isfinite(q))):
+            _violation(name, "malformed joints", f"{q!r}; {case}")
+            return
     if result.success:
         counts["claimed"] += 1
         counts[f"claimed on {kind}"] += 1
-        assert kind != "unreachable", f"{name} claimed to solve an unreachable target"
+        if kind == "unreachable":
+            _violation(name, "claimed success on an unreachable target", case)
+            return
         verdict = verify(ROBOT, target, result.q, solver.tolerance)
-        assert verdict.success, f"{name}: false success on {kind}: {verdict.reason}"
+        if not verdict.success:
+            _violation(name, "false success", f"{verdict.reason}; q {result.q.tolist()}; {case}")
+            return
         counts["claimed and verified"] += 1
 
 
@@ -256,6 +278,7 @@ def test_hostile_inputs(name, capfd):
     run()
     out = capfd.readouterr().out
     assert out == "", f"{name} printed on stdout: {out[:200]!r}"
+    assert not VIOLATIONS[name], "\n".join(VIOLATIONS[name])
 
 
 @pytest.mark.parametrize("name", ["arm_angle", "arm_angle_fixed", "arm_angle_grid",
@@ -300,5 +323,5 @@ def _report():
     yield
     if REPORT:
         with open(REPORT, "w") as handle:
-            json.dump({"scale": SCALE, "counts": {k: dict(v) for k, v in COUNTS.items()}},
-                      handle, indent=2, sort_keys=True)
+            json.dump({"scale": SCALE, "counts": {k: dict(v) for k, v in COUNTS.items()},
+                       "violations": dict(VIOLATIONS)}, handle, indent=2, sort_keys=True)
