@@ -89,11 +89,16 @@ class TrajectoryTask(_Strict):
     start pose's), position and orientation on one trapezoidal velocity profile.
     ``initial_psi`` (S-R-S robots): the first seed is the closed-form solution at the first
     target with that arm angle, on ``initial_branch`` (s2, s4, s6) or the branch of ``start_q``.
+    ``joints``: the FK of the piecewise-linear joint path through ``waypoints`` sampled at
+    ``max_step`` (a continuous solution exists by construction; ``n`` is not used).
+    ``random_joints``: the same through ``waypoint_count`` random in-limit configurations.
+    ``robots`` limits the task to some of the config's robots (joint values are per robot).
     """
 
     kind: Literal["trajectory"]
     name: str = "trajectory"
-    path: Literal["circle", "line", "arc"]
+    path: Literal["circle", "line", "arc", "joints", "random_joints"]
+    robots: list[str] | None = Field(None, description="robots the task is for (default: all)")
     n: int = Field(200, gt=1)
     start_q: list[float] | None = None
     radius: float = Field(0.05, gt=0.0)
@@ -106,11 +111,21 @@ class TrajectoryTask(_Strict):
     initial_psi: float | None = None
     initial_branch: list[Literal[-1, 1]] | None = None
     jump_threshold: float = Field(0.1, gt=0.0, description="rad; larger steps are counted")
+    waypoints: list[list[float]] | None = Field(
+        None, description="path 'joints': configurations (rad) the joint path goes through; "
+        "the first is the start")
+    waypoint_count: int = Field(3, ge=2, le=1000, description="path 'random_joints': random "
+                                "in-limit configurations the joint path goes through")
+    margin: float = Field(0.05, ge=0.0, description="path 'random_joints': rad kept from limits")
+    max_step: float = Field(0.002, gt=0.0, le=1.0, description="paths 'joints' and "
+                            "'random_joints': largest joint move (rad) between samples")
 
     @model_validator(mode="after")
     def _arc_needs_points(self) -> TrajectoryTask:
         if self.path == "arc" and (self.points is None or len(self.points) != 3):
             raise ValueError("path 'arc' needs points = three [x, y, z] positions")
+        if self.path == "joints" and (self.waypoints is None or len(self.waypoints) < 2):
+            raise ValueError("path 'joints' needs waypoints = at least two configurations")
         if self.initial_branch is not None and len(self.initial_branch) != 3:
             raise ValueError("initial_branch needs three signs [s2, s4, s6]")
         return self

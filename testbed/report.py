@@ -9,8 +9,11 @@ Aggregates (per robot × solver variant × task):
 * speed ratio: shifted geometric mean divided by the baseline variant's on the same robot and
   task (below 1 is faster than the baseline);
 * margin: median and minimum joint-limit margin of the verified solutions (rad);
-* trajectories: max and median per-step wrapped joint jump, steps above the threshold, max
-  elbow displacement per step (mm) and max arm-angle change per step;
+* trajectories: max and median per-step joint jump (L∞, rad; a joint's raw difference, wrapped
+  only for joints that can turn through ±π), steps above the threshold, jumps the solver
+  reported as unavoidable, failures, max elbow displacement per step (mm), max arm-angle change
+  per step, and for paths defined in joint space the generating path's largest step and the
+  ratio to it; the time of a trajectory row is the whole ``solve_trajectory`` call / n;
 * self-motion: feasible ψ fraction, end-effector drift along the sweep, max joint step.
 """
 
@@ -70,7 +73,14 @@ def summarize(frame: pd.DataFrame, budget: float, baseline: str | None) -> pd.Da
             row.update(jump_max=group["step_jump"].max(), jump_median=group["step_jump"].median(),
                        jumps_over=int(group["jump_exceeds"].sum()),
                        elbow_step_max_mm=1e3 * group["elbow_step"].max(),
-                       psi_step_max=group["psi_step"].abs().max())
+                       psi_step_max=group["psi_step"].abs().max(),
+                       failures=int((~group["verified"]).sum()))
+            if "claimed_discontinuity" in group:
+                row["jumps_reported"] = int(group["claimed_discontinuity"].fillna(False).sum())
+            if "reference_step" in group and group["reference_step"].notna().any():
+                reference = group["reference_step"].max()
+                row.update(reference_jump_max=reference,
+                           jump_ratio=row["jump_max"] / reference if reference > 0 else np.nan)
         out.append(row)
     summary = pd.DataFrame(out)
     if baseline and "sgm_us" in summary:
@@ -102,9 +112,9 @@ def _markdown_table(frame: pd.DataFrame) -> str:
 
 RANDOM_COLS = ["robot", "variant", "task", "n", "verified_pct", "false_successes", "median_us",
                "p95_us", "p99_us", "sgm_us", "ratio_vs_baseline", "margin_median", "margin_min"]
-TRAJ_COLS = ["robot", "variant", "task", "n", "verified_pct", "false_successes", "median_us",
-             "jump_max", "jump_median", "jumps_over", "elbow_step_max_mm", "psi_step_max",
-             "margin_min"]
+TRAJ_COLS = ["robot", "variant", "task", "n", "verified_pct", "failures", "false_successes",
+             "median_us", "jump_max", "reference_jump_max", "jump_ratio", "jumps_over",
+             "jumps_reported", "elbow_step_max_mm", "psi_step_max", "margin_min"]
 SELF_COLS = ["robot", "variant", "task", "n", "feasible_pct", "verified_pct", "drift_max_m",
              "drift_rot_max_rad", "max_step_rad", "sweep_us"]
 
@@ -181,11 +191,12 @@ def write_report(run_dir: Path, baseline: str | None = None) -> Path:
     return path
 
 
-def _save(fig, path: Path) -> Path:
-    """Lay out, write (PNG, 110 dpi) and close a figure."""
+def _save(fig, path: Path, layout: bool = True) -> Path:
+    """Lay out (unless done), write (PNG, 110 dpi) and close a figure."""
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
+    if layout:
+        fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -231,13 +242,29 @@ def _figures(frame: pd.DataFrame, run_dir: Path) -> list[Path]:
                                  squeeze=False)
         for ax_row, variant in zip(axes, variants):
             g = group[(group["variant"] == variant) & (group["repetition"] == 0)]
-            ax_row[0].plot(joint_path(g["q"]))
+            lines = ax_row[0].plot(joint_path(g["q"]), lw=1)
+            steps = np.arange(len(g))
+            jumps = g["jump_exceeds"].to_numpy(dtype=bool)
+            failed = ~g["verified"].to_numpy(dtype=bool)
+            for x in steps[jumps]:
+                ax_row[0].axvline(x, color="red", lw=0.6, alpha=0.6)
+            if failed.any():
+                ax_row[0].plot(steps[failed], np.zeros(failed.sum()), "kx", ms=4)
             ax_row[0].set_ylabel(f"{variant}\nq (rad)", fontsize=8)
-            ax_row[1].semilogy(np.maximum(g["step_jump"].to_numpy(dtype=float), 1e-12))
-            ax_row[1].set_ylabel("step jump (rad)", fontsize=8)
-        axes[0, 0].set_title(f"{robot} {task}: joint paths")
-        axes[0, 1].set_title("per-step wrapped joint jump (L∞)")
-        made.append(_save(fig, run_dir / f"trajectory_{robot}_{task}.png"))
+            ax_row[1].semilogy(np.maximum(g["step_jump"].to_numpy(dtype=float), 1e-12), lw=1)
+            if "reference_step" in g and g["reference_step"].notna().any():
+                ax_row[1].semilogy(g["reference_step"].to_numpy(dtype=float), "k:", lw=0.8)
+            ax_row[1].axhline(0.1, color="red", lw=0.6, ls="--")
+            ax_row[1].set_ylabel("step (rad)", fontsize=8)
+        for ax in axes[-1]:
+            ax.set_xlabel("sample")
+        axes[0, 0].set_title("joint paths (red: steps > 0.1 rad, x: failed)", fontsize=9)
+        axes[0, 1].set_title("per-step joint jump, L∞ (dotted: generating path)", fontsize=9)
+        fig.suptitle(f"{robot} {task}", fontsize=10)
+        fig.legend(lines, [f"q{j + 1}" for j in range(len(lines))], fontsize=7, ncol=7,
+                   loc="upper right")
+        fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / (2.2 * len(variants))))
+        made.append(_save(fig, run_dir / f"trajectory_{robot}_{task}.png", layout=False))
     sweeps = frame[(frame["task_kind"] == "self_motion") & (frame["status"] == "solved")]
     for (robot, task, variant), group in sweeps.groupby(["robot", "task", "variant"], sort=False):
         fig, ax = plt.subplots(figsize=(8, 3))

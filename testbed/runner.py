@@ -299,7 +299,8 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, config_text: str, co
         plans = []
         for robot_name in config.robots:
             robot = load_robot(robot_name)
-            insts = [build_task(robot, task, config.seed) for task in config.tasks]
+            insts = [build_task(robot, task, config.seed) for task in config.tasks
+                     if getattr(task, "robots", None) in (None, []) or robot_name in task.robots]
             made: dict[str, Any] = {}
             setup[robot.name] = {}
             for variant, name, options in config.variants():
