@@ -171,6 +171,7 @@ def write_report(run_dir: Path, baseline: str | None = None) -> Path:
         else:
             lines.append(_markdown_table(rows))
         lines.append("")
+    lines += continuity_side_by_side(summary)
     setup = meta.get("setup_seconds", {})
     lines += ["## Set-up time (construction + warm-up/JIT, s, not in the per-solve times)", ""]
     for robot, items in setup.items():
@@ -189,6 +190,39 @@ def write_report(run_dir: Path, baseline: str | None = None) -> Path:
     path = run_dir / "summary.md"
     path.write_text("\n".join(lines))
     return path
+
+
+def continuity_side_by_side(summary: pd.DataFrame) -> list[str]:
+    """Markdown lines: per (robot, trajectory) and solver variant, the largest joint step (rad)
+    with the failures in brackets, the generating path's largest step where the path was
+    defined in joint space, and the time per step (µs)."""
+    part = summary[(summary["kind"] == "trajectory") & summary.get("jump_max", np.nan).notna()]
+    if part.empty or part["variant"].nunique() < 2:
+        return []
+    variants = list(dict.fromkeys(part["variant"]))
+    head = ["robot", "path", "generating", *variants]
+    lines = ["## Continuity side by side", "",
+             "Largest joint step along the path (rad, L∞), failures in brackets; "
+             "`generating`: the largest step of the joint path the targets were made from "
+             "(a continuous solution exists with steps that small).", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    times = ["", "Time per step (µs, the whole `solve_trajectory` call / n):", "",
+             "| " + " | ".join(["robot", "path", *variants]) + " |",
+             "|" + "---|" * (len(variants) + 2)]
+    for (robot, task), group in part.groupby(["robot", "task"], sort=False):
+        by = group.set_index("variant")
+        ref = by["reference_jump_max"].max() if "reference_jump_max" in by else np.nan
+        cells = [robot, task, _fmt(ref)]
+        for v in variants:
+            if v not in by.index:
+                cells.append("–")
+                continue
+            failures = int(by.loc[v, "failures"]) if "failures" in by else 0
+            cells.append(_fmt(by.loc[v, "jump_max"]) + (f" ({failures})" if failures else ""))
+        lines.append("| " + " | ".join(cells) + " |")
+        times.append("| " + " | ".join([robot, task] + [
+            _fmt(by.loc[v, "median_us"]) if v in by.index else "–" for v in variants]) + " |")
+    return lines + times + [""]
 
 
 def _save(fig, path: Path, layout: bool = True) -> Path:

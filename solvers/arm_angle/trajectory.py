@@ -94,36 +94,37 @@ def greedy_arrays(geo: NDArray, targets: NDArray, seed: NDArray, tie_tolerance: 
 
 def greedy_results(geo: NDArray, targets: NDArray, seed: NDArray, tie_tolerance: float,
                    jump_threshold: float) -> list[IKResult]:
-    """Greedy tracking as :class:`IKResult` objects (see the module docstring)."""
+    """Greedy tracking as :class:`IKResult` objects (see the module docstring). The answers'
+    ``q`` are rows of one array (read-only views)."""
     q, codes, out = greedy_arrays(geo, targets, seed, tie_tolerance)
+    q.setflags(write=False)
+    rows = list(q)
     results = []
     previous_branch = None
-    for t in range(targets.shape[0]):
-        code = int(codes[t])
-        if code == K.ST_UNREACHABLE:
-            results.append(IKResult(None, Status.UNREACHABLE, 0, _FAILURE_MESSAGES[code],
+    solved, singular = K.ST_SOLVED, K.ST_SINGULAR
+    for t, (code, row) in enumerate(zip(codes.tolist(), out.tolist())):
+        psi, s2, s4, s6, step, smallest, searched = row[:TR.O_SEARCHED + 1]
+        if code == solved or code == singular:
+            branch = (int(s2), int(s4), int(s6))
+            unavoidable = smallest > jump_threshold
+            info = {"continuity": "greedy", "psi": psi, "branch": branch, "step": step,
+                    "discontinuity": unavoidable,
+                    "branch_switched": previous_branch is not None and branch != previous_branch}
+            if searched:
+                info["min_step"] = smallest
+            message = "closed form, greedy tracking"
+            if unavoidable:
+                message += f"; unavoidable jump: the smallest possible step is {smallest:.3g} rad"
+            results.append(IKResult(rows[t], _STATUS[code], 0, message, info))
+            previous_branch = branch
+        elif code == K.ST_JOINT_LIMITS:
+            results.append(IKResult(rows[t], Status.JOINT_LIMITS, 0, _FAILURE_MESSAGES[code],
+                                    {"continuity": "greedy", "psi": psi,
+                                     "branch": (int(s2), int(s4), int(s6))}))
+        else:
+            results.append(IKResult(None, Status.UNREACHABLE, 0,
+                                    _FAILURE_MESSAGES[K.ST_UNREACHABLE],
                                     {"continuity": "greedy"}))
-            continue
-        row = out[t]
-        branch = (int(row[TR.O_S2]), int(row[TR.O_S4]), int(row[TR.O_S6]))
-        if code == K.ST_JOINT_LIMITS:
-            results.append(IKResult(q[t].copy(), Status.JOINT_LIMITS, 0,
-                                    _FAILURE_MESSAGES[code],
-                                    {"continuity": "greedy", "psi": float(row[TR.O_PSI]),
-                                     "branch": branch}))
-            continue
-        smallest = float(row[TR.O_MIN])
-        info = {"continuity": "greedy", "psi": float(row[TR.O_PSI]), "branch": branch,
-                "step": float(row[TR.O_STEP]),
-                "discontinuity": bool(smallest > jump_threshold),
-                "branch_switched": previous_branch is not None and branch != previous_branch}
-        if row[TR.O_SEARCHED]:
-            info["min_step"] = smallest
-        message = "closed form, greedy tracking"
-        if info["discontinuity"]:
-            message += f"; unavoidable jump: the smallest possible step is {smallest:.3g} rad"
-        results.append(IKResult(q[t].copy(), _STATUS[code], 0, message, info))
-        previous_branch = branch
     return results
 
 
@@ -321,8 +322,16 @@ def _relabel(results: Sequence[IKResult], mode: str, note: str) -> list[IKResult
 
 
 def as_targets(targets: Sequence[ArrayLike] | NDArray) -> NDArray[np.float64]:
-    """Targets as one C-contiguous float64 array (T, 4, 4)."""
-    from solvers.base import check_target
+    """Targets as one C-contiguous float64 array (T, 4, 4), checked in one pass."""
+    from testbed.errors import InvalidPoseError
 
-    arr = np.ascontiguousarray(np.asarray([check_target(t) for t in targets], dtype=np.float64))
-    return arr.reshape(-1, 4, 4)
+    try:
+        arr = np.ascontiguousarray(np.asarray(targets, dtype=np.float64))
+    except (TypeError, ValueError) as exc:
+        raise InvalidPoseError(f"targets: expected a sequence of 4x4 matrices ({exc})") from None
+    if arr.ndim != 3 or arr.shape[1:] != (4, 4):
+        raise InvalidPoseError(f"targets: expected shape (T, 4, 4), got {arr.shape}")
+    bad = np.flatnonzero(~np.isfinite(arr).all(axis=(1, 2)))
+    if bad.size:
+        raise InvalidPoseError(f"targets[{int(bad[0])}]: contains NaN or infinite entries")
+    return arr
