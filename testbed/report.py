@@ -196,7 +196,9 @@ def continuity_side_by_side(summary: pd.DataFrame) -> list[str]:
     """Markdown lines: per (robot, trajectory) and solver variant, the largest joint step (rad)
     with the failures in brackets, the generating path's largest step where the path was
     defined in joint space, and the time per step (µs)."""
-    part = summary[(summary["kind"] == "trajectory") & summary.get("jump_max", np.nan).notna()]
+    if "jump_max" not in summary:
+        return []
+    part = summary[(summary["kind"] == "trajectory") & summary["jump_max"].notna()]
     if part.empty or part["variant"].nunique() < 2:
         return []
     variants = list(dict.fromkeys(part["variant"]))
