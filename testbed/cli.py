@@ -171,6 +171,13 @@ def _cmd_feasible(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_viewer(args: argparse.Namespace) -> int:
+    from testbed.viewer import run_viewer
+
+    return run_viewer(args.robot, args.base, args.tip, args.host, args.port, args.results,
+                      args.seed)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``ik-testbed``."""
     parser = argparse.ArgumentParser(prog="ik-testbed", description=__doc__.splitlines()[0])
@@ -229,6 +236,15 @@ def build_parser() -> argparse.ArgumentParser:
     feas.add_argument("--seed", type=int, default=11)
     feas.add_argument("--out", default="results/feasible_psi/nero_feasible_psi.png")
     feas.set_defaults(func=_cmd_feasible)
+    view = sub.add_parser("viewer", help="interactive arm-angle viewer in the browser (viser)")
+    view.add_argument("--robot", default="nero", help="built-in name or URDF path")
+    view.add_argument("--base", help="base link (default: the robot's)")
+    view.add_argument("--tip", help="tip link (default: the robot's)")
+    view.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    view.add_argument("--port", type=int, default=8080, help="port (0: any free port)")
+    view.add_argument("--results", help="results directory to replay (trials.parquet)")
+    view.add_argument("--seed", type=int, default=11, help="seed of the first target")
+    view.set_defaults(func=_cmd_viewer)
     return parser
 
 

@@ -72,10 +72,14 @@ class SolverPool:
         if name not in self._made:
             try:
                 solver = solvers.make(name, self.robot)
-                solver.warmup()
-                self._made[name] = solver
             except TestbedError as exc:
                 self._made[name] = f"refused: {exc}"
+                return self._made[name]
+            try:
+                solver.warmup()
+            except Exception:  # as in the runner: the timed solve will show the error
+                pass
+            self._made[name] = solver
         return self._made[name]
 
     def answer(self, name: str, target: NDArray[np.float64],

@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 import solvers
 from solvers.arm_angle.solver import BranchLabel
-from testbed.errors import TestbedError
+from testbed.errors import SolverError, TestbedError
 from testbed.poses import quat_to_rotation
 from testbed.robots import Robot
 from testbed.targets import random_reachable_targets
@@ -63,7 +63,11 @@ class Viewer:
     def __init__(self, robot: Robot, host: str = "127.0.0.1", port: int = 8080,
                  results: str | Path | None = None, seed: int = 11, log: bool = True) -> None:
         self.robot = robot
-        self.solver = solvers.make("arm_angle", robot)  # SolverError: not S-R-S, with why
+        try:
+            self.solver = solvers.make("arm_angle", robot)
+        except SolverError as exc:  # not S-R-S: the reason names the joints
+            raise SolverError(f"the viewer needs an S-R-S arm for its arm-angle tools: {exc}"
+                              ) from None
         self.solver.warmup()
         self.tracks: list[ReplayTrack] = load_tracks(results, robot) if results else []
         self._rng = np.random.default_rng(seed)

@@ -68,15 +68,21 @@ class ArmView:
     extra: dict = field(default_factory=dict)
 
 
+def wrapped(psi: float) -> float:
+    """ψ in (−π, π]; a value already there is returned unchanged (no round-off)."""
+    psi = float(psi)
+    return psi if -math.pi < psi <= math.pi else float(wrap_angle(psi))
+
+
 def contains(intervals: list[tuple[float, float]], psi: float, tol: float = 1e-12) -> bool:
     """Whether ψ lies in one of the closed intervals (ψ wrapped to (−π, π])."""
-    psi = float(wrap_angle(psi))
+    psi = wrapped(psi)
     return any(lo - tol <= psi <= hi + tol for lo, hi in intervals)
 
 
 def nearest_feasible(intervals: list[tuple[float, float]], psi: float) -> float | None:
     """The ψ of the closed intervals nearest to ``psi`` on the circle (None if there are none)."""
-    psi = float(wrap_angle(psi))
+    psi = wrapped(psi)
     best, best_distance = None, math.inf
     for lo, hi in intervals:
         for candidate in (lo, hi, min(max(psi, lo), hi)):
@@ -160,7 +166,7 @@ class ArmAngleSession:
         if view.q is None or view.branch is None:
             return self._publish(replace(view, status="refused",
                                          message="ψ refused: the target has no answer"))
-        wanted = float(wrap_angle(float(psi)))
+        wanted = wrapped(psi)
         feasible = view.intervals.get(view.branch, [])
         if contains(feasible, wanted):
             return self._at_psi(wanted, view.branch, "solved",
