@@ -33,12 +33,6 @@ from testbed.viewer.elbow import ELBOW_JOINT, arc_segments, branch_circles
 from testbed.viewer.session import ArmAngleSession, contains, nearest_feasible
 
 CI = bool(os.environ.get("CI"))
-CHROMIUM_FLAGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    # WebGL for viser's three.js canvas without a GPU: ANGLE on SwiftShader
-    "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-]
 TRIAL_CONFIG = """name = "viewer_trial"
 description = "a short circle and one self-motion sweep, for the viewer's replay test"
 robots = ["nero"]
@@ -197,7 +191,7 @@ def test_replay_tracks(run_dir, nero):
     sweep = tracks["sweep · arm_angle · target 0"]
     assert len(sweep) == 73 and len(sweep.gaps) == int((~sweep.verified).sum())
     assert len(sweep.failures) == 0
-    with pytest.raises(TestbedError, match="no trials.parquet"):
+    with pytest.raises(TestbedError, match=r"no trials\.parquet"):
         load_tracks(run_dir.parent, nero)
     with pytest.raises(TestbedError, match="it has nero"):
         load_tracks(run_dir, load_robot("iiwa14"))
@@ -228,12 +222,15 @@ class _BrokenSolver(solvers.Solver):
 
 
 # ---------------------------------------------------------------------- command line
-def test_cli_bad_input_exits_2_without_traceback():
-    for args in (["--port", "70000"], ["--robot", "panda"], ["--results", "/nonexistent"]):
-        done = subprocess.run([sys.executable, "-m", "testbed", "viewer", "--port", "0", *args],
-                              capture_output=True, text=True, timeout=120)
-        assert done.returncode == 2, (args, done.stderr)
-        assert "Traceback" not in done.stderr and "ik-testbed: error:" in done.stderr
+def test_cli_bad_input_exits_2_with_the_reason(capsys):
+    from testbed.cli import main
+
+    for args, reason in ((["--port", "70000"], "--port: expected 0-65535"),
+                         (["--robot", "panda"], "needs an S-R-S arm"),
+                         (["--robot", "nosuch"], "unknown robot"),
+                         (["--results", "/nonexistent"], "no trials.parquet")):
+        assert main(["viewer", "--port", "0", *args]) == 2
+        assert reason in capsys.readouterr().err
 
 
 def test_cli_prints_url_and_stops_cleanly_on_sigint():
@@ -276,27 +273,22 @@ def viewer(run_dir, nero):
 
 @pytest.fixture(scope="module")
 def page(viewer):
-    chromium = shutil.which("chromium") or "/usr/bin/chromium"
-    if not Path(chromium).exists():
-        _unavailable("no Chromium (apt-get install chromium)")
     try:
-        from playwright.sync_api import sync_playwright
+        import playwright.sync_api  # noqa: F401
     except ImportError as exc:
         _unavailable(f"Playwright not installed (extra 'dev'): {exc}")
-    with sync_playwright() as playwright, tempfile.TemporaryDirectory() as profile:
-        context = playwright.chromium.launch_persistent_context(
-            profile, executable_path=chromium, headless=True, args=CHROMIUM_FLAGS,
-            viewport={"width": 1400, "height": 900})
-        tab = context.new_page()
-        tab.goto(viewer.url)
-        tab.wait_for_selector("#ikv-state", timeout=30_000)
-        tab.wait_for_selector("canvas", timeout=30_000)
+    from testbed.viewer.browser import find_chromium, open_page
+
+    if find_chromium() is None:
+        _unavailable("no system Chromium (apt-get install chromium)")
+    with open_page(viewer.url) as tab:
         yield tab
-        context.close()
 
 
 def _state(page) -> dict:
-    return page.eval_on_selector("#ikv-state", "e => ({...e.dataset})")
+    from testbed.viewer.browser import page_state
+
+    return page_state(page)
 
 
 def _settle(page, viewer, after: int, timeout: float = 10.0) -> dict:
@@ -329,7 +321,7 @@ def _slider_input(page, label: str):
 def _canvas_screenshot(page) -> np.ndarray:
     from PIL import Image
 
-    png = page.screenshot(clip={"x": 0, "y": 0, "width": 960, "height": 900})
+    png = page.screenshot(clip={"x": 0, "y": 0, "width": 780, "height": 800})
     with Image.open(io.BytesIO(png)) as image:
         return np.asarray(image.convert("RGB")).astype(int)
 
@@ -403,36 +395,18 @@ def test_target_moves_in_the_page_give_arm_angle_answers_and_latency(viewer, pag
     """Nudge buttons move the target through the page; each shown arm is the arm-angle
     answer from the previous configuration. Latency: in the page, from the click to the new
     joints in the DOM and to the next painted frame."""
+    from testbed.viewer.browser import nudge_latency
+
     viewer.set_target(random_reachable_targets(viewer.robot, 1, seed=11)[0][0])
     _settle(page, viewer, viewer.view.seq - 1)
     before_pixels = _canvas_screenshot(page)
-    measure = """async (name) => {
-        const seq0 = document.querySelector('#ikv-state').dataset.seq;
-        const button = [...document.querySelectorAll('button')]
-            .find(b => b.textContent.trim() === name);
-        return await new Promise(resolve => {
-            let t0 = 0;
-            const check = () => {
-                const state = document.querySelector('#ikv-state');
-                if (!state || state.dataset.seq === seq0) return;
-                observer.disconnect();
-                const t1 = performance.now();
-                requestAnimationFrame(() => requestAnimationFrame(
-                    () => resolve([t1 - t0, performance.now() - t0])));
-            };
-            const observer = new MutationObserver(check);
-            observer.observe(document.body, {subtree: true, childList: true, attributes: true});
-            t0 = performance.now();
-            button.click();
-        });
-    }"""
     dom_ms, frame_ms = [], []
     for k in range(16):
         state = _state(page)
         old_target, old_q, _, _ = _shown(state)
         name = ("z+", "y−", "z−", "y+")[k % 4]
         seq = int(state["seq"])
-        dom, frame = page.evaluate(measure, name)
+        dom, frame = nudge_latency(page, name)
         state = _settle(page, viewer, seq)
         target, q, psi, branch = _shown(state)
         axis, sign = {"y": 1, "z": 2}[name[0]], 1 if name[1] == "+" else -1
@@ -474,7 +448,7 @@ def test_target_through_the_viewer_api(viewer, page, arm):
 
 def test_branch_selector_in_the_page(viewer, page, arm):
     viewer.set_target(random_reachable_targets(viewer.robot, 1, seed=11)[0][0])
-    target, _, psi, branch = _shown(_settle(page, viewer, viewer.view.seq - 1))
+    target, _, _, branch = _shown(_settle(page, viewer, viewer.view.seq - 1))
     intervals = arm.feasible_intervals(target)
     other = next(b for b, ivs in intervals.items() if ivs and b != branch)
     text = "(" + ", ".join(f"{s:+d}" for s in other) + ")"
@@ -491,6 +465,7 @@ def test_branch_selector_in_the_page(viewer, page, arm):
 def test_solver_picker_shows_ghosts_and_a_verified_table(viewer, page):
     viewer.set_target(random_reachable_targets(viewer.robot, 1, seed=11)[0][0])
     _settle(page, viewer, viewer.view.seq - 1)
+    page.get_by_role("tab", name="Compare solvers").click()
     page.locator("label", has_text="pinocchio_dls").first.click()
     page.wait_for_function("() => document.querySelector('#ikv-compare')"
                            ".textContent.includes('pinocchio_dls')", timeout=30_000)
@@ -504,6 +479,7 @@ def test_solver_picker_shows_ghosts_and_a_verified_table(viewer, page):
     page.locator("label", has_text="pinocchio_dls").first.click()  # untick
     page.wait_for_function("() => !document.querySelector('#ikv-compare')"
                            ".textContent.includes('pinocchio_dls')", timeout=10_000)
+    page.get_by_role("tab", name="Joints").click()
 
 
 def test_play_self_motion_in_the_page(viewer, page, arm):
@@ -529,6 +505,7 @@ def test_replay_in_the_page(viewer, page, run_dir):
     assert viewer.tracks[0].label == "circle · arm_angle"
     frame = pd.read_parquet(run_dir / "trials.parquet")
     rows = frame[(frame["variant"] == "arm_angle") & (frame["task"] == "circle")]
+    page.get_by_role("tab", name="Replay").click()
     box = _slider_input(page, "frame")
     seq = viewer.view.seq
     box.fill("25")

@@ -192,16 +192,17 @@ class Panel:
             self.play = gui.add_button("play self-motion")
             self.status = gui.add_html("")
             self.bars = gui.add_html("")
-        with gui.add_folder("Joints"):
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Joints"):
             self.joints = gui.add_html("")
-        with gui.add_folder("Compare solvers", expand_by_default=bool(solver_names)):
+        with tabs.add_tab("Compare solvers"):
             self.picks = {name: gui.add_checkbox(name, False) for name in solver_names}
             if not solver_names:
                 gui.add_markdown("no other solver is available here")
             self.compare = gui.add_html("")
         self.track = self.frame = self.replay_play = self.timeline = None
         if tracks:
-            with gui.add_folder("Replay"):
+            with tabs.add_tab("Replay"):
                 self.track = gui.add_dropdown("run", [t.label for t in tracks])
                 self.frame = gui.add_slider("frame", 0, max(len(tracks[0]) - 1, 1), 1, 0)
                 self.replay_play = gui.add_button("play replay")

@@ -145,7 +145,7 @@ class SceneView:
         scene = server.scene
         self.scene, self.robot = scene, robot
         scene.set_up_direction("+z")
-        scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.1, plane="xy",
+        scene.add_grid("/grid", width=1.6, height=1.6, cell_size=0.1, plane="xy",
                        position=(0.0, 0.0, 0.0))
         self.arm = ArmDrawing(scene, "/arm", robot, ARM_COLOR)
         self.tip = scene.add_frame("/tip", axes_length=0.08, axes_radius=0.005)
@@ -206,7 +206,7 @@ class SceneView:
             if name not in self.ghosts:
                 color = GHOST_COLORS[len(self.ghosts) % len(GHOST_COLORS)]
                 self.ghosts[name] = ArmDrawing(self.scene, f"/ghosts/{name}", self.robot, color,
-                                               opacity=0.35, radius=0.018)
+                                               opacity=0.4, radius=0.034)
             self.ghosts[name].show(q)
         for name, ghost in self.ghosts.items():
             if name not in answers:

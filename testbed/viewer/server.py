@@ -91,8 +91,8 @@ class Viewer:
         if host not in LOOPBACK:
             self.notes.append(f"listening on {host}: anyone who can reach this machine can "
                               "open the viewer")
-        self.server.initial_camera.position = (1.1, -1.1, 0.9)
-        self.server.initial_camera.look_at = (0.0, 0.0, 0.35)
+        self.server.initial_camera.position = (0.95, -0.85, 0.75)
+        self.server.initial_camera.look_at = (0.0, 0.0, 0.3)
         self.scene = SceneView(self.server, robot, self.solver.geometry.shoulder)
         self.pool = SolverPool(robot)
         self.solver_names = comparable_solvers()

@@ -1,0 +1,159 @@
+"""Driving the viewer's page in headless Chromium with Playwright: for the browser test, the
+README screenshot and the latency figure.
+
+Uses the system Chromium (Debian's ``chromium``; Playwright's own browser download is not used)
+with flags for a closed network and WebGL on SwiftShader (no GPU). Regenerate the README's
+figures with::
+
+    python -m testbed.viewer.browser --out results/viewer
+
+which writes ``viewer.png`` (the page with two ghost solvers picked) and ``latency.json``
+(nudge click → new joints in the page, and → the next painted frame; ms, in the page's clock).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import shutil
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+CHROMIUM_FLAGS = (
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    # WebGL for viser's three.js canvas without a GPU: ANGLE on SwiftShader
+    "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+)
+VIEWPORT = {"width": 1200, "height": 800}
+
+NUDGE_LATENCY_JS = """async (name) => {
+    const seq0 = document.querySelector('#ikv-state').dataset.seq;
+    const button = [...document.querySelectorAll('button')]
+        .find(b => b.textContent.trim() === name);
+    return await new Promise(resolve => {
+        let t0 = 0;
+        const observer = new MutationObserver(() => {
+            const state = document.querySelector('#ikv-state');
+            if (!state || state.dataset.seq === seq0) return;
+            observer.disconnect();
+            const t1 = performance.now();
+            requestAnimationFrame(() => requestAnimationFrame(
+                () => resolve([t1 - t0, performance.now() - t0])));
+        });
+        observer.observe(document.body, {subtree: true, childList: true, attributes: true});
+        t0 = performance.now();
+        button.click();
+    });
+}"""
+"""Click a nudge button and time, in the page, until the joint readout changes (it is sent
+after the arm, in the same batch) and until two animation frames later (the canvas has been
+painted with the new arm)."""
+
+
+def find_chromium() -> str | None:
+    """Path of the system Chromium, or None."""
+    found = shutil.which("chromium") or shutil.which("chromium-browser")
+    if found:
+        return found
+    return "/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else None
+
+
+@contextmanager
+def open_page(url: str, viewport: dict | None = None) -> Iterator:
+    """A Playwright page of headless system Chromium at ``url``, the scene loaded (the joint
+    readout and the canvas exist). Raises RuntimeError when Chromium is missing."""
+    from playwright.sync_api import sync_playwright
+
+    chromium = find_chromium()
+    if chromium is None:
+        raise RuntimeError("no system Chromium (apt-get install chromium)")
+    with sync_playwright() as playwright, tempfile.TemporaryDirectory() as profile:
+        context = playwright.chromium.launch_persistent_context(
+            profile, executable_path=chromium, headless=True, args=list(CHROMIUM_FLAGS),
+            viewport=viewport or VIEWPORT)
+        try:
+            page = context.new_page()
+            page.goto(url)
+            page.wait_for_selector("#ikv-state", timeout=30_000)
+            page.wait_for_selector("canvas", timeout=30_000)
+            yield page
+        finally:
+            context.close()
+
+
+def page_state(page) -> dict[str, str]:
+    """The data attributes of the page's ``#ikv-state`` (see :mod:`testbed.viewer.panel`)."""
+    return page.eval_on_selector("#ikv-state", "e => ({...e.dataset})")
+
+
+def nudge_latency(page, name: str) -> tuple[float, float]:
+    """(ms to the new joints in the DOM, ms to the next painted frame) of one nudge click."""
+    dom, frame = page.evaluate(NUDGE_LATENCY_JS, name)
+    return float(dom), float(frame)
+
+
+def summarise(dom_ms: list[float], frame_ms: list[float]) -> dict:
+    """Median and p90 of both latencies (ms)."""
+    return {"n": len(dom_ms),
+            "dom_ms": {"median": float(np.median(dom_ms)), "p90": float(np.percentile(dom_ms, 90))},
+            "frame_ms": {"median": float(np.median(frame_ms)),
+                         "p90": float(np.percentile(frame_ms, 90))}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Screenshot and latency of the viewer of NERO in headless Chromium."""
+    import time
+
+    from testbed import load_robot
+    from testbed.viewer.server import Viewer
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("--out", default="results/viewer")
+    parser.add_argument("--robot", default="nero")
+    parser.add_argument("-n", type=int, default=40, help="nudge clicks timed")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    viewer = Viewer(load_robot(args.robot), port=0, log=False)
+    try:
+        with open_page(viewer.url) as page:
+            page.wait_for_timeout(1000)
+            dom_ms, frame_ms = [], []
+            for k in range(args.n):
+                seq = viewer.view.seq
+                dom, frame = nudge_latency(page, ("z+", "y−", "z−", "y+")[k % 4])
+                while int(page_state(page)["seq"]) <= seq:
+                    time.sleep(0.01)
+                dom_ms.append(dom)
+                frame_ms.append(frame)
+            viewer.pick_solvers(["pinocchio_dls", "mink"])
+            deadline = time.monotonic() + 60
+            while not viewer.answers and time.monotonic() < deadline:
+                time.sleep(0.05)
+            close = page.locator("button.mantine-Notification-closeButton")
+            if close.count():
+                close.first.click()  # the "software WebGL" notice
+            page.wait_for_timeout(1500)
+            page.screenshot(path=str(out / "viewer.png"))
+    finally:
+        viewer.stop()
+    figures = summarise(dom_ms, frame_ms)
+    figures.update(viewport=VIEWPORT, renderer="SwiftShader (software WebGL, no GPU)",
+                   machine=f"{platform.machine()}, {platform.python_version()}",
+                   robot=args.robot, measured="nudge click → #ikv-state changed (dom_ms); "
+                   "→ two animation frames later (frame_ms); the page's performance.now()")
+    (out / "latency.json").write_text(json.dumps(figures, indent=2) + "\n")
+    print(f"wrote {out / 'viewer.png'} and {out / 'latency.json'}: click → joints in the page "
+          f"{figures['dom_ms']['median']:.1f} ms median (p90 {figures['dom_ms']['p90']:.1f}), "
+          f"→ painted frame {figures['frame_ms']['median']:.1f} ms median, n = {len(dom_ms)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
