@@ -432,6 +432,27 @@ def test_target_moves_in_the_page_give_arm_angle_answers_and_latency(viewer, pag
     assert all(math.isfinite(v) and v > 0 for v in dom_ms + frame_ms)
 
 
+def test_dragging_the_target_gizmo_in_the_page(viewer, page, arm):
+    """A mouse drag on the gizmo's z arrow moves the target along its own z axis; the arm
+    shown is the arm-angle answer for the target and ψ the page shows."""
+    from testbed.viewer.browser import drag_target_arrow
+
+    viewer.set_target(random_reachable_targets(viewer.robot, 1, seed=11)[0][0])
+    before, _, _, _ = _shown(_settle(page, viewer, viewer.view.seq - 1))
+    seq = viewer.view.seq
+    drag_target_arrow(page, viewer, axis=2, pixels=-12)  # backwards along the tool axis
+    time.sleep(0.3)
+    state = _settle(page, viewer, seq)
+    target, q, psi, branch = _shown(state)
+    moved = target[:3, 3] - before[:3, 3]
+    assert np.linalg.norm(moved) > 1e-3 and state["status"] in ("solved", "singular")
+    assert moved @ before[:3, 2] < -0.99 * np.linalg.norm(moved)  # along −z of the target
+    np.testing.assert_allclose(target[:3, :3], before[:3, :3], atol=1e-6)  # no rotation
+    np.testing.assert_allclose(q, dict(arm.branches(target, psi, labels=True))[branch],
+                               rtol=0, atol=1e-12)
+    assert verify(viewer.robot, target, q).success
+
+
 def test_target_through_the_viewer_api(viewer, page, arm):
     targets, _ = random_reachable_targets(viewer.robot, 3, seed=21)
     for target in targets:

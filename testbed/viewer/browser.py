@@ -98,6 +98,36 @@ def nudge_latency(page, name: str) -> tuple[float, float]:
     return float(dom), float(frame)
 
 
+def project(viewer, point) -> tuple[float, float]:
+    """Page pixel of a base-frame point, through the camera the page reported to the server
+    (viser's camera: OpenCV axes, x right, y down, z forward; vertical field of view)."""
+    from testbed.poses import quat_to_rotation
+
+    (client,) = list(viewer.server.get_clients().values())[:1]
+    camera = client.camera
+    rotation, position = quat_to_rotation(camera.wxyz), np.asarray(camera.position)
+    x, y, z = rotation.T @ (np.asarray(point, dtype=float) - position)
+    focal = camera.image_height / 2 / np.tan(camera.fov / 2)
+    return camera.image_width / 2 + focal * x / z, camera.image_height / 2 + focal * y / z
+
+
+def drag_target_arrow(page, viewer, axis: int, pixels: float, steps: int = 8) -> None:
+    """Drag the target gizmo's arrow of the target's own axis ``axis`` (0 x, 1 y, 2 z: the
+    gizmo is drawn in the target frame) with the mouse, grabbing its cone, by ``pixels``
+    along the arrow's direction on the screen (negative: backwards)."""
+    target = viewer.view.target
+    direction = target[:3, axis]
+    start = np.array(project(viewer, target[:3, 3] + 0.185 * direction))
+    tip = np.array(project(viewer, target[:3, 3] + 0.2 * direction))
+    step = (tip - start) / np.linalg.norm(tip - start) * pixels / steps
+    page.mouse.move(*start)
+    page.mouse.down()
+    for k in range(1, steps + 1):
+        page.mouse.move(*(start + k * step))
+        page.wait_for_timeout(30)
+    page.mouse.up()
+
+
 def summarise(dom_ms: list[float], frame_ms: list[float]) -> dict:
     """Median and p90 of both latencies (ms)."""
     return {"n": len(dom_ms),
