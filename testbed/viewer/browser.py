@@ -31,6 +31,7 @@ CHROMIUM_FLAGS = (
     "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
 )
 VIEWPORT = {"width": 1200, "height": 800}
+SCREENSHOT_VIEWPORT = {"width": 1400, "height": 960}
 
 NUDGE_LATENCY_JS = """async (name) => {
     const seq0 = document.querySelector('#ikv-state').dataset.seq;
@@ -152,8 +153,18 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     viewer = Viewer(load_robot(args.robot), port=0, log=False)
     try:
-        with open_page(viewer.url) as page:
-            page.wait_for_timeout(1000)
+        with open_page(viewer.url, SCREENSHOT_VIEWPORT) as page:
+            viewer.pick_solvers(["pinocchio_dls", "mink"])
+            deadline = time.monotonic() + 60
+            while not viewer.answers and time.monotonic() < deadline:
+                time.sleep(0.05)
+            page.get_by_role("tab", name="Compare solvers").click()
+            close = page.locator("button.mantine-Notification-closeButton")
+            if close.count():
+                close.first.click()  # the "software WebGL" notice
+            page.wait_for_timeout(1500)
+            page.screenshot(path=str(out / "viewer.png"))
+            viewer.pick_solvers([])  # the latency is of the arm alone
             dom_ms, frame_ms = [], []
             for k in range(args.n):
                 seq = viewer.view.seq
@@ -162,20 +173,16 @@ def main(argv: list[str] | None = None) -> int:
                     time.sleep(0.01)
                 dom_ms.append(dom)
                 frame_ms.append(frame)
-            viewer.pick_solvers(["pinocchio_dls", "mink"])
-            deadline = time.monotonic() + 60
-            while not viewer.answers and time.monotonic() < deadline:
-                time.sleep(0.05)
-            close = page.locator("button.mantine-Notification-closeButton")
-            if close.count():
-                close.first.click()  # the "software WebGL" notice
-            page.wait_for_timeout(1500)
-            page.screenshot(path=str(out / "viewer.png"))
     finally:
         viewer.stop()
+    from testbed.metadata import system_metadata
+
+    meta = system_metadata()
     figures = summarise(dom_ms, frame_ms)
-    figures.update(viewport=VIEWPORT, renderer="SwiftShader (software WebGL, no GPU)",
-                   machine=f"{platform.machine()}, {platform.python_version()}",
+    figures.update(viewport=SCREENSHOT_VIEWPORT, renderer="SwiftShader (software WebGL, no GPU)",
+                   machine=f"{meta.get('cpu_model')}, {meta.get('cpu_count')} cores, "
+                   f"{platform.machine()}, Python {platform.python_version()}",
+                   date_utc=meta.get("date_utc"), git_commit=meta.get("git_commit"),
                    robot=args.robot, measured="nudge click → #ikv-state changed (dom_ms); "
                    "→ two animation frames later (frame_ms); the page's performance.now()")
     (out / "latency.json").write_text(json.dumps(figures, indent=2) + "\n")
