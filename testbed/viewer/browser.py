@@ -8,7 +8,8 @@ figures with::
     python -m testbed.viewer.browser --out results/viewer
 
 which writes ``viewer.png`` (the page with two ghost solvers picked) and ``latency.json``
-(nudge click → new joints in the page, and → the next painted frame; ms, in the page's clock).
+(nudge click → new joints in the page, and → the next painted frame, in the page's clock; and
+the server's own time per target move; ms).
 """
 
 from __future__ import annotations
@@ -173,22 +174,34 @@ def main(argv: list[str] | None = None) -> int:
                     time.sleep(0.01)
                 dom_ms.append(dom)
                 frame_ms.append(frame)
+            server_ms = []  # the server's share: solve, verify, scene and panel messages
+            target = viewer.view.target.copy()
+            for k in range(args.n):
+                moved = target.copy()
+                moved[2, 3] += 0.01 * (k % 2)
+                start = time.perf_counter()
+                viewer.set_target(moved)
+                server_ms.append((time.perf_counter() - start) * 1e3)
     finally:
         viewer.stop()
     from testbed.metadata import system_metadata
 
     meta = system_metadata()
     figures = summarise(dom_ms, frame_ms)
+    figures["server_ms"] = {"median": float(np.median(server_ms)),
+                            "p90": float(np.percentile(server_ms, 90))}
     figures.update(viewport=SCREENSHOT_VIEWPORT, renderer="SwiftShader (software WebGL, no GPU)",
                    machine=f"{meta.get('cpu_model')}, {meta.get('cpu_count')} cores, "
                    f"{platform.machine()}, Python {platform.python_version()}",
                    date_utc=meta.get("date_utc"), git_commit=meta.get("git_commit"),
                    robot=args.robot, measured="nudge click → #ikv-state changed (dom_ms); "
-                   "→ two animation frames later (frame_ms); the page's performance.now()")
+                   "→ two animation frames later (frame_ms); the page's performance.now(); "
+                   "server_ms: Viewer.set_target in the server (solve, verify, messages)")
     (out / "latency.json").write_text(json.dumps(figures, indent=2) + "\n")
     print(f"wrote {out / 'viewer.png'} and {out / 'latency.json'}: click → joints in the page "
           f"{figures['dom_ms']['median']:.1f} ms median (p90 {figures['dom_ms']['p90']:.1f}), "
-          f"→ painted frame {figures['frame_ms']['median']:.1f} ms median, n = {len(dom_ms)}")
+          f"→ painted frame {figures['frame_ms']['median']:.1f} ms median, server "
+          f"{figures['server_ms']['median']:.1f} ms median, n = {len(dom_ms)}")
     return 0
 
 
