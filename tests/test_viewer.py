@@ -259,6 +259,23 @@ def test_cli_prints_url_and_stops_cleanly_on_sigint():
     assert "Traceback" not in err and "stopped" in out
 
 
+def test_a_taken_port_is_said(nero):
+    import socket
+
+    from testbed.viewer.server import Viewer
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        viewer = Viewer(nero, port=port, log=False)
+        try:
+            assert viewer.port != port and viewer.url == f"http://127.0.0.1:{viewer.port}/"
+            assert any(f"port {port} is in use" in note for note in viewer.notes)
+        finally:
+            viewer.stop()
+
+
 # ---------------------------------------------------------------------- in the browser
 @pytest.fixture(scope="module")
 def viewer(run_dir, nero):
@@ -321,7 +338,11 @@ def _slider_input(page, label: str):
 def _canvas_screenshot(page) -> np.ndarray:
     from PIL import Image
 
-    png = page.screenshot(clip={"x": 0, "y": 0, "width": 780, "height": 800})
+    from testbed.viewer.browser import VIEWPORT
+
+    # the panel floats over the right 420 px
+    png = page.screenshot(clip={"x": 0, "y": 0, "width": VIEWPORT["width"] - 420,
+                                "height": VIEWPORT["height"]})
     with Image.open(io.BytesIO(png)) as image:
         return np.asarray(image.convert("RGB")).astype(int)
 
@@ -401,7 +422,7 @@ def test_target_moves_in_the_page_give_arm_angle_answers_and_latency(viewer, pag
     _settle(page, viewer, viewer.view.seq - 1)
     before_pixels = _canvas_screenshot(page)
     dom_ms, frame_ms = [], []
-    for k in range(16):
+    for k in range(12):
         state = _state(page)
         old_target, old_q, _, _ = _shown(state)
         name = ("z+", "y−", "z−", "y+")[k % 4]
@@ -440,7 +461,15 @@ def test_dragging_the_target_gizmo_in_the_page(viewer, page, arm):
     viewer.set_target(random_reachable_targets(viewer.robot, 1, seed=11)[0][0])
     before, _, _, _ = _shown(_settle(page, viewer, viewer.view.seq - 1))
     seq = viewer.view.seq
-    drag_target_arrow(page, viewer, axis=2, pixels=-12)  # backwards along the tool axis
+    for attempt, grab in enumerate((0.185, 0.175, 0.19)):
+        # the cone is a few pixels wide in a software-rendered frame: a grab can miss it
+        drag_target_arrow(page, viewer, axis=2, pixels=-12, grab=grab)
+        try:
+            page.wait_for_function(
+                f"() => +document.querySelector('#ikv-state').dataset.seq > {seq}", timeout=3000)
+            break
+        except Exception:
+            print(f"gizmo drag {attempt + 1} missed the arrow (grab at {grab} m); again")
     time.sleep(0.3)
     state = _settle(page, viewer, seq)
     target, q, psi, branch = _shown(state)

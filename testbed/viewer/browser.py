@@ -31,7 +31,7 @@ CHROMIUM_FLAGS = (
     # WebGL for viser's three.js canvas without a GPU: ANGLE on SwiftShader
     "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
 )
-VIEWPORT = {"width": 1200, "height": 800}
+VIEWPORT = {"width": 1000, "height": 700}
 SCREENSHOT_VIEWPORT = {"width": 1400, "height": 960}
 
 NUDGE_LATENCY_JS = """async (name) => {
@@ -89,6 +89,15 @@ def open_page(url: str, viewport: dict | None = None) -> Iterator:
             context.close()
 
 
+def next_frames(page, frames: int = 3) -> None:
+    """Wait until the page has drawn ``frames`` more animation frames (the canvas then shows
+    what the page last received, and pointer hits use the new scene)."""
+    page.evaluate("""n => new Promise(resolve => {
+        const step = k => k ? requestAnimationFrame(() => step(k - 1)) : resolve();
+        step(n);
+    })""", frames)
+
+
 def page_state(page) -> dict[str, str]:
     """The data attributes of the page's ``#ikv-state`` (see :mod:`testbed.viewer.panel`)."""
     return page.eval_on_selector("#ikv-state", "e => ({...e.dataset})")
@@ -100,29 +109,51 @@ def nudge_latency(page, name: str) -> tuple[float, float]:
     return float(dom), float(frame)
 
 
-def project(viewer, point) -> tuple[float, float]:
-    """Page pixel of a base-frame point, through the camera the page reported to the server
-    (viser's camera: OpenCV axes, x right, y down, z forward; vertical field of view)."""
+def project(page, viewer, point) -> tuple[float, float]:
+    """Page pixel (CSS) of a base-frame point, through the camera the page reported to the
+    server (viser's camera: OpenCV axes, x right, y down, z forward; vertical field of view).
+    The canvas's size is read from the page: the reported image size is the render
+    resolution, which viser lowers when frames are slow."""
     from testbed.poses import quat_to_rotation
 
     (client,) = list(viewer.server.get_clients().values())[:1]
     camera = client.camera
+    left, top, width, height = page.eval_on_selector(
+        "canvas", "c => { const r = c.getBoundingClientRect(); "
+                  "return [r.left, r.top, r.width, r.height]; }")
     rotation, position = quat_to_rotation(camera.wxyz), np.asarray(camera.position)
     x, y, z = rotation.T @ (np.asarray(point, dtype=float) - position)
-    focal = camera.image_height / 2 / np.tan(camera.fov / 2)
-    return camera.image_width / 2 + focal * x / z, camera.image_height / 2 + focal * y / z
+    focal = height / 2 / np.tan(camera.fov / 2)
+    return left + width / 2 + focal * x / z, top + height / 2 + focal * y / z
 
 
-def drag_target_arrow(page, viewer, axis: int, pixels: float, steps: int = 8) -> None:
+def camera_still(viewer, quiet: float = 0.5, timeout: float = 10.0) -> None:
+    """Wait until the page has reported no camera move for ``quiet`` s (keyboard and orbit
+    moves of viser's camera are damped, so they go on after the input)."""
+    import time
+
+    (client,) = list(viewer.server.get_clients().values())[:1]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if time.time() - client.camera.update_timestamp > quiet:
+            return
+        time.sleep(0.05)
+
+
+def drag_target_arrow(page, viewer, axis: int, pixels: float, steps: int = 8,
+                      grab: float = 0.185) -> None:
     """Drag the target gizmo's arrow of the target's own axis ``axis`` (0 x, 1 y, 2 z: the
-    gizmo is drawn in the target frame) with the mouse, grabbing its cone, by ``pixels``
-    along the arrow's direction on the screen (negative: backwards)."""
+    gizmo is drawn in the target frame) with the mouse, grabbing its cone ``grab`` m from the
+    target, by ``pixels`` along the arrow's direction on the screen (negative: backwards)."""
+    camera_still(viewer)
     target = viewer.view.target
     direction = target[:3, axis]
-    start = np.array(project(viewer, target[:3, 3] + 0.185 * direction))
-    tip = np.array(project(viewer, target[:3, 3] + 0.2 * direction))
+    start = np.array(project(page, viewer, target[:3, 3] + grab * direction))
+    tip = np.array(project(page, viewer, target[:3, 3] + 0.2 * direction))
     step = (tip - start) / np.linalg.norm(tip - start) * pixels / steps
+    next_frames(page)
     page.mouse.move(*start)
+    next_frames(page, 1)
     page.mouse.down()
     for k in range(1, steps + 1):
         page.mouse.move(*(start + k * step))

@@ -14,6 +14,7 @@ A small API for tests and scripts drives the same paths as the page: :meth:`View
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 import time
 from collections.abc import Sequence
@@ -389,10 +390,14 @@ def run_viewer(robot_name: str, base: str | None = None, tip: str | None = None,
 
     if not 0 <= port <= 65535:
         raise TestbedError(f"--port: expected 0-65535, got {port}")
-    robot = load_robot(robot_name, base, tip)
     try:
-        viewer = Viewer(robot, host, port, results, seed)
-    except OSError as exc:
-        raise TestbedError(f"--host {host} --port {port}: cannot listen ({exc})") from None
+        robot = load_robot(robot_name, base, tip)
+        try:
+            viewer = Viewer(robot, host, port, results, seed)
+        except OSError as exc:
+            raise TestbedError(f"--host {host} --port {port}: cannot listen ({exc})") from None
+    except KeyboardInterrupt:  # Ctrl+C while starting: no traceback
+        print("ik-testbed viewer: interrupted while starting", file=sys.stderr)
+        return 130
     return viewer.serve_forever()
 
