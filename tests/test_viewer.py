@@ -565,3 +565,11 @@ def test_replay_in_the_page(viewer, page, run_dir):
     assert state["status"] == "recorded"
     np.testing.assert_array_equal(q, rows["q"].iloc[25])
     assert "frame 26/40" in page.inner_text("#ikv-timeline")
+    seq = viewer.view.seq  # another run: the ψ sweep, its infeasible ψ marked
+    page.locator("label", has_text="run").first.click()
+    page.get_by_role("option", name="sweep · arm_angle · target 0").click()
+    state = _settle(page, viewer, seq)
+    sweep = viewer.tracks[2]
+    assert sweep.label == "sweep · arm_angle · target 0" and state["status"] == "recorded"
+    timeline = page.inner_text("#ikv-timeline")
+    assert "frame 1/73" in timeline and f"{len(sweep.gaps)} infeasible ψ (grey)" in timeline

@@ -221,7 +221,11 @@ def main(argv: list[str] | None = None) -> int:
     figures = summarise(dom_ms, frame_ms)
     figures["server_ms"] = {"median": float(np.median(server_ms)),
                             "p90": float(np.percentile(server_ms, 90))}
-    figures.update(viewport=SCREENSHOT_VIEWPORT, renderer="SwiftShader (software WebGL, no GPU)",
+    import subprocess
+
+    version = subprocess.run([find_chromium(), "--version"], capture_output=True, text=True)
+    figures.update(browser=version.stdout.strip(), viewport=SCREENSHOT_VIEWPORT,
+                   renderer="SwiftShader (software WebGL, no GPU)",
                    machine=f"{meta.get('cpu_model')}, {meta.get('cpu_count')} cores, "
                    f"{platform.machine()}, Python {platform.python_version()}",
                    date_utc=meta.get("date_utc"), git_commit=meta.get("git_commit"),

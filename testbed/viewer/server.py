@@ -241,10 +241,7 @@ class Viewer:
                     return
                 self._stop_playing()
                 with self._lock:
-                    track = self._track_index()
-                    panel.frame.max = max(len(self.tracks[track]) - 1, 1)
-                    panel.frame.value = 0
-                    self._show_track_frame(track, 0)
+                    self._show_track_frame(self._track_index(), 0)
 
             @panel.frame.on_update
             def _(event) -> None:
@@ -375,6 +372,8 @@ class Viewer:
         self.panel.timeline.content = timeline_html(track, k)
         if self.panel.track.value != track.label:
             self.panel.track.value = track.label
+        if self.panel.frame.max != max(len(track) - 1, 1):
+            self.panel.frame.max = max(len(track) - 1, 1)
         self.panel.frame.value = k
         self._target_seed = view.shown_q.copy()
         self._target_id += 1
