@@ -91,6 +91,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from testbed.bench import run_bench
 
+    if args.tracking:
+        from testbed.tracking_bench import run_tracking_bench
+
+        run_tracking_bench(("nero", "iiwa14"), args.out if args.out != "results/bench"
+                           else "results/bench_tracking")
+        return 0
     run_bench(args.robot, args.n, args.batch, args.out, overhead=args.overhead)
     return 0
 
@@ -203,6 +209,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--batch", type=int, default=100_000, help="targets in the batch test")
     bench.add_argument("--out", default="results/bench", help="run directory of the bench")
     bench.add_argument("--overhead", action="store_true", help="peers: wrapper vs bare library")
+    bench.add_argument("--tracking", action="store_true",
+                       help="trajectory tracking: arm_angle's continuity modes vs baselines")
     bench.set_defaults(func=_cmd_bench)
     repro = sub.add_parser("reproduce", help="reproduce a paper's comparison (hu2020)")
     repro.add_argument("paper", choices=["hu2020"])

@@ -13,3 +13,16 @@ def test_bench_writes_side_by_side_figures(tmp_path, capsys):
     assert json.loads((tmp_path / "bench.json").read_text()) == result
     printed = capsys.readouterr().out
     assert "median ×" in printed and printed.count("solve_batch:") == 2
+
+
+def test_tracking_bench_prints_every_mode_and_baseline(tmp_path, monkeypatch, capsys):
+    import testbed.tracking_bench as tb
+
+    monkeypatch.setattr(tb, "SAMPLES", 40)
+    figures = tb.run_tracking_bench(("nero",), tmp_path)
+    rows = figures["robots"]["nero"]["solvers"]
+    assert {"arm_angle[greedy]", "arm_angle[global]", "arm_angle[none]",
+            "pinocchio_dls"} <= set(rows)
+    assert all(r["unverified"] == 0 and r["seconds"] > 0 for r in rows.values())
+    assert rows["arm_angle[global]"]["largest_step_rad"] <= 2 * 0.002
+    assert "÷ DLS" in capsys.readouterr().out and (tmp_path / "tracking.json").is_file()
