@@ -17,7 +17,8 @@ Modes (``continuity``):
 * ``"global"``: the whole path is planned for the smallest largest step (then small steps).
   Two searches over the exact box sets of radius d, each run at the smallest d for which it
   reaches the last sample (exponential search up from twice the median step of the
-  anchor below, then bisection to 1 % of d):
+  anchor below, then bisection to 3 % of d; a later search only tries to beat the
+  earlier ones):
 
   - *reachable sets*: per sample and branch, the ψ intervals reachable from the seed; an
     interval's interior is carried over by continuity from the box sets of its two ends
@@ -32,7 +33,7 @@ Modes (``continuity``):
   through near-singular crossings that their own probes may straddle. The better result is
   then smoothed: each sample moved to the configuration minimising the larger of its two
   steps (exact), which never raises the largest step. What is optimal: the largest step
-  among the paths these searches represent, to 1 %; not proven globally optimal (measured
+  among the paths these searches represent, to 3 %; not proven globally optimal (measured
   against the generating paths of ``experiments/harsh_paths.toml``: see the README). Every
   step is checked exactly, and the result is never worse than greedy's (greedy's path is
   returned otherwise). The first step, from the seed, is the smallest possible and is not
@@ -63,7 +64,7 @@ _STATUS = {K.ST_SOLVED: Status.SOLVED, K.ST_UNREACHABLE: Status.UNREACHABLE,
            K.ST_JOINT_LIMITS: Status.JOINT_LIMITS, K.ST_SINGULAR: Status.SINGULAR}
 _FAILURE_MESSAGES = {K.ST_UNREACHABLE: "wrist centre out of reach",
                      K.ST_JOINT_LIMITS: "no branch has a feasible arm angle"}
-BISECTION_RELATIVE = 0.01  # global: the bisection on the largest step stops at 1 % of it
+BISECTION_RELATIVE = 0.03  # global: the bisection on the largest step stops at 3 % of it
 SMOOTHING_SWEEPS = 2  # global: passes over every sample after the beam
 HOT_ROUNDS = 2000  # global: passes over the samples next to the largest steps
 
@@ -192,8 +193,11 @@ def global_results(solver, targets: NDArray, seed: NDArray, tie_tolerance: float
     upper = float(greedy_steps.max(initial=0.0))
     anchor_steps = anchor_out[1:, TR.O_STEP][solved[1:]]
     path, info, largest = None, None, np.inf
-    for planner in (_plan_reach, _plan):  # two searches with different blind spots: the better
-        p, i, lg = planner(solver, tabs, seed, d_first, anchor_steps, anchor, beam_width, s)
+    # searches with different blind spots (the beam's differ with its width): the best
+    for planner, width in ((_plan_reach, beam_width), (_plan, beam_width),
+                           (_plan, 2 * beam_width)):
+        p, i, lg = planner(solver, tabs, seed, d_first, anchor_steps, anchor, width, largest,
+                           s)
         if p is not None and lg < largest:
             path, info, largest = p, i, lg
     if path is None or largest > upper:  # never worse than greedy
@@ -215,11 +219,47 @@ def global_results(solver, targets: NDArray, seed: NDArray, tie_tolerance: float
     return results
 
 
-def _plan_reach(solver, tabs: NDArray, seed: NDArray, d_first: float, greedy_steps: NDArray,
-                anchor, beam_width: int, s: dict
+def _smallest_feasible(feasible, start: float, limit: float, beat: float) -> float | None:
+    """The smallest threshold d with ``feasible(d)``, to :data:`BISECTION_RELATIVE`: an
+    exponential search up from ``start`` (giving up beyond ``limit``), then bisection. With a
+    finite ``beat`` (another search's result) only thresholds clearly below it are tried, and
+    None is returned when even those fail."""
+    lo = 0.0
+    if np.isfinite(beat):
+        hi = beat * (1.0 - 2.0 * BISECTION_RELATIVE)
+        if hi <= 0.0 or not feasible(hi):
+            return None
+        if start < hi:
+            if feasible(start):
+                hi = start
+            else:
+                lo = start
+    else:
+        d = start
+        while not feasible(d):
+            lo = d
+            if d >= limit:
+                return None
+            d *= 2.0
+        hi = d
+    while hi - lo > max(BISECTION_RELATIVE * hi, 2 * TR.STEP_RESOLUTION):
+        mid = 0.5 * (lo + hi)
+        if feasible(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def _start_threshold(steps: NDArray) -> float:
+    """Where the threshold search starts: twice the anchor's median step."""
+    return max(2.0 * float(np.median(steps)) if steps.size else 0.0, 4 * TR.STEP_RESOLUTION)
+
+
+def _plan_reach(solver, tabs: NDArray, seed: NDArray, d_first: float, anchor_steps: NDArray,
+                anchor, beam_width: int, beat: float, s: dict
                 ) -> tuple[NDArray | None, NDArray | None, float]:
-    """Reachable-set search for the smallest threshold (exponential search up from twice
-    greedy's median step, then bisection to :data:`BISECTION_RELATIVE`), read-back,
+    """Reachable-set search for the smallest threshold (:func:`_smallest_feasible`), read-back,
     smoothing. Returns (path, info, largest step after the first) or (None, None, inf)."""
     geo = solver._geo
     count = tabs.shape[0]
@@ -240,34 +280,19 @@ def _plan_reach(solver, tabs: NDArray, seed: NDArray, d_first: float, greedy_ste
         return TR.reach_back(geo, tabs, seed, d, d_first, sets, counts, path, info,
                              s["work"], s["buf"], s["roots"], cand) < 0
 
-    upper = float(greedy_steps.max(initial=0.0))
-    lo, d = 0.0, max(2.0 * float(np.median(greedy_steps)) if count > 1 else 0.0,
-                     4 * TR.STEP_RESOLUTION)
-    while not feasible(d):
-        lo = d
-        if d >= 4.0 * max(upper, TR.STEP_RESOLUTION):
-            return None, None, np.inf
-        d *= 2.0
-    hi = d
-    while hi - lo > max(BISECTION_RELATIVE * hi, 2 * TR.STEP_RESOLUTION):
-        mid = 0.5 * (lo + hi)
-        if feasible(mid):
-            hi = mid
-        else:
-            lo = mid
+    upper = max(float(anchor_steps.max(initial=0.0)), TR.STEP_RESOLUTION)
+    hi = _smallest_feasible(feasible, _start_threshold(anchor_steps), 4.0 * upper, beat)
+    if hi is None:
+        return None, None, np.inf
     feasible(hi)
-    largest = TR.smooth_path(geo, tabs, seed, path, info, SMOOTHING_SWEEPS, HOT_ROUNDS,
-                             d_first > hi, np.empty(count), s["work"], s["buf"], s["roots"],
-                             s["cand"])
-    return path, info, float(largest)
+    return path, info, _smooth(geo, tabs, seed, path, info, d_first > hi, s)
 
 
-def _plan(solver, tabs: NDArray, seed: NDArray, d_first: float, greedy_steps: NDArray,
-          anchor: tuple[NDArray, NDArray], beam_width: int, s: dict
+def _plan(solver, tabs: NDArray, seed: NDArray, d_first: float, anchor_steps: NDArray,
+          anchor: tuple[NDArray, NDArray], beam_width: int, beat: float, s: dict
           ) -> tuple[NDArray | None, NDArray | None, float]:
-    """Beam search for the smallest threshold (exponential search up from twice greedy's
-    median step, then bisection to :data:`BISECTION_RELATIVE`), read-back, smoothing. Returns
-    (path, info, largest step after the first) or (None, None, inf)."""
+    """Beam search for the smallest threshold (:func:`_smallest_feasible`), read-back,
+    smoothing. Returns (path, info, largest step after the first) or (None, None, inf)."""
     geo = solver._geo
     count = tabs.shape[0]
     usable = np.ones(count, dtype=np.bool_)
@@ -278,29 +303,24 @@ def _plan(solver, tabs: NDArray, seed: NDArray, d_first: float, greedy_steps: ND
     seed_probe[TR.P_PSI] = solver.arm_angle(seed)
     seed_probe[TR.P_PARENT] = -1
     beam = _Beam(count, beam_width)
-    upper = float(greedy_steps.max(initial=0.0))
-    if count < 2 or upper <= 0.0:
-        d = lo = hi = max(upper, TR.STEP_RESOLUTION)
-    else:
-        lo, d = 0.0, max(2.0 * float(np.median(greedy_steps)), TR.STEP_RESOLUTION)
-        while not beam.run(geo, tabs, usable, seed_probe, d, d_first, *anchor, s):
-            lo = d
-            if d >= 4.0 * upper:
-                return None, None, np.inf
-            d *= 2.0
-        hi = d
-        while hi - lo > max(BISECTION_RELATIVE * hi, 2 * TR.STEP_RESOLUTION):
-            mid = 0.5 * (lo + hi)
-            if beam.run(geo, tabs, usable, seed_probe, mid, d_first, *anchor, s):
-                hi = mid
-            else:
-                lo = mid
-    beam.run(geo, tabs, usable, seed_probe, hi, d_first, *anchor, s)
+
+    def feasible(d: float) -> bool:
+        return beam.run(geo, tabs, usable, seed_probe, d, d_first, *anchor, s)
+
+    upper = max(float(anchor_steps.max(initial=0.0)), TR.STEP_RESOLUTION)
+    hi = _smallest_feasible(feasible, _start_threshold(anchor_steps), 4.0 * upper, beat)
+    if hi is None:
+        return None, None, np.inf
+    feasible(hi)
     path, info = beam.read_back(count)
-    largest = TR.smooth_path(geo, tabs, seed, path, info, SMOOTHING_SWEEPS, HOT_ROUNDS,
-                             d_first > hi, np.empty(count), s["work"], s["buf"], s["roots"],
-                             s["cand"])
-    return path, info, float(largest)
+    return path, info, _smooth(geo, tabs, seed, path, info, d_first > hi, s)
+
+
+def _smooth(geo, tabs, seed, path, info, skip_first, s) -> float:
+    """:func:`tracking.smooth_path` with the module's settings; returns the largest step."""
+    return float(TR.smooth_path(geo, tabs, seed, path, info, SMOOTHING_SWEEPS, HOT_ROUNDS,
+                                skip_first, np.empty(tabs.shape[0]), s["work"], s["buf"],
+                                s["roots"], s["cand"]))
 
 
 def _steps(geo: NDArray, seed: NDArray, path: NDArray) -> NDArray:
