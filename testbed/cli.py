@@ -225,6 +225,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from testbed.bench import run_bench
 
+    if args.tracking:
+        from testbed.tracking_bench import run_tracking_bench
+
+        run_tracking_bench(("nero", "iiwa14"), _writable_dir(
+            args.out if args.out != "results/bench" else "results/bench_tracking", "--out"))
+        return 0
     _load_robot(args.robot)
     run_bench(args.robot, args.n, args.batch, _writable_dir(args.out, "--out"),
               overhead=args.overhead)
@@ -319,6 +325,13 @@ def _cmd_feasible(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_viewer(args: argparse.Namespace) -> int:
+    from testbed.viewer import run_viewer
+
+    return run_viewer(args.robot, args.base, args.tip, args.host, args.port, args.results,
+                      args.seed)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``ik-testbed``."""
     common = argparse.ArgumentParser(add_help=False)
@@ -355,6 +368,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="targets in the batch test")
     bench.add_argument("--out", default="results/bench", help="run directory of the bench")
     bench.add_argument("--overhead", action="store_true", help="peers: wrapper vs bare library")
+    bench.add_argument("--tracking", action="store_true",
+                       help="trajectory tracking: arm_angle's continuity modes vs baselines")
     repro = command("reproduce", "reproduce a paper's comparison (hu2020)", _cmd_reproduce)
     repro.add_argument("paper", choices=["hu2020"])
     repro.add_argument("--out", help="output directory (default results/<paper>)")
@@ -386,6 +401,15 @@ def build_parser() -> argparse.ArgumentParser:
     feas.add_argument("--robot", default="nero")
     feas.add_argument("--seed", type=_SEED, default=11)
     feas.add_argument("--out", default="results/feasible_psi/nero_feasible_psi.png")
+    view = command("viewer", "interactive arm-angle viewer in the browser (viser)",
+                   _cmd_viewer)
+    view.add_argument("--robot", default="nero", help="built-in name or URDF path")
+    view.add_argument("--base", help="base link (default: the robot's)")
+    view.add_argument("--tip", help="tip link (default: the robot's)")
+    view.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    view.add_argument("--port", type=int, default=8080, help="port (0: any free port)")
+    view.add_argument("--results", help="results directory to replay (trials.parquet)")
+    view.add_argument("--seed", type=_SEED, default=11, help="seed of the first target")
     return parser
 
 
@@ -397,7 +421,10 @@ def _one_line(text: str, limit: int = 600) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (module docstring)."""
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # a usage error (printed, code 2) or --help (code 0)
+        return exc.code if isinstance(exc.code, int) else 2
     debug = getattr(args, "debug", False)
     if args.command == "simulate" and not os.environ.get("DISPLAY"):
         os.environ.setdefault("MUJOCO_GL", "osmesa")  # before anything imports mujoco

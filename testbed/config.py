@@ -16,13 +16,17 @@ Validation is strict and bounded, so that a run that starts also ends:
   tasks' and labels' names are file-name safe (letters, digits, ``._-``, ≤ 100 characters);
 * trajectory shapes: ``displacement`` a 3-vector, ``points`` three 3-vectors not on one line,
   ``start_rotation`` / ``end_rotation`` 3×3 rotations (orthonormal to 1e-9, det +1, as
-  :mod:`testbed.poses`), ``initial_branch`` three signs; a key that only another path uses is
-  refused;
-* against each robot (:func:`validate_for_robots`, run by :func:`load_config`): ``start_q``
-  has the robot's joint count and lies within its limits; ``initial_psi`` needs an S-R-S robot
-  and a first point within reach at that arm angle; on an S-R-S robot the first point of every
-  trajectory must have a feasible arm angle on some branch (checked analytically; other robots
-  are not checked, an unreachable point is then a normal result of the run).
+  :mod:`testbed.poses`), ``initial_branch`` three signs, a ``joints`` path of at most
+  :data:`MAX_TARGETS` samples; a key that only another path uses is refused (``PATH_KEYS``);
+* against each robot (:func:`validate_for_robots`, run by :func:`load_config`): a task's
+  ``robots`` are among the config's; ``start_q`` and ``waypoints`` have the robot's joint count
+  (at most 1e6 rad), ``start_q`` within its limits (continuous joints take any angle;
+  ``waypoints`` may leave them on purpose); a ``random_joints`` path has at
+  most :data:`MAX_TARGETS` samples and its ``margin`` leaves every joint some range;
+  ``initial_psi`` needs an S-R-S robot and a first point within reach at that arm angle; on an
+  S-R-S robot the first point of every pose trajectory must have a feasible arm angle on some
+  branch (checked analytically; other robots are not checked, an unreachable point is then a
+  normal result of the run).
 
 Example::
 
@@ -142,9 +146,16 @@ class RandomPosesTask(_Strict):
     sigma: float = Field(0.1, ge=0.0, le=10.0, description="noise (rad) of the 'near' policy")
 
 
-PATH_KEYS = {"circle": {"radius", "plane"}, "line": {"displacement"},
-             "arc": {"points", "start_rotation", "end_rotation"}}
-"""Keys of a trajectory task that only one path uses."""
+_POSE_PATHS = ("circle", "line", "arc")
+PATH_KEYS: dict[str, tuple[str, ...]] = {
+    "radius": ("circle",), "plane": ("circle",), "displacement": ("line",),
+    "points": ("arc",), "start_rotation": ("arc",), "end_rotation": ("arc",),
+    "acceleration_fraction": ("line", "arc"), "n": _POSE_PATHS, "start_q": _POSE_PATHS,
+    "initial_psi": _POSE_PATHS, "initial_branch": _POSE_PATHS,
+    "waypoints": ("joints",), "waypoint_count": ("random_joints",),
+    "margin": ("random_joints",), "max_step": ("joints", "random_joints")}
+"""The paths that use each key of a trajectory task that not every path uses (a key given
+to another path is refused, not silently ignored)."""
 
 
 class TrajectoryTask(_Strict):
@@ -157,11 +168,17 @@ class TrajectoryTask(_Strict):
     start pose's), position and orientation on one trapezoidal velocity profile.
     ``initial_psi`` (S-R-S robots): the first seed is the closed-form solution at the first
     target with that arm angle, on ``initial_branch`` (s2, s4, s6) or the branch of ``start_q``.
+    ``joints``: the FK of the piecewise-linear joint path through ``waypoints`` sampled at
+    ``max_step`` (a continuous solution exists by construction; ``n`` is not used).
+    ``random_joints``: the same through ``waypoint_count`` random in-limit configurations.
+    ``robots`` limits the task to some of the config's robots (joint values are per robot).
     """
 
     kind: Literal["trajectory"]
     name: Name = "trajectory"
-    path: Literal["circle", "line", "arc"]
+    path: Literal["circle", "line", "arc", "joints", "random_joints"]
+    robots: list[str] | None = Field(None, min_length=1,
+                                     description="robots the task is for (default: all)")
     n: Annotated[int, Field(ge=2, le=MAX_TARGETS)] = 200
     start_q: list[float] | None = Field(None, min_length=1, max_length=64)
     radius: float = Field(0.05, gt=0.0, le=100.0)
@@ -175,6 +192,15 @@ class TrajectoryTask(_Strict):
     initial_branch: Annotated[list[Literal[-1, 1]], Field(min_length=3, max_length=3)] | None \
         = None
     jump_threshold: float = Field(0.1, gt=0.0, description="rad; larger steps are counted")
+    waypoints: list[Annotated[list[float], Field(min_length=1, max_length=64)]] | None = Field(
+        None, max_length=10_000, description="path 'joints': configurations (rad) the joint "
+        "path goes through; the first is the start")
+    waypoint_count: int = Field(3, ge=2, le=1000, description="path 'random_joints': random "
+                                "in-limit configurations the joint path goes through")
+    margin: float = Field(0.05, ge=0.0, le=10.0,
+                          description="path 'random_joints': rad kept from limits")
+    max_step: float = Field(0.002, gt=0.0, le=1.0, description="paths 'joints' and "
+                            "'random_joints': largest joint move (rad) between samples")
 
     @field_validator("start_rotation", "end_rotation")
     @classmethod
@@ -198,10 +224,21 @@ class TrajectoryTask(_Strict):
             normal = np.cross(pm - p0, p1 - p0)
             if not np.linalg.norm(normal) > 1e-9 * max(1.0, np.abs(self.points).max()) ** 2:
                 raise ValueError("points: the three arc points are on one line (or equal)")
-        for path, keys in PATH_KEYS.items():
-            if path != self.path and keys & self.model_fields_set:
-                used = ", ".join(sorted(keys & self.model_fields_set))
-                raise ValueError(f"{used}: only used by path '{path}', not '{self.path}'")
+        if self.path == "joints" and (self.waypoints is None or len(self.waypoints) < 2):
+            raise ValueError("path 'joints' needs waypoints = at least two configurations")
+        unused = sorted(k for k in self.model_fields_set
+                        if self.path not in PATH_KEYS.get(k, (self.path,)))
+        if unused:
+            users = " / ".join(sorted(PATH_KEYS[unused[0]]))
+            raise ValueError(f"{', '.join(unused)}: not used by path '{self.path}' (only by "
+                             f"{users})")
+        if self.path == "joints":
+            length = sum(max(abs(a - b) for a, b in zip(p, q))
+                         for p, q in zip(self.waypoints, self.waypoints[1:])
+                         if len(p) == len(q))
+            if length / self.max_step > MAX_TARGETS:
+                raise ValueError(f"waypoints and max_step give {length / self.max_step:.3g} "
+                                 f"samples, more than {MAX_TARGETS}")
         return self
 
 
@@ -272,10 +309,15 @@ class ExperimentConfig(_Strict):
 
     @field_validator("tasks")
     @classmethod
-    def _unique_tasks(cls, tasks: list[Any]) -> list[Any]:
-        names = [t.name for t in tasks]
-        if len(set(names)) != len(names):
-            raise ValueError(f"task names are not unique: {names}; give tasks a name")
+    def _unique_tasks(cls, tasks: list[Any], info: ValidationInfo) -> list[Any]:
+        for robot in info.data.get("robots") or [None]:
+            names = [t.name for t in tasks if robot is None or not getattr(t, "robots", None)
+                     or robot in t.robots]
+            if len(set(names)) != len(names):
+                twice = sorted({n for n in names if names.count(n) > 1})
+                where = f" of robot {robot!r}" if robot is not None else ""
+                raise ValueError(f"task names{where} are not unique: {twice} appear twice; "
+                                 "give tasks a name")
         return tasks
 
     @field_validator("baseline")
@@ -337,12 +379,41 @@ def _first_pose(robot: Any, task: TrajectoryTask, seed: int) -> tuple[Any, Any]:
     return inst.start, inst.targets[0]
 
 
+def _check_joints(q: Any, robot: Any, key: str, within_limits: bool = True) -> None:
+    """A configuration of ``robot`` given in a config: its joint count, at most 1e6 rad, and
+    (``within_limits``) within its limits (a continuous joint takes any angle); ConfigError
+    naming ``key`` otherwise."""
+    from testbed.poses import MAX_JOINT_ABS
+
+    arr = np.asarray(q, dtype=np.float64)
+    if arr.shape != (robot.nq,):
+        raise ConfigError(f"{key}': robot {robot.name} has {robot.nq} joints, got {arr.size} "
+                          "values")
+    huge = np.flatnonzero(np.abs(arr) > MAX_JOINT_ABS)
+    if huge.size:
+        raise ConfigError(f"{key}[{int(huge[0])}]': {arr[huge[0]]:g} is beyond ±"
+                          f"{MAX_JOINT_ABS:g} rad")
+    if not within_limits:
+        return
+    limited = ~np.asarray(robot.continuous, dtype=bool)
+    outside = np.flatnonzero(limited & ((arr < robot.lower) | (arr > robot.upper)))
+    if outside.size:
+        j = int(outside[0])
+        raise ConfigError(f"{key}[{j}]': {arr[j]:g} is beyond joint {j + 1}'s limits "
+                          f"[{robot.lower[j]:.4g}, {robot.upper[j]:.4g}] of {robot.name}")
+
+
 def validate_for_robots(config: ExperimentConfig) -> None:
     """The checks of a config against each of its robots (module docstring); raises
     :class:`ConfigError` naming the key."""
     import solvers
     from testbed.robots import load_robot
 
+    for t, task in enumerate(config.tasks):
+        for name in getattr(task, "robots", None) or []:
+            if name not in config.robots:
+                raise ConfigError(f"config key 'tasks[{t}].robots': {name!r} is not one of the "
+                                  f"config's robots {config.robots}")
     for r, robot_name in enumerate(config.robots):
         try:
             robot = load_robot(robot_name)
@@ -350,20 +421,26 @@ def validate_for_robots(config: ExperimentConfig) -> None:
             raise ConfigError(f"config key 'robots[{r}]': {exc}") from None
         helper = None
         for t, task in enumerate(config.tasks):
-            if not isinstance(task, TrajectoryTask):
+            if not isinstance(task, TrajectoryTask) or (task.robots and
+                                                        robot_name not in task.robots):
                 continue
             key = f"config key 'tasks[{t}]"
+            if task.path == "joints":
+                for w, point in enumerate(task.waypoints or []):  # may leave the limits
+                    _check_joints(point, robot, f"{key}.waypoints[{w}]", within_limits=False)
+                continue  # reachable by construction (the FK of in-limit configurations)
+            if task.path == "random_joints":
+                span = float(np.max(robot.upper - robot.lower))
+                samples = (task.waypoint_count - 1) * span / task.max_step
+                if samples > MAX_TARGETS:
+                    raise ConfigError(f"{key}.max_step': up to {samples:.3g} samples on "
+                                      f"{robot.name}, more than {MAX_TARGETS}")
+                if not np.all(robot.upper - robot.lower > 2 * task.margin):
+                    raise ConfigError(f"{key}.margin': {task.margin:g} rad leaves no range of "
+                                      f"some joint of {robot.name}")
+                continue
             if task.start_q is not None:
-                q = np.asarray(task.start_q)
-                if q.shape != (robot.nq,):
-                    raise ConfigError(f"{key}.start_q': robot {robot.name} has {robot.nq} joints, "
-                                      f"got {q.size} values")
-                outside = np.flatnonzero((q < robot.lower) | (q > robot.upper))
-                if outside.size:
-                    j = int(outside[0])
-                    raise ConfigError(f"{key}.start_q[{j}]': {q[j]:g} is beyond joint {j + 1}'s "
-                                      f"limits [{robot.lower[j]:.4g}, {robot.upper[j]:.4g}] of "
-                                      f"{robot.name}")
+                _check_joints(task.start_q, robot, f"{key}.start_q")
             if helper is None:
                 try:
                     helper = solvers.make("arm_angle", robot)

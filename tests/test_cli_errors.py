@@ -125,6 +125,19 @@ CONFIGS = [
     ("two variants with one name", BASE + '[[solvers]]\nname = "arm_angle"\n'),
     ("too many variants", _solver("pinocchio_dls", f"restarts = {list(range(1001))}")),
     ("option not finite (arm_angle_grid step = nan)", _solver("arm_angle_grid", "step = nan")),
+    ("joints waypoint of the wrong length", TRAJ.replace(
+        'path = "line"\nn = 5\nstart_q = [0.3, 0.6, -0.4, 1.2, 0.5, 0.3, -0.2]',
+        'path = "joints"\nwaypoints = [[0.0] * 7, [0.1] * 6]'.replace("[0.0] * 7",
+                                                                     str([0.0] * 7))
+        .replace("[0.1] * 6", str([0.1] * 6)))),
+    ("joints path of 1e10 samples", TRAJ.replace(
+        'path = "line"\nn = 5\nstart_q = [0.3, 0.6, -0.4, 1.2, 0.5, 0.3, -0.2]',
+        f'path = "joints"\nwaypoints = [{[0.0] * 7}, {[1.0] * 7}]\nmax_step = 1e-10')),
+    ("n given to a joints path", TRAJ.replace(
+        'path = "line"\nn = 5\nstart_q = [0.3, 0.6, -0.4, 1.2, 0.5, 0.3, -0.2]',
+        f'path = "joints"\nn = 50\nwaypoints = [{[0.0] * 7}, {[0.1] * 7}]')),
+    ("task for a robot not in the config", TRAJ.replace('path = "line"',
+                                                        'path = "line"\nrobots = ["iiwa14"]')),
 ]
 
 
@@ -187,6 +200,9 @@ def _calls(root: Path) -> list[tuple[str, list[str]]]:
         ("feasible-psi --robot panda", ["feasible-psi", "--robot", "panda"]),
         ("feasible-psi --out is a directory", ["feasible-psi", "--out", str(root)]),
         ("reproduce hu2021", ["reproduce", "hu2021"]),
+        ("viewer --port 70000", ["viewer", "--port", "70000"]),
+        ("bench --tracking --out is a file", ["bench", "--tracking", "--out",
+                                              str(root / "a_file")]),
     ]
 
 
@@ -254,6 +270,13 @@ def _write_doc(rows) -> None:
     text += [f"| {what} | `{call}` | {code} | `{msg}` |" for _, what, call, code, msg in calls]
     DOC.parent.mkdir(exist_ok=True)
     DOC.write_text("\n".join(text) + "\n")
+
+
+def test_every_shipped_config_is_valid():
+    configs = sorted((Path(__file__).resolve().parents[1] / "experiments").glob("*.toml"))
+    assert configs
+    for path in configs:
+        load_config(path)
 
 
 def test_the_installed_command_exits_2_without_traceback(tmp_path):

@@ -434,6 +434,9 @@ ALLOWED = {
     ("testbed/robots/mujoco_model.py", "RuntimeError"):
         "consistency check of a model built from a validated chain (a bug if it fires)",
     ("testbed/cli.py", "SystemExit"): "argparse's protocol for a usage error (exit code 2)",
+    ("testbed/viewer/browser.py", "SystemExit"): "a script's exit code (raise SystemExit(main()))",
+    ("testbed/viewer/browser.py", "RuntimeError"):
+        "the measurement tool's environment check (no system Chromium), not bad input",
 }
 
 
