@@ -12,6 +12,18 @@ feasibility problem). SNOPT's "Major feasibility tolerance" (SNOPT 7 user's guid
 1e-6) is set to 1e-9: with the default, 9 of 60 NERO answers that SNOPT called feasible missed
 the default profile; with 1e-9 none did, and the success rate rose. A quadratic cost towards
 the seed (also in Drake's examples) was tried and lowered the success rate, so it is off.
+
+Joint limits are bounds on SNOPT's variables, which SNOPT holds only to its "Minor feasibility
+tolerance" (SNOPT 7 user's guide, default 1e-6): with that default, 41 of 400 NERO answers
+that SNOPT called feasible, for targets with joints at their limits, were 3e-8 to 4e-7 rad
+beyond a limit (8 false successes in the fuzz run). It is set to 1e-9 as well (then 0 of 400
+beyond the harness's 1e-9, one 1e-13 beyond; same success rate, same time), and before a
+success is claimed the answer is checked against the robot's limits: an excess up to the minor
+tolerance (SNOPT's stated accuracy on bounds; it moves the tip by less than 1e-8 m) is clipped
+into the limits and reported in ``info["clipped"]``, a larger one is ``Status.JOINT_LIMITS``.
+The iteration limits are SNOPT 7's defaults ("Major iterations limit" 1000, "Iterations
+limit" 10 000, checked to give identical answers to leaving them unset), given explicitly so
+that they are bounded options; SNOPT 7.4 as shipped in pydrake has no time limit.
 """
 
 from __future__ import annotations
@@ -23,7 +35,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solvers.base import IKResult, Solver, Status, option
-from solvers.peer_support import check_library_model, import_peer, missing_module
+from solvers.peer_support import (
+    check_library_limits,
+    check_library_model,
+    import_peer,
+    missing_module,
+)
 from testbed.errors import SolverError, SolverUnavailableError
 from testbed.robots import Robot
 
@@ -34,8 +51,17 @@ PACKAGE, MODULE = "drake", "pydrake"  # optional extra "peers"
 class DrakeOptions:
     """Options of :class:`DrakeSolver`."""
 
-    feasibility_tolerance: float = option(1e-9, "SNOPT Major feasibility tolerance")
-    seed_cost: float = option(0.0, "weight of the quadratic cost ‖q − seed‖² (0: none)")
+    feasibility_tolerance: float = option(1e-9, "SNOPT Major feasibility tolerance "
+                                                "(nonlinear constraints)", bounds=(1e-12, 1e-2))
+    minor_feasibility_tolerance: float = option(1e-9, "SNOPT Minor feasibility tolerance "
+                                                      "(joint-limit bounds)",
+                                                bounds=(1e-12, 1e-2))
+    major_iterations: int = option(1000, "SNOPT Major iterations limit (SNOPT's default)",
+                                   bounds=(1, 100_000))
+    minor_iterations: int = option(10_000, "SNOPT Iterations limit, minor iterations in all "
+                                           "(SNOPT's default)", bounds=(1, 1_000_000))
+    seed_cost: float = option(0.0, "weight of the quadratic cost ‖q − seed‖² (0: none)",
+                              bounds=(0.0, 1e6))
 
 
 class DrakeSolver(Solver):
@@ -53,9 +79,6 @@ class DrakeSolver(Solver):
     def __init__(self, robot: Robot, options: DrakeOptions | None = None) -> None:
         super().__init__(robot, options)
         opt = self.options
-        if not opt.feasibility_tolerance > 0 or opt.seed_cost < 0:
-            raise SolverError(f"drake: option feasibility_tolerance must be > 0 and seed_cost "
-                              f"≥ 0, got {opt.feasibility_tolerance} and {opt.seed_cost}")
         self._d = d = import_peer(PACKAGE, "pydrake.all")
         if not d.SnoptSolver().available():
             raise SolverUnavailableError("drake: this pydrake build has no SNOPT")
@@ -70,11 +93,16 @@ class DrakeSolver(Solver):
         self._tip, self._world = plant.GetFrameByName(robot.tip), plant.world_frame()
         self._snopt = d.SnoptSolver()
         self._solver_options = d.SolverOptions()
-        self._solver_options.SetOption(self._snopt.solver_id(), "Major feasibility tolerance",
-                                       opt.feasibility_tolerance)
+        for key, value in (("Major feasibility tolerance", opt.feasibility_tolerance),
+                           ("Minor feasibility tolerance", opt.minor_feasibility_tolerance),
+                           ("Major iterations limit", opt.major_iterations),
+                           ("Iterations limit", opt.minor_iterations)):
+            self._solver_options.SetOption(self._snopt.solver_id(), key, value)
         self._identity = d.RotationMatrix()
         self._zero = np.zeros(3)
         check_library_model(self.name, robot, self._fk)
+        check_library_limits(self.name, robot, plant.GetPositionLowerLimits(),
+                             plant.GetPositionUpperLimits())
 
     def _fk(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         self._plant.SetPositions(self._context, q)
@@ -99,6 +127,14 @@ class DrakeSolver(Solver):
         result = self._snopt.Solve(prog, seed, self._solver_options)
         answer = result.GetSolution(q)
         status = result.get_solution_result()
-        if result.is_success():
+        if not result.is_success():
+            return IKResult(answer, Status.NOT_CONVERGED, 0, f"SNOPT: {status.name}")
+        excess = self.robot.limit_violation(answer)
+        if excess == 0.0:
             return IKResult(answer, Status.SOLVED, 0, "SNOPT: feasible")
-        return IKResult(answer, Status.NOT_CONVERGED, 0, f"SNOPT: {status.name}")
+        if excess <= self.options.minor_feasibility_tolerance:  # SNOPT's accuracy on bounds
+            return IKResult(self.robot.into_limits(answer), Status.SOLVED, 0,
+                            f"SNOPT: feasible; clipped {excess:.2g} rad into the limits",
+                            {"clipped": excess})
+        return IKResult(answer, Status.JOINT_LIMITS, 0, f"SNOPT called it feasible, but it is "
+                        f"{excess:.3g} rad beyond a joint limit")

@@ -7,9 +7,13 @@ the robot. Settings: IKPy's documented defaults for a full-pose target,
 ``inverse_kinematics_frame(target, initial_position, orientation_mode="all")`` with its default
 optimiser ``least_squares`` (SciPy's bounded trust-region reflective least squares on the
 position error stacked on the rotation-matrix entries' error, the joint limits as bounds) and
-its default tolerances. IKPy returns a configuration but no success flag, so the claim is
-decided by IKPy's own forward kinematics against the default tolerance profile (1e-5 m,
-1e-4 rad): one FK of the one answer, which the harness then verifies independently.
+its default tolerances and budget (SciPy's: at most 100·n function evaluations, n = 7;
+option ``optimizer_budget`` sets IKPy's portable budget instead). IKPy clips a seed outside
+the bounds into them, and SciPy keeps its iterates within the bounds; the bounds IKPy read are
+checked at set-up to be no wider than the robot's. IKPy returns a configuration but no success
+flag, so the claim is decided here: IKPy's own forward kinematics within the default tolerance
+profile (1e-5 m, 1e-4 rad) and the answer within the robot's limits (one FK and one limit test
+of the one answer), which the harness then verifies independently.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from numpy.typing import NDArray
 from solvers.base import IKResult, Solver, Status, option
 from solvers.peer_support import (
     chain_urdf_file,
+    check_library_limits,
     check_library_model,
     import_peer,
     missing_module,
@@ -38,8 +43,12 @@ PACKAGE, MODULE = "ikpy", "ikpy"  # optional extra "peers"
 class IKPyOptions:
     """Options of :class:`IKPySolver`."""
 
-    position_tolerance: float = option(1e-5, "claimed solved below this position error (m)")
-    rotation_tolerance: float = option(1e-4, "claimed solved below this rotation error (rad)")
+    position_tolerance: float = option(1e-5, "claimed solved below this position error (m)",
+                                       bounds=(1e-15, 1.0))
+    rotation_tolerance: float = option(1e-4, "claimed solved below this rotation error (rad)",
+                                       bounds=(1e-15, 1.0))
+    optimizer_budget: int = option(0, "IKPy's optimizer_budget (function evaluations); 0: "
+                                      "IKPy's default (SciPy's 100·n)", bounds=(0, 100_000))
 
 
 class IKPySolver(Solver):
@@ -70,6 +79,10 @@ class IKPySolver(Solver):
                               f"which has {robot.nq}")
         self._full = np.zeros(len(mask))
         check_library_model(self.name, robot, self._fk)
+        bounds = np.array([self.chain.links[i].bounds for i in self._active], dtype=np.float64)
+        check_library_limits(self.name, robot, bounds[:, 0], bounds[:, 1])
+        budget = self.options.optimizer_budget
+        self._budget = {"optimizer_budget": budget} if budget else {}
 
     def _fk(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         full = self._full.copy()
@@ -82,11 +95,15 @@ class IKPySolver(Solver):
         with warnings.catch_warnings():  # a seed on a bound is nudged inside with a warning
             warnings.simplefilter("ignore", UserWarning)
             full = self.chain.inverse_kinematics_frame(target, initial_position=start,
-                                                       orientation_mode="all")
+                                                       orientation_mode="all", **self._budget)
         q = np.asarray(full, dtype=np.float64)[self._active]
         pose = self.chain.forward_kinematics(full)
         opt = self.options
-        if position_error(pose, target) <= opt.position_tolerance and \
-                rotation_error(pose, target) <= opt.rotation_tolerance:
-            return IKResult(q, Status.SOLVED, 0, "converged (IKPy forward kinematics)")
-        return IKResult(q, Status.NOT_CONVERGED, 0, "optimiser stopped away from the target")
+        if not (position_error(pose, target) <= opt.position_tolerance
+                and rotation_error(pose, target) <= opt.rotation_tolerance):
+            return IKResult(q, Status.NOT_CONVERGED, 0, "optimiser stopped away from the target")
+        excess = self.robot.limit_violation(q)
+        if excess > 0.0:
+            return IKResult(q, Status.JOINT_LIMITS, 0, f"on the target (IKPy forward kinematics) "
+                            f"but {excess:.3g} rad beyond a joint limit")
+        return IKResult(q, Status.SOLVED, 0, "converged (IKPy forward kinematics)")

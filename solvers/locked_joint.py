@@ -8,9 +8,15 @@ libraries' URDF loaders (which assume a DH-aligned tip frame). The tip's rotatio
 
 Lock policy (option ``lock``): ``seed`` tries the seed's value of the locked joint only;
 ``scan`` tries the seed's value first, then a fixed grid ``lower + k·step`` within the joint's
-limits, nearest to the seed first. The grid does not move with the seed, so the library robot
-built for each locked value is reused across solves (a bounded cache; EAIK and ik-geo build a
-robot in a few µs, about as long as they take to solve). At the first value with an in-limits
+limits, nearest to the seed first. A seed is only required to be finite and within ±1e6 rad
+(the input contract), so its value of the locked joint can lie outside the joint's limits; it
+is then represented in the limits first (:func:`lock_value_in_limits`: the same angle shifted
+by whole turns if that lands within the limits, else the limit angularly nearest to it), and
+the answer says so (``info["seed_lock_value"]`` and the message). Every value tried is thus
+within the limits (the grid is clipped into them too): a locked joint is never part of an
+answer outside its limits. The grid does not move with the seed, so the library robot built
+for each locked value is reused across solves (a bounded cache; EAIK and ik-geo build a robot
+in a few µs, about as long as they take to solve). At the first value with an in-limits
 exact solution, the one nearest the seed (Euclidean in joint space) is returned.
 
 Candidates are chosen without any forward kinematics: a library's exact (non-least-squares)
@@ -44,7 +50,8 @@ CACHE_SIZE = 4096
 class LockedOptions:
     """Options of a locked-joint 6R peer."""
 
-    locked_joint: int = option(3, "joint (1-based) held fixed; 3 suits an S-R-S arm")
+    locked_joint: int = option(3, "joint (1-based) held fixed; 3 suits an S-R-S arm",
+                               bounds=(1, 7))
     lock: str = option("seed", "locked value: the seed's only, or a scan", choices=("seed", "scan"))
     step: float = option(0.05, "spacing of the scan grid of the locked joint (rad)",
                          bounds=(1e-3, 1.0))
@@ -75,7 +82,9 @@ class LockedJointSolver(Solver):
         self._cache: dict[float, Any] = {}
         self._columns_locked = -1 if self.solutions_include_locked else self._locked
         j = self._locked
-        self._grid = np.arange(robot.lower[j], robot.upper[j] + 1e-12, opt.step)
+        # lower + k·step may round past upper by an ulp: the grid is clipped into the limits
+        self._grid = np.unique(np.clip(np.arange(robot.lower[j], robot.upper[j] + 1e-12,
+                                                 opt.step), robot.lower[j], robot.upper[j]))
         # EAIK and ik-geo answer in [−π, π]: a 2π shift is needed only where a range leaves it
         self._wrap = bool(np.any(robot.lower < -np.pi) or np.any(robot.upper > np.pi))
         if opt.locked_joint != LockedOptions().locked_joint:  # the default: check_robot
@@ -145,8 +154,9 @@ class LockedJointSolver(Solver):
         return library
 
     # ------------------------------------------------------------------ solving
-    def _lock_values(self, seed: NDArray[np.float64]) -> list[float]:
-        start = float(seed[self._locked])
+    def _lock_values(self, start: float) -> list[float]:
+        """Locked values to try, in order: ``start`` (within the limits), then for ``scan`` the
+        grid, nearest to ``start`` first."""
         if self.options.lock == "seed":
             return [start]
         grid = self._grid
@@ -154,9 +164,17 @@ class LockedJointSolver(Solver):
 
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
         lower, upper = self.robot.lower, self.robot.upper
+        j = self._locked
+        seed_value = float(seed[j])
+        start = seed_value
+        note = ""
+        if not lower[j] <= seed_value <= upper[j]:  # a valid seed may leave the limits
+            start, how = lock_value_in_limits(seed_value, float(lower[j]), float(upper[j]))
+            note = (f"; the seed's q{j + 1} = {seed_value:.9g} rad is outside its limits: "
+                    f"locked at {start:.9g} rad ({how})")
         any_exact = False
         attempt = 0
-        for attempt, value in enumerate(self._lock_values(seed), start=1):
+        for attempt, value in enumerate(self._lock_values(start), start=1):
             qs = self._exact_solutions(self.library_for(value), value, target)
             if not len(qs):
                 continue
@@ -169,16 +187,32 @@ class LockedJointSolver(Solver):
             else:
                 q = np.empty(self.robot.nq)
                 q[self._keep] = qs[best]
-                q[self._locked] = value
-            if self._wrap:
+            if self._wrap:  # the representatives nearest_inside judged within the limits
                 q = wrap_above(q, lower)
-            return IKResult(q, Status.SOLVED, attempt, "closed form",
-                            {"locked_value": value, "lock_attempts": attempt})
+            q[j] = value  # exactly the value the library solved for (within the limits)
+            info = {"locked_value": value, "lock_attempts": attempt}
+            if note:
+                info["seed_lock_value"] = seed_value
+            return IKResult(q, Status.SOLVED, attempt, "closed form" + note, info)
         if any_exact:
             return IKResult(None, Status.JOINT_LIMITS, attempt,
-                            "exact solutions exist but none within limits")
+                            "exact solutions exist but none within limits" + note)
         return IKResult(None, Status.UNREACHABLE, attempt,
-                        "no exact solution for any locked value tried")
+                        "no exact solution for any locked value tried" + note)
+
+
+def lock_value_in_limits(value: float, lower: float, upper: float) -> tuple[float, str]:
+    """``value`` (rad) represented in ``[lower, upper]``, and how: itself (``"within"``) if
+    within; else the same angle shifted by whole turns, ``lower + (value − lower) mod 2π``, if
+    that is ≤ ``upper`` (``"the same angle"``); else the limit nearest to that angle on the
+    circle (``"the nearest limit"``: ``upper`` when the shifted value is nearer to it than to
+    ``lower + 2π``). The value returned always lies within the limits."""
+    if lower <= value <= upper:
+        return value, "within"
+    shifted = lower + (value - lower) % TWO_PI
+    if shifted <= upper:
+        return shifted, "the same angle"
+    return (upper if shifted - upper <= lower + TWO_PI - shifted else lower), "the nearest limit"
 
 
 def full_offsets(points: NDArray, home: NDArray) -> NDArray:

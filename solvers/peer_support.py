@@ -2,11 +2,16 @@
 
 - :func:`chain_urdf_file`: the robot's chain URDF written to a temporary file, for libraries
   that load a URDF from a path only (the file is removed afterwards).
-- :func:`quiet_stdout`: silences C/C++ code that prints to file descriptors 1 and 2 while a
-  peer is imported or a model loaded (pybullet's banner and importer warnings).
+- :func:`captured_setup_output`: what a peer prints (C/C++ code on file descriptors 1 and 2
+  included) while it is imported or loads a model (pybullet's build banner and URDF importer
+  warnings), captured by the base class's :class:`solvers.base.CapturedOutput` and kept in
+  :data:`SETUP_OUTPUT` instead of reaching the terminal. What a peer prints while it solves is
+  captured by the base class into ``result.info["stdout"]`` (``captures_stdout = True``).
 - :func:`check_library_model`: one forward-kinematics comparison at set-up, so that a library
   that read the URDF differently (another joint order, a dropped fixed joint) is refused with the
   reason instead of producing wrong answers.
+- :func:`check_library_limits`: the joint limits a library read must not be wider than the
+  robot's, for the peers that hold their answers to their own copy of the limits.
 - :func:`missing_module` / :func:`import_peer`: availability without importing (several peers
   take seconds to import), then the import when a solver is built.
 """
@@ -16,16 +21,15 @@ from __future__ import annotations
 import contextlib
 import importlib
 import importlib.util
-import os
-import sys
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
+from solvers.base import CapturedOutput
 from testbed.errors import SolverError, SolverUnavailableError
 from testbed.robots import Robot
 
@@ -39,25 +43,23 @@ def chain_urdf_file(robot: Robot) -> Iterator[Path]:
         yield path
 
 
+SETUP_OUTPUT: dict[str, str] = {}
+"""What each peer printed while it was imported or loaded a model, by the name given to
+:func:`captured_setup_output` (the latest text of each; empty texts are not kept)."""
+
+
 @contextlib.contextmanager
-def quiet_stdout() -> Iterator[None]:
-    """Redirect file descriptors 1 and 2 to /dev/null for the duration (C-level prints such
-    as pybullet's build banner and URDF importer warnings)."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = [os.dup(1), os.dup(2)]
+def captured_setup_output(what: str) -> Iterator[CapturedOutput]:
+    """Capture stdout and stderr (file descriptors 1 and 2, :class:`solvers.base.
+    CapturedOutput`) while a peer is imported or loads a model; the text is kept in
+    ``SETUP_OUTPUT[what]``."""
+    capture = CapturedOutput(stderr=True)
     try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-            os.dup2(null.fileno(), 2)
-            try:
-                yield
-            finally:
-                os.dup2(saved[0], 1)
-                os.dup2(saved[1], 2)
+        with capture:
+            yield capture
     finally:
-        for fd in saved:
-            os.close(fd)
+        if capture.text:
+            SETUP_OUTPUT[what] = capture.text
 
 
 def check_library_model(name: str, robot: Robot, fk: Callable[[NDArray], NDArray],
@@ -71,6 +73,23 @@ def check_library_model(name: str, robot: Robot, fk: Callable[[NDArray], NDArray
             raise SolverError(f"{name}: the library's model of {robot.name} differs from the "
                               f"robot's (forward kinematics differ by {gap:.3g} > {tolerance:g}); "
                               f"refusing rather than giving wrong answers")
+
+
+def check_library_limits(name: str, robot: Robot, lower: ArrayLike, upper: ArrayLike) -> None:
+    """Raise :class:`SolverError` unless the joint limits a library read (``lower``,
+    ``upper``, rad) lie within the robot's: a library that rejects answers beyond its own copy
+    of the limits then never returns one beyond the robot's."""
+    lower, upper = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
+    if lower.shape != (robot.nq,) or upper.shape != (robot.nq,):
+        raise SolverError(f"{name}: the library read joint limits of shape {lower.shape} for "
+                          f"{robot.name}, which has {robot.nq} joints")
+    wider = np.flatnonzero((lower < robot.lower) | (upper > robot.upper))
+    if len(wider):
+        j = int(wider[0])
+        raise SolverError(f"{name}: the library's limits of joint {robot.joint_names[j]} of "
+                          f"{robot.name}, [{lower[j]!r}, {upper[j]!r}], are wider than the "
+                          f"robot's [{robot.lower[j]!r}, {robot.upper[j]!r}]; refusing rather "
+                          f"than giving answers beyond them")
 
 
 def missing_module(pip_name: str, module: str) -> str | None:
@@ -88,7 +107,7 @@ def missing_module(pip_name: str, module: str) -> str | None:
 def import_peer(pip_name: str, module: str) -> ModuleType:
     """Import a peer library; an import failure is a :class:`SolverUnavailableError`."""
     try:
-        with quiet_stdout():  # pybullet prints its build time on import
+        with captured_setup_output(f"import {module}"):  # pybullet prints its build time
             return importlib.import_module(module)
     except ImportError as exc:
         raise SolverUnavailableError(f"package {pip_name} failed to import: {exc}") from exc

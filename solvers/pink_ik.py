@@ -22,7 +22,6 @@ from numpy.typing import NDArray
 
 from solvers.base import IKResult, Solver, Status, option
 from solvers.peer_support import import_peer, missing_module
-from testbed.errors import SolverError
 from testbed.robots import Robot
 
 PACKAGE, MODULE = "pin-pink", "pink"  # optional extra "peers"
@@ -42,12 +41,17 @@ class PinkOptions:
     qp_solver: str = option(_QP_SOLVERS[0] if _QP_SOLVERS else "daqp",
                             "qpsolvers backend (default: daqp when installed)",
                             choices=_QP_SOLVERS)
-    dt: float = option(1.0, "integration time step of each QP velocity (s)")
-    damping: float = option(1e-12, "Levenberg-Marquardt damping of the QP (Pink's default)")
-    limit_gain: float = option(0.5, "ConfigurationLimit gain (Pink's default)")
-    position_eps: float = option(1e-6, "convergence threshold on the position error (m)")
-    rotation_eps: float = option(1e-6, "convergence threshold on the rotation error (rad)")
-    max_iterations: int = option(200, "QP iterations per solve")
+    dt: float = option(1.0, "integration time step of each QP velocity (s)",
+                       bounds=(1e-6, 10.0))
+    damping: float = option(1e-12, "Levenberg-Marquardt damping of the QP (Pink's default)",
+                            bounds=(0.0, 1e6))
+    limit_gain: float = option(0.5, "ConfigurationLimit gain (Pink's default)",
+                               bounds=(1e-6, 1.0))
+    position_eps: float = option(1e-6, "convergence threshold on the position error (m)",
+                                 bounds=(1e-15, 1.0))
+    rotation_eps: float = option(1e-6, "convergence threshold on the rotation error (rad)",
+                                 bounds=(1e-15, 1.0))
+    max_iterations: int = option(200, "QP iterations per solve", bounds=(1, 100_000))
 
 
 class PinkSolver(Solver):
@@ -70,9 +74,6 @@ class PinkSolver(Solver):
     def __init__(self, robot: Robot, options: PinkOptions | None = None) -> None:
         super().__init__(robot, options)
         opt = self.options
-        if not opt.dt > 0 or opt.max_iterations < 1:
-            raise SolverError(f"pink: options dt must be > 0 and max_iterations ≥ 1, got "
-                              f"{opt.dt} and {opt.max_iterations}")
         self._pink = import_peer(PACKAGE, MODULE)
         from pink.exceptions import NoSolutionFound
         from pink.limits import ConfigurationLimit

@@ -22,8 +22,10 @@ Measured (100 random targets, seed mid-range): the null-space form converges slo
 verifies 85 % / 78 % in ~80 µs, the limits then being kept by the clamping alone. The default
 follows the null-space form, with 200 calls; the other is worth running as a variant.
 
-The tolerances are half the default profile's because PyBullet's link frames agree with
-Pinocchio's only to ~3e-8 m; the harness verifies every answer with Pinocchio anyway.
+A solve ends within ``max_calls × iterations`` DLS iterations (at most 10⁶ within the options'
+bounds: 5 s here on an unreachable target). The tolerances are half the default profile's
+because PyBullet's link frames agree with Pinocchio's only to ~3e-8 m; the harness verifies
+every answer with Pinocchio anyway.
 """
 
 from __future__ import annotations
@@ -36,11 +38,11 @@ from numpy.typing import NDArray
 
 from solvers.base import IKResult, Solver, Status, option
 from solvers.peer_support import (
+    captured_setup_output,
     chain_urdf_file,
     check_library_model,
     import_peer,
     missing_module,
-    quiet_stdout,
 )
 from testbed.errors import SolverError
 from testbed.robots import Robot
@@ -52,13 +54,19 @@ PACKAGE = MODULE = "pybullet"  # optional extra "peers"
 class PyBulletOptions:
     """Options of :class:`PyBulletSolver`."""
 
-    max_calls: int = option(200, "calculateInverseKinematics calls per solve")
-    iterations: int = option(20, "maxNumIterations of each call (PyBullet's default)")
-    residual_threshold: float = option(1e-10, "residualThreshold of each call")
+    max_calls: int = option(200, "calculateInverseKinematics calls per solve",
+                            bounds=(1, 5000))
+    iterations: int = option(20, "maxNumIterations of each call (PyBullet's default)",
+                             bounds=(1, 200))
+    residual_threshold: float = option(1e-10, "residualThreshold of each call",
+                                       bounds=(0.0, 1.0))
     null_space: bool = option(True, "null-space form with joint limits and ranges")
-    joint_damping: float = option(0.1, "jointDamping of every joint (PyBullet's default 0.1)")
-    position_tolerance: float = option(5e-6, "claimed solved below this position error (m)")
-    rotation_tolerance: float = option(5e-5, "claimed solved below this rotation error (rad)")
+    joint_damping: float = option(0.1, "jointDamping of every joint (PyBullet's default 0.1)",
+                                  bounds=(0.0, 1e6))
+    position_tolerance: float = option(5e-6, "claimed solved below this position error (m)",
+                                       bounds=(1e-15, 1.0))
+    rotation_tolerance: float = option(5e-5, "claimed solved below this rotation error (rad)",
+                                       bounds=(1e-15, 1.0))
 
 
 class PyBulletSolver(Solver):
@@ -76,12 +84,9 @@ class PyBulletSolver(Solver):
     def __init__(self, robot: Robot, options: PyBulletOptions | None = None) -> None:
         super().__init__(robot, options)
         opt = self.options
-        if opt.max_calls < 1 or opt.iterations < 1:
-            raise SolverError(f"pybullet: options max_calls and iterations must be ≥ 1, got "
-                              f"{opt.max_calls} and {opt.iterations}")
         self._p = p = import_peer(PACKAGE, MODULE)
         self._client = p.connect(p.DIRECT)
-        with chain_urdf_file(robot) as path, quiet_stdout():
+        with chain_urdf_file(robot) as path, captured_setup_output(f"pybullet {robot.name}"):
             self._body = p.loadURDF(str(path), useFixedBase=True, physicsClientId=self._client)
         infos = [p.getJointInfo(self._body, i, physicsClientId=self._client)
                  for i in range(p.getNumJoints(self._body, physicsClientId=self._client))]

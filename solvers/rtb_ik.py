@@ -10,7 +10,9 @@ robot's chain URDF, ``base → tip``; one FK comparison at set-up checks it agai
 Settings: the toolbox's documented defaults (``ilimit = 30`` iterations per search,
 ``slimit = 100`` searches, later searches from random configurations; ``ik_LM`` with Chan's
 damping ``method = "chan"``, ``k = 1.0``; ``ik_NR``/``ik_GN`` with ``pinv = True``) and
-``joint_limits = True`` (solutions beyond a limit are rejected and the search goes on). The
+``joint_limits = True`` (solutions beyond a limit are rejected and the search goes on; the
+limits the toolbox read are checked at set-up to be no wider than the robot's, so its
+answers are never beyond the robot's limits). The
 toolbox accepts a solution when ``E = ½ eᵀ W_e e < tol`` with ``e`` the position error (m)
 stacked on the angle-axis rotation error (rad) and ``W_e = I``. Its default ``tol = 1e-6``
 allows ‖e‖ up to 1.4e-3, far outside the testbed's default profile (1e-5 m, 1e-4 rad); here
@@ -18,7 +20,7 @@ allows ‖e‖ up to 1.4e-3, far outside the testbed's default profile (1e-5 m, 
 
 Restarts draw from the C++ extension's random generator, whose state carries over between
 calls: equal (target, seed) can give different answers, so the solvers are marked
-non-deterministic.
+non-deterministic. A solve ends within ``ilimit × slimit`` iterations (each option ≤ 1000).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from numpy.typing import NDArray
 from solvers.base import IKResult, Solver, Status, option
 from solvers.peer_support import (
     chain_urdf_file,
+    check_library_limits,
     check_library_model,
     import_peer,
     missing_module,
@@ -46,9 +49,11 @@ PACKAGE, MODULE = "roboticstoolbox-python", "roboticstoolbox"  # optional extra 
 class RTBOptions:
     """Options of the roboticstoolbox solvers."""
 
-    ilimit: int = option(30, "iterations per search (toolbox default)")
-    slimit: int = option(100, "searches, the later ones from random q (toolbox default)")
-    tol: float = option(4e-11, "acceptance on E = ½eᵀe; 4e-11 implies the default profile")
+    ilimit: int = option(30, "iterations per search (toolbox default)", bounds=(1, 1000))
+    slimit: int = option(100, "searches, the later ones from random q (toolbox default)",
+                         bounds=(1, 1000))
+    tol: float = option(4e-11, "acceptance on E = ½eᵀe; 4e-11 implies the default profile",
+                        bounds=(1e-30, 1.0))
 
 
 def load_ets(robot: Robot) -> Any:
@@ -74,15 +79,12 @@ class RTBSolver(Solver):
 
     def __init__(self, robot: Robot, options: RTBOptions | None = None) -> None:
         super().__init__(robot, options)
-        opt = self.options
-        if opt.ilimit < 1 or opt.slimit < 1 or not opt.tol > 0:
-            raise SolverError(f"{self.name}: options ilimit and slimit must be ≥ 1 and tol > 0, "
-                              f"got {opt.ilimit}, {opt.slimit}, {opt.tol}")
         self.ets = load_ets(robot)
         if self.ets.n != robot.nq:
             raise SolverError(f"{self.name}: the toolbox read {self.ets.n} joints for "
                               f"{robot.name}, which has {robot.nq}")
         check_library_model(self.name, robot, lambda q: self.ets.fkine(q).A)
+        check_library_limits(self.name, robot, *self.ets.qlim)
         self._call = getattr(self.ets, self.method)
 
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
