@@ -86,10 +86,11 @@ def check_library_limits(name: str, robot: Robot, lower: ArrayLike, upper: Array
     wider = np.flatnonzero((lower < robot.lower) | (upper > robot.upper))
     if len(wider):
         j = int(wider[0])
-        raise SolverError(f"{name}: the library's limits of joint {robot.joint_names[j]} of "
-                          f"{robot.name}, [{lower[j]!r}, {upper[j]!r}], are wider than the "
-                          f"robot's [{robot.lower[j]!r}, {robot.upper[j]!r}]; refusing rather "
-                          f"than giving answers beyond them")
+        raise SolverError(f"{name}: the library's limits of {robot.joint_names[j]} of "
+                          f"{robot.name}, [{float(lower[j])!r}, {float(upper[j])!r}], are wider "
+                          f"than the robot's [{float(robot.lower[j])!r}, "
+                          f"{float(robot.upper[j])!r}]; refusing rather than giving answers "
+                          f"beyond them")
 
 
 def missing_module(pip_name: str, module: str) -> str | None:

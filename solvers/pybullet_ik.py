@@ -76,6 +76,9 @@ class PyBulletSolver(Solver):
     description = "PyBullet calculateInverseKinematics (DLS, null-space limits), iterated " \
                   "(extra: peers)"
     Options = PyBulletOptions
+    # Bullet's C++ code reports on stdout (b3Warning), as its URDF importer does at load: what
+    # it prints while solving goes to info["stdout"]
+    captures_stdout = True
 
     @classmethod
     def skip(cls) -> str | None:

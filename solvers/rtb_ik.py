@@ -20,7 +20,8 @@ allows ‖e‖ up to 1.4e-3, far outside the testbed's default profile (1e-5 m, 
 
 Restarts draw from the C++ extension's random generator, whose state carries over between
 calls: equal (target, seed) can give different answers, so the solvers are marked
-non-deterministic. A solve ends within ``ilimit × slimit`` iterations (each option ≤ 1000).
+non-deterministic. A solve ends within ``ilimit × slimit`` iterations (at most 10⁶ within the
+options' bounds: 3.5 s for ``ik_LM``, 14 s for ``ik_NR`` here on an unreachable target).
 """
 
 from __future__ import annotations

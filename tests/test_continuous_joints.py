@@ -21,11 +21,7 @@ from tests.continuous_arms import ARMS, base_transform, path, urdf_text
 from tests.test_robots import dh_fk
 
 # (solver, robot) pairs known to fail, with the reason; shown as xfail, never hidden.
-KNOWN_FAILURES = {
-    ("ik_geo", "gen3_like"): "ik_geo's general 6R path (used when the arm is not S-R-S) finds "
-                             "no exact solution on this arm and reports UNREACHABLE instead of "
-                             "refusing it (solvers/ik_geo_ik.py, not part of the loader work)",
-}
+KNOWN_FAILURES: dict[tuple[str, str], str] = {}
 MIN_VERIFIED = {"arm_angle_fixed": 15}  # it keeps the seed's arm angle (as in the conformance)
 
 
