@@ -14,16 +14,16 @@ the default profile; with 1e-9 none did, and the success rate rose. A quadratic 
 the seed (also in Drake's examples) was tried and lowered the success rate, so it is off.
 
 Joint limits are bounds on SNOPT's variables, which SNOPT holds only to its "Minor feasibility
-tolerance" (SNOPT 7 user's guide, default 1e-6): with that default, 41 of 400 NERO answers
-that SNOPT called feasible, for targets with joints at their limits, were 3e-8 to 4e-7 rad
-beyond a limit (8 false successes in the fuzz run). It is set to 1e-9 as well (then 0 of 400
-beyond the harness's 1e-9, one 1e-13 beyond; same success rate, same time), and before a
-success is claimed the answer is checked against the robot's limits: an excess up to the minor
-tolerance (SNOPT's stated accuracy on bounds; it moves the tip by less than 1e-8 m) is clipped
-into the limits and reported in ``info["clipped"]``, a larger one is ``Status.JOINT_LIMITS``.
-The iteration limits are SNOPT 7's defaults ("Major iterations limit" 1000, "Iterations
-limit" 10 000, checked to give identical answers to leaving them unset), given explicitly so
-that they are bounded options; SNOPT 7.4 as shipped in pydrake has no time limit.
+tolerance" (SNOPT 7 user's guide, default 1e-6): with that default, on 600 NERO targets with
+joints at their limits, 42 of the 400 answers SNOPT called feasible were beyond a limit, 40 of
+them by more than the harness's 1e-9 rad (up to 4.2e-7 rad; 8 false successes in the fuzz
+run). It is set to 1e-9 as well: then 1 of 400 was beyond a limit, by 1e-13 rad, with the same
+400 successes in the same time. Before a success is claimed the answer is checked against the
+robot's limits: an excess up to the minor tolerance (SNOPT's stated accuracy on bounds, 1e-9
+rad per joint by default) is clipped into the limits and reported in ``info["clipped"]``; a
+larger one is ``Status.JOINT_LIMITS``. The iteration limits are SNOPT 7's defaults ("Major
+iterations limit" 1000, "Iterations limit" 10 000; identical answers to leaving them unset on
+200 targets), set explicitly so that they are bounded options. No time limit is set.
 """
 
 from __future__ import annotations
