@@ -82,6 +82,7 @@ class LockedJointSolver(Solver):
         self._cache: dict[float, Any] = {}
         self._columns_locked = -1 if self.solutions_include_locked else self._locked
         j = self._locked
+        self._lock_range = (float(robot.lower[j]), float(robot.upper[j]))
         # lower + k·step may round past upper by an ulp: the grid is clipped into the limits
         self._grid = np.unique(np.clip(np.arange(robot.lower[j], robot.upper[j] + 1e-12,
                                                  opt.step), robot.lower[j], robot.upper[j]))
@@ -165,11 +166,11 @@ class LockedJointSolver(Solver):
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
         lower, upper = self.robot.lower, self.robot.upper
         j = self._locked
-        seed_value = float(seed[j])
-        start = seed_value
+        lock_lower, lock_upper = self._lock_range
+        seed_value = start = float(seed[j])
         note = ""
-        if not lower[j] <= seed_value <= upper[j]:  # a valid seed may leave the limits
-            start, how = lock_value_in_limits(seed_value, float(lower[j]), float(upper[j]))
+        if not lock_lower <= seed_value <= lock_upper:  # a valid seed may leave the limits
+            start, how = lock_value_in_limits(seed_value, lock_lower, lock_upper)
             note = (f"; the seed's q{j + 1} = {seed_value:.9g} rad is outside its limits: "
                     f"locked at {start:.9g} rad ({how})")
         any_exact = False
