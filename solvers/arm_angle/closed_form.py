@@ -39,9 +39,13 @@ SINGULAR_EPS = 1e-9  # |sin| of a middle joint below which an answer is flagged 
 COUPLED_EPS = 1e-5  # |sin| below which the last joint of a triple is solved from rotations
 LIMIT_EPS = 1e-12  # rad beyond a limit accepted as round-off (the value is clamped)
 REACH_EPS = 1e-12  # |cos θ4'| beyond 1 by at most this is clamped (boundary of the workspace)
+STRAIGHT_EPS = 1e-12  # |cos θ4'| within this of 1 is exactly 1: a straight elbow. acos would
+# turn the round-off of cos θ4' (1e-16) into θ4' ≈ 1.5e-8 rad, enough to make a singular
+# shoulder or wrist of a straight arm look merely near-singular; |SW| changes by < 1e-12 m
 
 # Status codes shared with solver.py.
 ST_SOLVED, ST_UNREACHABLE, ST_JOINT_LIMITS, ST_SINGULAR, ST_BAD_INPUT = 0, 1, 2, 3, 4
+ST_NOT_CONVERGED = 5  # near-S-R-S: the refined answer does not verify on the true model
 
 # ------------------------------------------------------------------ geometry layout offsets
 # geo[0:21]   axes ω1..ω7 (7×3)
@@ -62,11 +66,15 @@ ST_SOLVED, ST_UNREACHABLE, ST_JOINT_LIMITS, ST_SINGULAR, ST_BAD_INPUT = 0, 1, 2,
 # geo[128:135] per joint 1.0 if it is continuous (any angle is an angle of the joint), else 0.0
 # geo[135:142] a reference configuration, geo[142] 1.0 when it is used: at an exact singularity
 #             of a triple the outer joints are then chosen nearest to it (tracking), not qa = 0
+# geo[143:164] the model's own axes, geo[164:185] points on them (equal to geo[0:42] for an
+#             exactly S-R-S model), geo[185] 1.0 when they differ: a near-S-R-S arm, whose
+#             answers are refined on them (refine.py)
 G_AX, G_PT, G_S, G_W0, G_WT, G_RM, G_PM = 0, 21, 42, 45, 48, 51, 60
 G_PHI_S, G_PHI_W, G_K, G_RSW, G_Q4S, G_REF = 63, 64, 65, 66, 67, 68
 G_LO, G_HI, G_OPT, G_TRIG, G_Q4CS, G_MODE, G_WV, G_CONT = 69, 76, 83, 87, 115, 117, 119, 128
 G_NEAR, G_NEAR_ON = 135, 142
-GEO_SIZE = 143
+G_TAX, G_TPT, G_REFINE = 143, 164, 185
+GEO_SIZE = 186
 
 # ------------------------------------------------------------------ ψ-table layout
 T_COEF, T_Q4, T_U, T_RREF, T_ROT4, T_RT = 0, 30, 31, 34, 43, 52
@@ -152,6 +160,7 @@ def _pair(tab, row, a, b, u):
 def branch_tables(geo, target, sigma4, tab):
     """Fill the ψ-table ``tab`` (:data:`TAB_SIZE`) of elbow branch ``sigma4`` for ``target``.
 
+    A cos θ4' within :data:`STRAIGHT_EPS` of ±1 is taken as exactly ±1 (straight elbow).
     Each row is ``lᵀ R(ψ) v`` for a triple's (left, right) axis pair (l, v) ∈ {(ωa, ωc),
     (ωb, ωc), (n, ωc), (ωa, ωb), −(ωa, m)}. With ``R_s = Rot(u, ψ) R_ref`` the shoulder row is
     ``lᵀ Rot(u, ψ) (R_ref v)``; with ``R_w = R4ᵀ R_sᵀ R_t M0_Rᵀ`` the wrist row is
@@ -162,7 +171,8 @@ def branch_tables(geo, target, sigma4, tab):
     c4 = elbow_cosine(geo, length)
     if c4 > 1.0 + REACH_EPS or c4 < -1.0 - REACH_EPS or length < 1e-12:
         return ST_UNREACHABLE
-    c4 = min(1.0, max(-1.0, c4))
+    if abs(c4) > 1.0 - STRAIGHT_EPS:  # the elbow straight (or folded) to round-off: exactly
+        c4 = 1.0 if c4 > 0.0 else -1.0
     s4 = sigma4 * math.sqrt(max(0.0, 1.0 - c4 * c4))  # sin θ4'
     tab[T_Q4] = geo[G_Q4S] + sigma4 * math.acos(c4)
     cq, sq = geo[G_Q4CS], geo[G_Q4CS + 1]
@@ -223,6 +233,17 @@ def joint_angle(tab, geo, j, sigma, psi):
 
 
 @kernel
+def exact_joint(tab, geo, j, sigma, psi, q):
+    """Angle of joint ``j`` (0-based, not 3) at ψ exactly as :func:`joints_at` computes it
+    (its triple by :func:`_triple_at`, hence the exact last joint near a singularity and the
+    split within limits at one), before its 2π representative is chosen; ``q``: 7 floats of
+    scratch."""
+    t = 0 if j < 3 else 1
+    _triple_at(tab, geo, t, sigma, math.sin(psi), math.cos(psi), q)
+    return q[j]
+
+
+@kernel
 def _coupled_last(tab, geo, t, s, c, q):
     """Last joint of triple ``t`` solved exactly from ``Rc(qc) = Rb(qb)ᵀ Ra(qa)ᵀ R`` (used near
     a singularity of the triple, where the outer joints are nearly coupled); R is rebuilt from
@@ -254,7 +275,9 @@ def _triple_at(tab, geo, t, sigma, s, c, q):
     combination is defined, the documented choice is ``qa = 0``, and the answer is flagged
     singular; when ``geo`` carries a reference configuration (``G_NEAR_ON``, set by the
     tracking kernels) the outer joints are instead those of the family nearest to it: the
-    change of their combination split evenly between them.
+    change of their combination split evenly between them. Either choice is then moved along
+    the family, by the least amount, until both outer joints are within their limits when
+    that is possible (:func:`family_within_limits`).
     """
     j0 = 4 * t
     x = sinusoid(tab, 5 * t, s, c)
@@ -271,7 +294,66 @@ def _triple_at(tab, geo, t, sigma, s, c, q):
         _nearest_in_family(tab, geo, t, s, c, q)
     else:
         _coupled_last(tab, geo, t, s, c, q)
-    return sn < SINGULAR_EPS
+    if sn < SINGULAR_EPS:
+        family_within_limits(tab, geo, t, s, c, x, q)
+        return True
+    return False
+
+
+SPLIT_MARGIN = 1e-7  # rad: a split moved onto a limit stays this far inside (or half the room)
+
+
+@kernel
+def _family_shift(qa, la, ha, qc, lc, hc, kappa):
+    """The shift τ of least |τ| with ``qa + τ`` in [la, ha] and ``qc − κτ`` in [lc, hc] (both
+    modulo 2π; a range of 2π or more holds every angle), pulled :data:`SPLIT_MARGIN` inside
+    (at most half the room); NaN when there is none. The sets of each joint are unions of
+    intervals repeating every 2π, so their intersection does too and the shifts within
+    (−3π, 3π) suffice."""
+    best = math.nan
+    full_a, full_c = ha - la >= TWO_PI, hc - lc >= TWO_PI
+    for k in range(-2, 3):
+        if full_a and k != 0:
+            continue
+        a_lo = -1e300 if full_a else la - qa + TWO_PI * k
+        a_hi = 1e300 if full_a else ha - qa + TWO_PI * k
+        for m in range(-2, 3):
+            if full_c and m != 0:
+                continue
+            if full_c:
+                c_lo, c_hi = -1e300, 1e300
+            elif kappa > 0.0:
+                c_lo, c_hi = qc - hc + TWO_PI * m, qc - lc + TWO_PI * m
+            else:
+                c_lo, c_hi = lc - qc + TWO_PI * m, hc - qc + TWO_PI * m
+            lo, hi = max(a_lo, c_lo), min(a_hi, c_hi)
+            if lo > hi:
+                continue
+            margin = min(SPLIT_MARGIN, 0.5 * (hi - lo))
+            tau = min(hi - margin, max(lo + margin, 0.0))
+            if not abs(tau) >= abs(best):  # also true while best is NaN
+                best = tau
+    return best
+
+
+@kernel
+def family_within_limits(tab, geo, t, s, c, x, q):
+    """At an exact singularity of triple ``t`` (outer axes aligned, ``x = ±1``) the outer
+    joints only meet in ``qa + κ qc`` (κ = sign x: ``Ra(qa) Rb Rc(qc) = Ra(qa + κ qc) Rb``, as
+    ``Rb ωc = κ ωa``). If ``q``'s outer joints are not both within their limits, move
+    them along that family by the least amount that puts both within (``qa`` shifted, ``qc``
+    then solved again exactly from the rotation); unchanged when they are, or when no member of
+    the family is."""
+    ja, jc = 4 * t, 4 * t + 2
+    la, ha, lc, hc = geo[G_LO + ja], geo[G_HI + ja], geo[G_LO + jc], geo[G_HI + jc]
+    _, in_a = represent(q[ja], la, ha)
+    _, in_c = represent(q[jc], lc, hc)
+    if in_a and in_c:
+        return
+    tau = _family_shift(q[ja], la, ha, q[jc], lc, hc, 1.0 if x >= 0.0 else -1.0)
+    if tau == tau:
+        q[ja] += tau
+        _coupled_last(tab, geo, t, s, c, q)
 
 
 @kernel
@@ -336,6 +418,23 @@ def sweep(tab, geo, s2, s6, psis, q_out, ok_out):
     for i in range(psis.shape[0]):
         ok, _ = joints_at(tab, geo, s2, s6, psis[i], q_out[i])
         ok_out[i] = ok
+
+
+@kernel
+def sweep_nearest(tab, geo, s2, s6, psis, q_out, ok_out, work):
+    """:func:`sweep` for a path of arm angles (``psis`` in order): at an exact singularity of a
+    triple the outer joints are chosen nearest the previous row (the family's reference
+    ``G_NEAR``, then moved within the limits), so a sweep through a singular family is
+    continuous where the limits allow. ``work``: GEO_SIZE floats (a copy of ``geo``)."""
+    for i in range(GEO_SIZE):
+        work[i] = geo[i]
+    work[G_NEAR_ON] = 0.0
+    for i in range(psis.shape[0]):
+        ok, _ = joints_at(tab, work, s2, s6, psis[i], q_out[i])
+        ok_out[i] = ok
+        for j in range(7):
+            work[G_NEAR + j] = q_out[i, j]
+        work[G_NEAR_ON] = 1.0
 
 
 # ------------------------------------------------------------------ arm angle of a configuration

@@ -9,6 +9,14 @@ twist of the joint: ``p = ω × v``), and the tip pose M0; then
 * the elbow law |SW|² = K − 2|s⊥||w⊥| cos(q4 + β) (rotation of W0 about axis 4 seen from S),
   its straight-elbow value q4_straight = π − β;
 * the middle-joint offsets φ of each triple (``cos(q_mid + φ) = ωaᵀ R ωc``).
+
+Near-S-R-S arms (axes that miss, or consecutive axes that are not perpendicular, by more than
+:data:`EXACT_TOLERANCE` but at most the solver's ``axis_tolerance``; e.g. a vendor URDF with
+π/2 rounded to 1.5707963) are solved on the nearest exactly S-R-S geometry: the shoulder and
+wrist axes moved through their least-squares meeting points and the outer axes of each triple
+made exactly perpendicular to the middle one. Every answer is then refined on the model's own
+axes (:mod:`solvers.arm_angle.refine`); feasible ψ intervals are those of the idealised
+geometry.
 """
 
 from __future__ import annotations
@@ -41,6 +49,12 @@ class SRSGeometry:
         reference_side: ±1, which q3 = 0 elbow defines ψ = 0 (see ``reference_rotation``).
         geo: packed float64 array passed to the kernels (with the joint limits; a solver
             copies it and adds its options).
+        exact: whether the model is S-R-S within :data:`EXACT_TOLERANCE` (then ``axes`` and
+            ``points`` are the model's own); otherwise they are the idealised geometry's.
+        deviation: how far the model is from S-R-S (:class:`SRSDeviation`).
+        tolerance: the tolerance the model was accepted within.
+        true_axes, true_points: the model's own axes and points (equal to ``axes`` and
+            ``points`` when ``exact``).
     """
 
     axes: NDArray[np.float64]
@@ -53,6 +67,11 @@ class SRSGeometry:
     q4_straight: float
     reference_side: float
     geo: NDArray[np.float64]
+    exact: bool
+    deviation: SRSDeviation
+    tolerance: float
+    true_axes: NDArray[np.float64]
+    true_points: NDArray[np.float64]
 
 
 def _meeting_point(axes: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -79,45 +98,154 @@ def axes_at_zero(robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return axes, points, robot.fk(q0)
 
 
-def srs_geometry(robot: Robot, tol: float = 1e-9, reference_side: float = 1.0) -> SRSGeometry:
-    """Decide whether ``robot`` is S-R-S and derive the closed-form constants.
+EXACT_TOLERANCE = 1e-9
+"""Largest deviation (m for axis misses, rad for perpendicularity) of a model that counts as
+exactly S-R-S: the closed form then runs on the model's own axes (its error, of the order of
+this deviation times the reach, is far below the verification tolerance), with no refinement."""
 
-    Raises :class:`SolverError` naming the joints whose axes miss (and by how much), or the
-    joints whose consecutive axes are not perpendicular.
+DEFAULT_AXIS_TOLERANCE = 1e-6
+"""Default ``axis_tolerance`` of the arm-angle solver: a micrometre / microradian accepts the
+vendor's NERO URDF (rounded π/2: axes miss by 9e-9 m, perpendicular to 2.7e-8 rad) and
+refuses any arm with a real offset unless the user asks for a larger tolerance."""
+
+ELBOW_MIN_DISTANCE = 1e-6  # m: axis 4 closer than this to S or W is not an elbow
+
+
+@dataclass(frozen=True)
+class SRSDeviation:
+    """How far a model is from an exact S-R-S arm (all ≥ 0).
+
+    Attributes:
+        shoulder_miss, wrist_miss: largest distance (m) of axes 1-3 / 5-7 from their
+            least-squares meeting point.
+        shoulder_skew, wrist_skew: largest |cos| (≈ the angle from 90°, rad) of consecutive
+            axes (1-2, 2-3 / 5-6, 6-7).
+        elbow_distance: smaller distance (m) of axis 4 from S and from W.
     """
-    if robot.nq != 7:
-        raise SolverError(f"arm_angle needs a 7-joint arm; {robot.name} has {robot.nq} joints")
-    axes, points, home = axes_at_zero(robot)
-    names = robot.joint_names
-    centres = []
-    for label, idx in (("shoulder", (0, 1, 2)), ("wrist", (4, 5, 6))):
+
+    shoulder_miss: float
+    wrist_miss: float
+    shoulder_skew: float
+    wrist_skew: float
+    elbow_distance: float
+
+    @property
+    def largest(self) -> float:
+        """The largest miss or skew: the least ``axis_tolerance`` that accepts the model."""
+        return max(self.shoulder_miss, self.wrist_miss, self.shoulder_skew, self.wrist_skew)
+
+
+def _idealised_triple(axes: np.ndarray, centre: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """The nearest exactly spherical triple: every axis through ``centre`` (the least-squares
+    meeting point), the middle direction kept and the outer ones made perpendicular to it
+    (their parts orthogonal to it, renormalised: the smallest rotation of each)."""
+    mid = axes[1]
+    out = axes.copy()
+    for i in (0, 2):
+        v = axes[i] - (axes[i] @ mid) * mid
+        out[i] = v / np.linalg.norm(v)
+    return out, np.tile(centre, (3, 1))
+
+
+def srs_deviation(robot: Robot) -> tuple[SRSDeviation, np.ndarray, np.ndarray]:
+    """(deviations, shoulder centre S, wrist centre W0) of a 7-joint ``robot`` at q = 0."""
+    axes, points, _ = axes_at_zero(robot)
+    centres, misses, skews = [], [], []
+    for idx in ((0, 1, 2), (4, 5, 6)):
         centre, dist = _meeting_point(axes[list(idx)], points[list(idx)])
+        centres.append(centre)
+        misses.append(float(dist.max()))
+        skews.append(max(abs(float(axes[a] @ axes[a + 1])) for a in idx[:2]))
+    w4, p4 = axes[3], points[3]
+    elbow = min(float(np.linalg.norm(np.cross(w4, c - p4))) for c in centres)
+    return SRSDeviation(misses[0], misses[1], skews[0], skews[1], elbow), *centres
+
+
+def srs_problems(robot: Robot, tol: float) -> list[str]:
+    """Every failing S-R-S test of ``robot`` at tolerance ``tol`` (empty: S-R-S within it)."""
+    if robot.nq != 7:
+        return [f"arm_angle needs a 7-joint arm; {robot.name} has {robot.nq} joints"]
+    axes, points, _ = axes_at_zero(robot)
+    names = robot.joint_names
+    problems = []
+    for label, idx in (("shoulder", (0, 1, 2)), ("wrist", (4, 5, 6))):
+        _, dist = _meeting_point(axes[list(idx)], points[list(idx)])
         if dist.max() > tol:
             misses = ", ".join(f"{names[i]} misses by {d:.3g} m" for i, d in zip(idx, dist))
-            raise SolverError(
-                f"{robot.name} is not S-R-S: the {label} axes {[names[i] for i in idx]} do not "
-                f"meet in one point within {tol:g} m ({misses})"
-            )
+            problems.append(f"the {label} axes {[names[i] for i in idx]} do not meet in one "
+                            f"point within {tol:g} m ({misses})")
         for a, b in ((idx[0], idx[1]), (idx[1], idx[2])):
             cos = abs(float(axes[a] @ axes[b]))
-            if cos > 1e-9:
-                raise SolverError(
-                    f"{robot.name}: {label} axes {names[a]} and {names[b]} are not perpendicular "
-                    f"(|cos| = {cos:.3g}); the closed form needs a spherical joint of "
-                    "perpendicular consecutive axes"
-                )
-        centres.append(centre)
+            if cos > tol:
+                problems.append(f"{label} axes {names[a]} and {names[b]} are not perpendicular "
+                                f"within {tol:g} rad (|cos| = {cos:.3g})")
+    deviation, shoulder, _ = srs_deviation(robot)
+    if deviation.elbow_distance < ELBOW_MIN_DISTANCE:
+        w4, p4 = axes[3], points[3]
+        near = "shoulder" if np.linalg.norm(np.cross(w4, shoulder - p4)) < ELBOW_MIN_DISTANCE \
+            else "wrist"
+        problems.append(f"axis of {names[3]} passes through the {near} centre, so it is not an "
+                        "elbow")
+    return problems
+
+
+def srs_summary(robot: Robot, tol: float = DEFAULT_AXIS_TOLERANCE) -> str:
+    """One paragraph: whether ``robot`` is S-R-S exactly, within ``tol`` (the arm-angle
+    solver's ``axis_tolerance``), or not, with the deviations and the tolerance it needs."""
+    head = f"{robot.name}: {robot.nq} joints, {robot.base} → {robot.tip}"
+    if robot.nq != 7:
+        return f"{head}; not S-R-S (arm_angle needs 7 joints)"
+    dev, _, _ = srs_deviation(robot)
+    figures = (f"axes miss by {max(dev.shoulder_miss, dev.wrist_miss):.2g} m (shoulder "
+               f"{dev.shoulder_miss:.2g}, wrist {dev.wrist_miss:.2g}), perpendicular to "
+               f"{max(dev.shoulder_skew, dev.wrist_skew):.2g} rad")
+    problems = srs_problems(robot, tol)
+    if problems:
+        return (f"{head}; not S-R-S within axis_tolerance = {tol:g}: " + "; ".join(problems)
+                + f". ({figures}; the smallest axis_tolerance accepting the axes is "
+                f"{dev.largest:.3g})")
+    if dev.largest <= EXACT_TOLERANCE:
+        return f"{head}; S-R-S exactly (within {EXACT_TOLERANCE:g}: {figures})"
+    return (f"{head}; near-S-R-S, accepted within axis_tolerance = {tol:g} ({figures}): "
+            "arm_angle solves the idealised S-R-S geometry and refines every answer on this "
+            "model")
+
+
+def srs_geometry(robot: Robot, tol: float = EXACT_TOLERANCE,
+                 reference_side: float = 1.0) -> SRSGeometry:
+    """Decide whether ``robot`` is S-R-S within ``tol`` and derive the closed-form constants.
+
+    Within :data:`EXACT_TOLERANCE` the constants are the model's own (``exact``). Beyond it
+    (a near-S-R-S arm, up to ``tol``) they are those of the nearest exactly S-R-S geometry
+    (:func:`_idealised_triple` for the shoulder and the wrist; the elbow axis, the tip pose
+    M0 and the limits unchanged), and the model's own axes and points are kept in
+    ``true_axes``/``true_points`` and in ``geo`` for the refinement on the true model
+    (:mod:`solvers.arm_angle.refine`).
+
+    Raises :class:`SolverError` listing every failing test (:func:`srs_problems`): axes that
+    miss (and by how much), consecutive axes that are not perpendicular, an elbow axis through
+    S or W.
+    """
+    problems = srs_problems(robot, tol)
+    if problems:
+        if robot.nq != 7:
+            raise SolverError(problems[0])
+        raise SolverError(f"{robot.name} is not S-R-S: " + "; ".join(
+            f"({k}) {p}" for k, p in enumerate(problems, 1)))
+    axes, points, home = axes_at_zero(robot)
+    true_axes, true_points = axes.copy(), points.copy()
+    deviation, *centres = srs_deviation(robot)
+    exact = deviation.largest <= EXACT_TOLERANCE
+    if not exact:
+        axes[0:3], points[0:3] = _idealised_triple(axes[0:3], centres[0])
+        axes[4:7], points[4:7] = _idealised_triple(axes[4:7], centres[1])
     shoulder, wrist0 = centres
     w4, p4 = axes[3], points[3]
     rs, rw = shoulder - p4, wrist0 - p4
     s_par, w_par = w4 @ rs, w4 @ rw
     s_perp, w_perp = rs - s_par * w4, rw - w_par * w4
     ns, nw = np.linalg.norm(s_perp), np.linalg.norm(w_perp)
-    if min(ns, nw) < 1e-6:
-        raise SolverError(
-            f"{robot.name}: axis of {names[3]} passes through the "
-            f"{'shoulder' if ns < 1e-6 else 'wrist'} centre, so it is not an elbow"
-        )
     beta = math.atan2(float(w4 @ np.cross(s_perp, w_perp)), float(s_perp @ w_perp))
     k_const = (w_par - s_par) ** 2 + ns**2 + nw**2
     phis = []
@@ -156,5 +284,9 @@ def srs_geometry(robot: Robot, tol: float = 1e-9, reference_side: float = 1.0) -
     rot_home = home[:3, :3]
     geo[K.G_WV:K.G_WV + 9] = np.concatenate([rot_home.T @ axes[6], rot_home.T @ axes[5],
                                              rot_home.T @ np.cross(axes[5], axes[6])])
+    geo[K.G_TAX:K.G_TAX + 21] = true_axes.ravel()
+    geo[K.G_TPT:K.G_TPT + 21] = true_points.ravel()
+    geo[K.G_REFINE] = 0.0 if exact else 1.0
     return SRSGeometry(axes, points, shoulder, wrist0, wrist_in_tip, home, tuple(phis),
-                       float(geo[K.G_Q4S]), reference_side, geo)
+                       float(geo[K.G_Q4S]), reference_side, geo, exact, deviation, float(tol),
+                       true_axes, true_points)

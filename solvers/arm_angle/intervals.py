@@ -12,11 +12,17 @@ import math
 from solvers.arm_angle.closed_form import (
     G_HI,
     G_LO,
+    G_PHI_S,
     G_TRIG,
     LIMIT_EPS,
+    SINGULAR_EPS,
     T_Q4,
     TWO_PI,
-    joint_angle,
+    _coupled_last,
+    exact_joint,
+    joints_at,
+    sinusoid,
+    wrap,
 )
 from solvers.arm_angle.jit import kernel
 
@@ -24,6 +30,7 @@ MAX_IV = 16  # maximum number of feasible intervals per branch (upper bound is 1
 ROOTS_SIZE = 16  # scratch floats for the crossings of one joint (at most 4, plus 2 ends)
 BUF_SIZE = 6 * MAX_IV  # flat scratch of three interval lists
 TOUCH_EPS = 1e-12  # diamond-angle gap (≤ 2e-12 rad) within which two arcs count as touching
+CONSTANT_EPS = 1e-24  # squared sin ψ / cos ψ amplitude below which a joint is constant in ψ
 
 
 @kernel
@@ -113,7 +120,10 @@ def _crossings(p, qc, r, gs, gc, g0, want, out, n):
 @kernel
 def _classify_midpoints(tab, geo, j, sigma, lo, hi, roots, n, out, o):
     """Classify the arcs between the diamond angles ``roots[:n]`` by evaluating θ_j at each
-    arc's midpoint; arcs (lo, hi) from row ``o`` of ``out``. Returns the count."""
+    arc's midpoint, as the joints are computed (:func:`closed_form.exact_joint`: near a
+    singularity the tangent formula of θ_j loses the digits that decide a limit); arcs
+    (lo, hi) from row ``o`` of ``out``. Returns the count. ``roots[8:15]`` is scratch."""
+    q = roots[8:15]
     roots[n] = -2.0
     roots[n + 1] = 2.0
     _sort(roots, n + 2)
@@ -122,13 +132,24 @@ def _classify_midpoints(tab, geo, j, sigma, lo, hi, roots, n, out, o):
         a, b = roots[i], roots[i + 1]
         if b - a <= 0.0:
             continue
-        if inside_range(joint_angle(tab, geo, j, sigma, unpseudo(0.5 * (a + b))), lo, hi):
+        if inside_range(exact_joint(tab, geo, j, sigma, unpseudo(0.5 * (a + b)), q),
+                        lo - LIMIT_EPS, hi + LIMIT_EPS):
             if count > 0 and out[2 * (o + count) - 1] >= a:
                 out[2 * (o + count) - 1] = b
             else:
                 out[2 * (o + count)], out[2 * (o + count) + 1] = a, b
                 count += 1
     return count
+
+
+@kernel
+def _constant_inside(tab, geo, j, sigma, lo, hi, roots):
+    """Membership of a joint whose angle does not depend on ψ (its equation's sin ψ and cos ψ
+    coefficients vanish): decided on the angle itself with the round-off allowance of
+    :func:`closed_form.represent`, as the joints are, so a joint held exactly on a limit at
+    every ψ (a straight elbow with joints on limits) is feasible, not left to round-off."""
+    return inside_range(exact_joint(tab, geo, j, sigma, 0.0, roots[8:15]), lo - LIMIT_EPS,
+                        hi + LIMIT_EPS)
 
 
 @kernel
@@ -146,7 +167,10 @@ def joint_intervals(tab, geo, j, sigma, out, o, roots):
     ψ = −π, membership flips at each one (a double root, i.e. a stationary point of eq. 16-17
     touching a limit, flips twice); angles are compared modulo 2π, which absorbs the jump at
     ±π. Near a singularity of the triple, where a tangent-type joint may jump by π without a
-    crossing, each arc is classified by evaluating θ_j at its midpoint instead.
+    crossing, each arc is classified by evaluating θ_j at its midpoint instead. A triple
+    singular at every ψ (:func:`singular_throughout`) has only the combination of its outer
+    joints defined: their joint feasible set is :func:`family_arcs`, given with the first
+    joint (the last one's is then all of (−π, π]).
     """
     lo, hi = geo[G_LO + j], geo[G_HI + j]
     if hi - lo >= TWO_PI:
@@ -166,11 +190,20 @@ def joint_intervals(tab, geo, j, sigma, out, o, roots):
             n = _crossings(x0, x1, x2 - ch, 0.0, 0.0, 0.0, False, roots, n)
         xm = min(1.0, max(-1.0, x2 - x1))  # x at ψ = −π
         inside = _on_arc(xm, sigma * math.sqrt(1.0 - xm * xm), cl, sl, ch, sh, hi - lo)
+        if n == 0 and x0 * x0 + x1 * x1 < CONSTANT_EPS:
+            inside = _constant_inside(tab, geo, j, sigma, lo, hi, roots)
     else:
         rn = rx + 3 + 6 * (k // 2)
         n0, n1, n2 = tab[rn], tab[rn + 1], tab[rn + 2]
         d0, d1, d2 = tab[rn + 3], tab[rn + 4], tab[rn + 5]
         near_singular = math.sqrt(x0 * x0 + x1 * x1) + abs(x2) >= 1.0 - 1e-9
+        if near_singular and singular_throughout(tab, t):
+            count = family_arcs(tab, geo, t, sigma, out, o, roots)
+            if count >= 0:
+                if k == 2:  # the pair's feasible set is the first joint's
+                    out[2 * o], out[2 * o + 1] = -2.0, 2.0
+                    return 1
+                return count
         for ca, sa in ((cl, sl), (ch, sh)):
             pa, pb, pc = n0 * ca - d0 * sa, n1 * ca - d1 * sa, n2 * ca - d2 * sa
             # keep crossings where σ (N sin α + D cos α) > 0 (unless near a singularity)
@@ -179,6 +212,8 @@ def joint_intervals(tab, geo, j, sigma, out, o, roots):
         if near_singular:
             return _classify_midpoints(tab, geo, j, sigma, lo, hi, roots, n, out, o)
         inside = _on_arc(sigma * (d2 - d1), sigma * (n2 - n1), cl, sl, ch, sh, hi - lo)
+        if n == 0 and n0 * n0 + n1 * n1 + d0 * d0 + d1 * d1 < CONSTANT_EPS:
+            inside = _constant_inside(tab, geo, j, sigma, lo, hi, roots)
     _sort(roots, n)
     count = 0
     start = -2.0
@@ -193,6 +228,79 @@ def joint_intervals(tab, geo, j, sigma, out, o, roots):
     if inside and 2.0 > start:
         out[2 * (o + count)], out[2 * (o + count) + 1] = start, 2.0
         count += 1
+    return count
+
+
+@kernel
+def singular_throughout(tab, t):
+    """Whether triple ``t`` is exactly singular (|sin| of its middle joint below
+    SINGULAR_EPS, as :func:`closed_form._triple_at` decides) at every ψ: a bound of
+    ``hypot(Na(ψ), Da(ψ))`` over all ψ is below it. This is the stretched arm (straight elbow
+    and singular shoulder: S, E, W on axis 1) and the straight elbow with a singular wrist."""
+    r = 15 * t + 3
+    na = abs(tab[r]) + abs(tab[r + 1]) + abs(tab[r + 2])
+    da = abs(tab[r + 3]) + abs(tab[r + 4]) + abs(tab[r + 5])
+    return na * na + da * da < SINGULAR_EPS * SINGULAR_EPS
+
+
+@kernel
+def _combined_angle(tab, geo, t, sigma, psi, q):
+    """``θ(ψ) = qa + κ qc`` of a singular triple ``t`` at ψ (qa = 0, qc solved from the
+    rotation, κ = sign x), with ``q`` 7 floats of scratch; returns (θ, κ)."""
+    s, c = math.sin(psi), math.cos(psi)
+    x = sinusoid(tab, 5 * t, s, c)
+    q[4 * t] = 0.0
+    q[4 * t + 1] = math.atan2(0.0, x) - geo[G_PHI_S + t]
+    _coupled_last(tab, geo, t, s, c, q)
+    kappa = 1.0 if x >= 0.0 else -1.0
+    return kappa * q[4 * t + 2], kappa
+
+
+@kernel
+def _put_arc(out, o, count, lo, hi):
+    """Append arc [lo, hi] (radians, −π ≤ lo ≤ hi ≤ π) to ``out`` as diamond angles."""
+    a = -2.0 if lo <= -math.pi else pseudo(math.sin(lo), math.cos(lo))
+    b = 2.0 if hi >= math.pi else pseudo(math.sin(hi), math.cos(hi))
+    out[2 * (o + count)], out[2 * (o + count) + 1] = a, b
+    return count + 1
+
+
+@kernel
+def family_arcs(tab, geo, t, sigma, out, o, roots):
+    """Feasible ψ of the outer joints (a, c) of a triple singular at every ψ
+    (:func:`singular_throughout`), in diamond angles from row ``o`` of ``out``; returns the
+    count, or −1 if θ(ψ) is not of the expected form (the caller then classifies as usual).
+
+    Only ``θ = qa + κ qc`` is defined, and it turns with ψ at unit rate: the shoulder rotation
+    is ``Rot(u, ψ) R_ref`` with u along axis 1 (W on axis 1), the wrist's ``R_w(0)`` turned
+    about axis 5 (along the straight forearm), so ``θ(ψ) = θ(0) + εψ``, ε = ±1 (measured from
+    θ(0) and θ(π/2)). A ψ is feasible iff θ(ψ) is in ``[la, ha] + κ [lc, hc]`` modulo 2π (then
+    :func:`closed_form.family_within_limits` finds the split). ``roots[8:15]`` is scratch."""
+    q = roots[8:15]
+    theta0, kappa = _combined_angle(tab, geo, t, sigma, 0.0, q)
+    theta1, _ = _combined_angle(tab, geo, t, sigma, 0.5 * math.pi, q)
+    rate = wrap(theta1 - theta0) / (0.5 * math.pi)
+    if abs(abs(rate) - 1.0) > 1e-6:
+        return -1
+    eps = 1.0 if rate > 0.0 else -1.0
+    ja, jc = 4 * t, 4 * t + 2
+    la, ha, lc, hc = geo[G_LO + ja], geo[G_HI + ja], geo[G_LO + jc], geo[G_HI + jc]
+    a_lo = la + min(kappa * lc, kappa * hc)
+    a_hi = ha + max(kappa * lc, kappa * hc)
+    if a_hi - a_lo >= TWO_PI:
+        out[2 * o], out[2 * o + 1] = -2.0, 2.0
+        return 1
+    if eps > 0.0:  # θ0 + ψ ∈ [a_lo, a_hi]
+        lo, hi = a_lo - theta0, a_hi - theta0
+    else:  # θ0 − ψ ∈ [a_lo, a_hi]
+        lo, hi = theta0 - a_hi, theta0 - a_lo
+    start = wrap(lo)
+    end = start + (hi - lo)
+    if end <= math.pi:
+        return _put_arc(out, o, 0, start, end)
+    count = _put_arc(out, o, 0, -math.pi, end - TWO_PI)
+    if start < math.pi:
+        count = _put_arc(out, o, count, start, math.pi)
     return count
 
 
@@ -256,11 +364,54 @@ def radians(p):
 
 
 @kernel
+def _feasible_at(tab, geo, s2, s6, psi, q):
+    ok, _ = joints_at(tab, geo, s2, s6, psi, q)
+    return ok
+
+
+@kernel
+def _inward(tab, geo, s2, s6, bad, good, q):
+    """The feasible arm angle nearest ``bad`` (infeasible) on the way to ``good`` (feasible),
+    by bisection to round-off (60 halvings)."""
+    for _ in range(60):
+        mid = 0.5 * (bad + good)
+        if mid == bad or mid == good:
+            break
+        if _feasible_at(tab, geo, s2, s6, mid, q):
+            good = mid
+        else:
+            bad = mid
+    return good
+
+
+@kernel
 def branch_intervals(tab, geo, s2, s6, out, buf, roots):
-    """:func:`branch_arcs` in radians: writes the sorted disjoint intervals to ``out``
-    (MAX_IV×2) and returns their number."""
+    """:func:`branch_arcs` in radians, each end checked on the joints themselves: writes the
+    sorted disjoint intervals to ``out`` (MAX_IV×2) and returns their number.
+
+    Near a singularity of a triple its outer joints turn fast with ψ, and a boundary computed
+    from a crossing equation can be off by round-off amplified there (joints 2e-9 rad beyond a
+    limit were seen on arcs ending 6e-8 rad from a singular arm angle). An end whose joints
+    (:func:`closed_form.joints_at`) are not within the limits is moved inward to the nearest
+    arm angle where they are (bisection); an arc whose centre is not feasible either is left
+    out. So every ψ reported, ends included, has its joints within the limits. (The solve
+    does not need this: it only claims an arm angle whose joints it has checked.)"""
     row, n = branch_arcs(tab, geo, s2, s6, buf, roots)
+    q = roots[0:7]  # branch_arcs is done with its scratch
+    count = 0
     for i in range(n):
-        out[i, 0] = radians(buf[2 * (row + i)])
-        out[i, 1] = radians(buf[2 * (row + i) + 1])
-    return n
+        lo = radians(buf[2 * (row + i)])
+        hi = radians(buf[2 * (row + i) + 1])
+        ok_lo = _feasible_at(tab, geo, s2, s6, lo, q)
+        ok_hi = ok_lo if hi == lo else _feasible_at(tab, geo, s2, s6, hi, q)
+        if not (ok_lo and ok_hi):
+            mid = 0.5 * (lo + hi)
+            if not _feasible_at(tab, geo, s2, s6, mid, q):
+                continue
+            if not ok_lo:
+                lo = _inward(tab, geo, s2, s6, lo, mid, q)
+            if not ok_hi:
+                hi = _inward(tab, geo, s2, s6, hi, mid, q)
+        out[count, 0], out[count, 1] = lo, hi
+        count += 1
+    return count

@@ -23,8 +23,8 @@ from typing import Any
 
 from numba import njit
 
-KERNEL_SOURCES = ("jit.py", "linalg.py", "closed_form.py", "intervals.py", "kernels.py",
-                  "tracking.py")
+KERNEL_SOURCES = ("jit.py", "linalg.py", "closed_form.py", "intervals.py", "refine.py",
+                  "kernels.py", "tracking.py")
 KERNELS: list[Any] = []
 """Every dispatcher made by :func:`kernel` (and :func:`register`)."""
 

@@ -34,16 +34,21 @@ from solvers.arm_angle.closed_form import (  # noqa: F401  (re-exported for solv
     G_Q4CS,
     G_Q4S,
     G_REF,
+    G_REFINE,
     G_RM,
     G_RSW,
     G_S,
+    G_TAX,
+    G_TPT,
     G_TRIG,
     G_W0,
     G_WT,
     G_WV,
     GEO_SIZE,
+    LIMIT_EPS,
     ST_BAD_INPUT,
     ST_JOINT_LIMITS,
+    ST_NOT_CONVERGED,
     ST_SINGULAR,
     ST_SOLVED,
     ST_UNREACHABLE,
@@ -52,7 +57,9 @@ from solvers.arm_angle.closed_form import (  # noqa: F401  (re-exported for solv
     branch_tables,
     configuration_arm_angle,
     joints_at,
+    represent,
     sweep,
+    sweep_nearest,
     wrap,
 )
 from solvers.arm_angle.intervals import (  # noqa: F401
@@ -65,6 +72,8 @@ from solvers.arm_angle.intervals import (  # noqa: F401
     radians,
 )
 from solvers.arm_angle.jit import kernel, register
+from solvers.arm_angle.refine import WORK_SIZE as REFINE_WORK_SIZE
+from solvers.arm_angle.refine import refine, refine_rows  # noqa: F401
 
 MODE_OPTIMAL, MODE_FIXED, MODE_GRID = 0, 1, 2  # what entry() computes
 
@@ -76,7 +85,10 @@ S_TAB = 32  # two ψ-tables: the seed's elbow branch, then the other
 S_WORK = S_TAB + 2 * TAB_SIZE  # 4 × 8: two linearisation samples, a candidate, a spare
 S_BUF = S_WORK + 32  # BUF_SIZE: feasible-arc scratch
 S_ROOTS = S_BUF + BUF_SIZE  # ROOTS_SIZE: crossing scratch
-STATE_SIZE = S_ROOTS + ROOTS_SIZE
+S_SEED = S_ROOTS + ROOTS_SIZE  # 8: the seed, each joint represented within its range
+S_REF = S_SEED + 8  # 4: refinement on the true model: steps, position and rotation errors
+S_REF_WORK = S_REF + 4  # REFINE_WORK_SIZE: refinement scratch
+STATE_SIZE = S_REF_WORK + REFINE_WORK_SIZE
 
 
 # ------------------------------------------------------------------ optimal arm angle
@@ -239,6 +251,17 @@ def bad_input(target, seed):
 
 
 @kernel
+def normalise_seed(geo, seed, out):
+    """``out`` (7) = the seed with each joint represented within its limits when a 2π shift
+    allows it (else the representative nearest to them): a joint is an angle, so ``q + 2πk``
+    is the same configuration, and this keeps the distances and limit weights of a solve
+    finite and meaningful for any finite seed (a seed of 1e160 overflowed them). A seed
+    within the limits is copied unchanged."""
+    for j in range(7):
+        out[j], _ = represent(seed[j], geo[G_LO + j], geo[G_HI + j])
+
+
+@kernel
 def seed_state(geo, seed, cache):
     """(ψ, s2, s4, s6) of the seed, reusing ``cache`` (CACHE_SIZE,: the last seed, its state,
     its limit weights w(x_i) of eq. 20 and the dangerous-joint mask) when the seed is the same
@@ -307,9 +330,11 @@ def _search(mode, geo, target, seed, step, q_out, state):
     grid modes."""
     if bad_input(target, seed):
         return ST_BAD_INPUT
+    seed_r = state[S_SEED:S_SEED + 7]  # the seed as an angle within (or nearest) its range
+    normalise_seed(geo, seed, seed_r)
     cache = state[S_CACHE:S_CACHE + CACHE_SIZE]
     info = state[S_INFO:S_INFO + 7]
-    psi_prev, p2, p4, p6 = seed_state(geo, seed, cache)
+    psi_prev, p2, p4, p6 = seed_state(geo, seed_r, cache)
     weights = cache[11:18]
     flat = True
     for j in range(7):
@@ -321,7 +346,7 @@ def _search(mode, geo, target, seed, step, q_out, state):
     info[0], info[1], info[2], info[3], info[4], info[5] = psi_prev, p2, p4, p6, 0.0, -1.0
     if st == ST_UNREACHABLE:
         return ST_UNREACHABLE
-    ok, psi, sing = _branch_answer(mode, tab_seed, geo, p2, p6, seed, weights, psi_prev, step,
+    ok, psi, sing = _branch_answer(mode, tab_seed, geo, p2, p6, seed_r, weights, psi_prev, step,
                                    flat, q_out, state, False)
     if ok:
         info[0] = psi
@@ -338,15 +363,15 @@ def _search(mode, geo, target, seed, step, q_out, state):
             for b6 in (1.0, -1.0):
                 if b4 == p4 and b2 == p2 and b6 == p6:
                     continue
-                ok, psi, sing = _branch_answer(mode, tab, geo, b2, b6, seed, weights, psi_prev,
+                ok, psi, sing = _branch_answer(mode, tab, geo, b2, b6, seed_r, weights, psi_prev,
                                                step, flat, cand, state, True)
                 if not ok:
                     continue
                 found += 1
                 d = 0.0
                 for j in range(7):
-                    d += (cand[j] - seed[j]) ** 2
-                if d < best_d:
+                    d += (cand[j] - seed_r[j]) ** 2
+                if d < best_d or found == 1:  # (the first one even if d overflowed)
                     best_d = d
                     for j in range(7):
                         q_out[j] = cand[j]
@@ -370,7 +395,26 @@ def solve_one(geo, target, seed, q_out, state):
     (target, seed). Returns a status code (ST_*); ST_BAD_INPUT for a non-finite or misshapen
     target or seed.
     """
-    return _search(MODE_OPTIMAL, geo, target, seed, 0.0, q_out, state)
+    code = _search(MODE_OPTIMAL, geo, target, seed, 0.0, q_out, state)
+    if geo[G_REFINE] != 0.0:
+        code = on_true_model(geo, target, code, q_out, state)
+    return code
+
+
+@kernel
+def on_true_model(geo, target, code, q_out, state):
+    """Near-S-R-S arms: refine a solved answer of the idealised closed form on the model's own
+    axes (:func:`refine.refine`, within the limits). Returns ``code`` when the refined answer
+    meets the claim thresholds, else ST_NOT_CONVERGED (``q_out`` then holds the refined
+    attempt, within limits). Steps and final errors go to ``state[S_REF:S_REF + 3]`` (zeros
+    when nothing was refined)."""
+    state[S_REF], state[S_REF + 1], state[S_REF + 2] = 0.0, 0.0, 0.0
+    if code != ST_SOLVED and code != ST_SINGULAR:
+        return code
+    ok, steps, perr, rerr = refine(geo, target, q_out, True,
+                                   state[S_REF_WORK:S_REF_WORK + REFINE_WORK_SIZE])
+    state[S_REF], state[S_REF + 1], state[S_REF + 2] = steps, perr, rerr
+    return code if ok else ST_NOT_CONVERGED
 
 
 @register
@@ -391,11 +435,23 @@ def solve_many(geo, targets, seeds, q_out, status):
 def fixed_one(geo, target, seed, q_out, state):
     """Closed-form joints at the seed's own arm angle and branch, limits ignored (the
     "non-optimised" column of Hu 2020 Table 2). Returns ST_SOLVED, ST_JOINT_LIMITS (q_out is
-    still filled) or ST_UNREACHABLE."""
+    still filled) or ST_UNREACHABLE; on a near-S-R-S arm a solved answer is refined on the
+    true model (:func:`on_true_model`)."""
+    code = _fixed(geo, target, seed, q_out, state)
+    if geo[G_REFINE] != 0.0:
+        code = on_true_model(geo, target, code, q_out, state)
+    return code
+
+
+@kernel
+def _fixed(geo, target, seed, q_out, state):
+    """Body of :func:`fixed_one` (the closed form on the solver's geometry)."""
     if bad_input(target, seed):
         return ST_BAD_INPUT
     cache = state[S_CACHE:S_CACHE + CACHE_SIZE]
-    psi, p2, p4, p6 = seed_state(geo, seed, cache)
+    seed_r = state[S_SEED:S_SEED + 7]
+    normalise_seed(geo, seed, seed_r)
+    psi, p2, p4, p6 = seed_state(geo, seed_r, cache)
     tab = state[S_TAB:S_TAB + TAB_SIZE]
     st = branch_tables(geo, target, p4, tab)
     info = state[S_INFO:S_INFO + 7]
@@ -414,8 +470,11 @@ def grid_one(geo, target, seed, step, q_out, state):
     """The sampled counterpart of :func:`solve_one` (as the vendor's NERO solver searches):
     scan ψ on a grid of ``step`` for the seed's branch, keep within-limits samples, take the
     least weighted joint motion; if the branch has no feasible sample, the other branches'
-    best sample nearest the seed."""
-    return _search(MODE_GRID, geo, target, seed, step, q_out, state)
+    best sample nearest the seed. Refined on the true model of a near-S-R-S arm."""
+    code = _search(MODE_GRID, geo, target, seed, step, q_out, state)
+    if geo[G_REFINE] != 0.0:
+        code = on_true_model(geo, target, code, q_out, state)
+    return code
 
 
 @kernel

@@ -23,9 +23,11 @@ Conventions
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from itertools import product
 
 import numpy as np
@@ -33,7 +35,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from solvers.arm_angle import kernels as K
 from solvers.arm_angle import trajectory as tracking
-from solvers.arm_angle.geometry import SRSGeometry, srs_geometry
+from solvers.arm_angle.geometry import (
+    DEFAULT_AXIS_TOLERANCE,
+    EXACT_TOLERANCE,
+    SRSGeometry,
+    srs_geometry,
+)
 from solvers.arm_angle.trajectory import MODES as TRACKING_MODES
 from solvers.base import IKResult, Solver, Status, check_target, option
 from testbed.errors import SolverError
@@ -51,10 +58,13 @@ BRANCH_LABELS: tuple[BranchLabel, ...] = tuple(
 _F64, _NDARRAY, _empty = np.dtype(np.float64), np.ndarray, np.empty
 _entry, _ST_BAD_INPUT, _ST_UNREACHABLE = K.entry, K.ST_BAD_INPUT, K.ST_UNREACHABLE
 _STATUS = {K.ST_SOLVED: Status.SOLVED, K.ST_UNREACHABLE: Status.UNREACHABLE,
-           K.ST_JOINT_LIMITS: Status.JOINT_LIMITS, K.ST_SINGULAR: Status.SINGULAR}
+           K.ST_JOINT_LIMITS: Status.JOINT_LIMITS, K.ST_SINGULAR: Status.SINGULAR,
+           K.ST_NOT_CONVERGED: Status.NOT_CONVERGED}
 _MESSAGES = {K.ST_SOLVED: "closed form", K.ST_UNREACHABLE: "wrist centre out of reach",
              K.ST_JOINT_LIMITS: "no branch has a feasible arm angle",
-             K.ST_SINGULAR: "closed form at a singular configuration"}
+             K.ST_SINGULAR: "closed form at a singular configuration",
+             K.ST_NOT_CONVERGED: "closed form of the idealised S-R-S geometry; its refinement "
+             "on the true model did not reach the tolerance"}
 
 
 @dataclass(frozen=True)
@@ -68,7 +78,11 @@ class ArmAngleOptions:
         0.8, "|x| above which a joint is 'dangerous' (eq. 31-32), reported as a bit mask in "
         "info['dangerous_joints'] (bit j for joint j + 1). The optimum is always moved into "
         "the full feasible set, which implies the paper's rule for the dangerous joints")
-    axis_tolerance: float = option(1e-9, "distance (m) within which axes must meet (S-R-S test)")
+    axis_tolerance: float = option(
+        DEFAULT_AXIS_TOLERANCE, "S-R-S test: distance (m) within which the shoulder (wrist) "
+        "axes must meet and angle (rad) within which consecutive ones must be perpendicular. "
+        f"Beyond {EXACT_TOLERANCE:g} the arm is near-S-R-S: solved on the idealised geometry, "
+        "every answer refined on the true model")
     continuity: str = option(
         "greedy", "solve_trajectory: 'greedy' (each step at most the smallest possible plus "
         "tie_tolerance, over all branches and ψ), 'global' (the whole path's largest step "
@@ -91,6 +105,10 @@ class ArmAngleSolver(Solver):
     Options = ArmAngleOptions
 
     def __init__(self, robot: Robot, options: ArmAngleOptions | None = None) -> None:
+        options = self.Options() if options is None else options
+        # The S-R-S test depends on an option (axis_tolerance), so the base class's check of
+        # the robot runs with these options rather than the defaults.
+        self.check_robot = partial(type(self).check_robot, options=options)
         super().__init__(robot, options)
         self.geometry: SRSGeometry = srs_geometry(robot, self.options.axis_tolerance)
         opt = self.options
@@ -105,10 +123,22 @@ class ArmAngleSolver(Solver):
         self._iv_scratch = (np.empty(K.BUF_SIZE), np.empty(K.ROOTS_SIZE))
         self._neutral = np.array(robot.neutral)
         self.compile_seconds: float | None = None
+        self.near_srs = not self.geometry.exact
+        """Whether the robot is near-S-R-S (solved on the idealised geometry, refined on the
+        true model; see :meth:`_solve_near_srs`)."""
+        if self.near_srs:
+            self.solve = self._solve_near_srs  # type: ignore[method-assign]
+            self._refine_work = np.empty(K.REFINE_WORK_SIZE)
 
     @classmethod
-    def check_robot(cls, robot: Robot) -> None:
-        srs_geometry(robot)  # raises SolverError with the joints that miss
+    def check_robot(cls, robot: Robot, options: ArmAngleOptions | None = None) -> None:
+        """Raise :class:`SolverError` listing every failing S-R-S test of ``robot`` within
+        ``options.axis_tolerance`` (default options when None)."""
+        tol = (cls.Options() if options is None else options).axis_tolerance
+        if not (math.isfinite(tol) and tol > 0.0):
+            raise SolverError(f"solver {cls.name!r}: axis_tolerance must be a positive number "
+                              f"of metres (radians for perpendicularity), got {tol!r}")
+        srs_geometry(robot, tol)
 
     def warmup(self) -> None:
         """Compile (or load from the numba cache) every kernel once; the time is recorded in
@@ -171,6 +201,48 @@ class ArmAngleSolver(Solver):
         q[status == K.ST_UNREACHABLE] = np.nan
         return q, status
 
+    # ------------------------------------------------------------------ near-S-R-S arms
+    def _solve_near_srs(self, target: ArrayLike, seed: ArrayLike | None = None) -> IKResult:
+        """:meth:`solve` of a near-S-R-S arm (``near_srs``; it replaces ``solve`` on such an
+        instance, so an exact S-R-S arm runs exactly the code above).
+
+        The compiled solve is the closed form on the idealised geometry followed by the
+        refinement of its answer on the true model (:mod:`solvers.arm_angle.refine`, within
+        the limits); the answer is claimed (``solved``/``singular``) only when the refined
+        configuration meets the refinement's thresholds, else its status is
+        ``not_converged``. ``iterations`` is the number of Gauss-Newton steps; ``info`` adds
+        ``refine_steps``, ``true_position_error`` (m) and ``true_rotation_error`` (rad) as the
+        kernel computed them (the harness verifies independently) and ``geometry``: ψ,
+        the branch and the feasible arm angles are those of the idealised geometry."""
+        result = type(self).solve(self, target, seed)
+        if result.q is None:
+            return result
+        steps, perr, rerr = self._buffer[K.GEO_SIZE + K.S_REF:K.GEO_SIZE + K.S_REF + 3]
+        info = dict(result.info)
+        info.update(refine_steps=int(steps), true_position_error=float(perr),
+                    true_rotation_error=float(rerr), geometry=self._geometry_note())
+        message = result.message
+        if result.status is not Status.NOT_CONVERGED:
+            message += f"; refined on the true model in {int(steps)} steps"
+        return IKResult(result.q, result.status, int(steps), message, info)
+
+    def _geometry_note(self) -> str:
+        """What ``info['geometry']`` says on a near-S-R-S arm."""
+        return (f"idealised S-R-S (the model deviates by {self.geometry.deviation.largest:.2g}, "
+                f"axis_tolerance {self.geometry.tolerance:g}): ψ, branch and feasible arm "
+                "angles are those of the idealised geometry; q is refined on the true model")
+
+    def _refined_rows(self, target: NDArray[np.float64], rows: NDArray[np.float64],
+                      limited: bool) -> NDArray[np.bool_]:
+        """Refine ``rows`` (n, 7) in place on the true model of a near-S-R-S arm (within the
+        limits if ``limited``); rows whose refinement fails become NaN. Returns which
+        rows were refined."""
+        ok = np.zeros(rows.shape[0], dtype=np.bool_)
+        K.refine_rows(self._geo, target, rows, limited, ok, np.zeros(rows.shape[0], np.int64),
+                      self._refine_work)
+        rows[~ok] = np.nan
+        return ok
+
     def solve_trajectory(self, targets: Sequence[ArrayLike] | NDArray[np.float64],
                          seed: ArrayLike | None = None, continuity: str | None = None
                          ) -> list[IKResult]:
@@ -216,19 +288,33 @@ class ArmAngleSolver(Solver):
 
         Up to 8 solutions, one per branch label (see :data:`BRANCH_LABELS`), in that order;
         none when the wrist centre is out of reach. Each joint is represented within its limits
-        when some 2π shift allows it. With ``labels=True`` returns ``(label, q)`` pairs.
+        when some 2π shift allows it. With ``labels=True`` returns ``(label, q)`` pairs. Where
+        a triple is exactly singular (only the sum or difference of its outer joints is
+        defined) the split is the documented one, moved along that family into the limits
+        when possible (``closed_form.family_within_limits``), so a ψ inside
+        :meth:`feasible_intervals` gives joints within the limits.
+
+        On a near-S-R-S arm (``near_srs``) ψ is the idealised geometry's and each solution is
+        refined on the true model (limits ignored, as here); one whose refinement fails is NaN.
         """
         out = []
-        for label, table in self._each_branch(check_target(target)):
+        target = check_target(target)
+        for label, table in self._each_branch(target):
             q = np.empty(7)
             K.joints_at(table, self._geo, float(label[0]), float(label[2]), float(psi), q)
             out.append((label, q))
+        if self.near_srs and out:
+            rows = np.array([q for _, q in out])
+            self._refined_rows(target, rows, False)
+            out = [(label, row) for (label, _), row in zip(out, rows)]
         return out if labels else [q for _, q in out]
 
     def sweep(self, target: ArrayLike, psis: ArrayLike, branch: BranchLabel
               ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Closed-form joints of ``branch`` at every ψ of ``psis``, ignoring limits, and whether
-        each row is within limits: ``(q (n, 7), within (n,))``. Empty arrays if unreachable."""
+        each row is within limits: ``(q (n, 7), within (n,))``. Empty arrays if unreachable.
+        On a near-S-R-S arm each row is refined on the true model as in :meth:`branches`
+        (NaN and not within where that fails) and ``within`` is decided after refinement."""
         target = check_target(target)
         psis = np.ascontiguousarray(psis, dtype=np.float64).reshape(-1)
         s2, s4, s6 = branch
@@ -238,7 +324,17 @@ class ArmAngleSolver(Solver):
         q = np.empty((psis.size, 7))
         within = np.empty(psis.size, dtype=np.bool_)
         K.sweep(table, self._geo, float(s2), float(s6), psis, q, within)
+        if self.near_srs and psis.size:
+            refined = self._refined_rows(target, q, False)
+            within = refined & self._within_limits(q)
         return q, within
+
+    def _within_limits(self, rows: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Per row: every joint within its limits (to the kernels' round-off allowance), or
+        continuous."""
+        lo, hi = self.robot.lower - K.LIMIT_EPS, self.robot.upper + K.LIMIT_EPS
+        inside = ((rows >= lo) & (rows <= hi)) | np.asarray(self.robot.continuous)
+        return np.all(inside, axis=1)
 
     def arm_angle(self, q: ArrayLike) -> float:
         """Arm angle ψ ∈ (−π, π] of configuration ``q`` (the inverse map of :meth:`branches`)."""
@@ -254,9 +350,15 @@ class ArmAngleSolver(Solver):
         """For every branch, the exact set of ψ ∈ (−π, π] where all joints are within limits,
         as sorted disjoint closed intervals (empty list: infeasible; empty dict: unreachable).
         A set that is a single arm angle (joints exactly on limits whose arcs only touch) is a
-        zero-width interval ``(ψ, ψ)``.
+        zero-width interval ``(ψ, ψ)``. Where a triple is singular at every ψ (the stretched
+        arm; a straight elbow with a singular wrist) a ψ counts as feasible when some split of
+        its coupled outer joints is within their limits (the split :meth:`branches` returns).
 
-        Computed analytically (see :func:`intervals.joint_intervals`), no sampling.
+        Computed analytically (see :func:`intervals.joint_intervals`), no sampling. On a
+        near-S-R-S arm (``near_srs``) these are the intervals of the idealised geometry: the
+        refined answers on the true model differ from the idealised ones by about the model's
+        deviation from S-R-S, so near a boundary of these intervals the true model's feasible
+        set can differ by as much.
         """
         buffer = np.empty((K.MAX_IV, 2))
         result: dict[BranchLabel, list[tuple[float, float]]] = {}
@@ -272,8 +374,12 @@ class ArmAngleSolver(Solver):
         fixed at ``target``; rows where ψ is infeasible are NaN.
 
         ``branch`` defaults to the branch with the widest feasible set. Within each feasible
-        interval the joints are unwrapped (no 2π jumps); they start within their limits and the
-        path stays feasible, so they remain within them.
+        interval the rows are computed in order of ψ, an exactly singular triple's split
+        chosen nearest the previous row (``closed_form.sweep_nearest``), and unwrapped (no 2π
+        jumps); a joint that unwrapping would take beyond its limits keeps its represented
+        value instead, and a row whose closed-form joints are not within the limits (round-off
+        at a boundary) is NaN, so every row returned is within the limits. On a near-S-R-S arm
+        every row is refined on the true model within the limits (NaN where that fails).
         """
         target = check_target(target)
         psis = np.asarray(psis, dtype=np.float64).reshape(-1)
@@ -288,13 +394,27 @@ class ArmAngleSolver(Solver):
         s2, s4, s6 = branch
         table = self._table(target, s4)
         wrapped = wrap_angle(psis)
+        work = np.empty(K.GEO_SIZE)
         for lo, hi in intervals[branch]:
             inside = np.flatnonzero((wrapped >= lo) & (wrapped <= hi))
             rows = inside[np.argsort(wrapped[inside], kind="stable")]
+            if not rows.size:
+                continue
             segment = np.empty((rows.size, 7))
-            K.sweep(table, self._geo, float(s2), float(s6), wrapped[rows], segment,
-                    np.empty(rows.size, dtype=np.bool_))
-            # The first row is represented within limits and the path is continuous and feasible
-            # on the whole interval, so unwrapping keeps every row within limits.
-            out[rows] = np.unwrap(segment, axis=0) if rows.size else segment
+            ok = np.empty(rows.size, dtype=np.bool_)
+            K.sweep_nearest(table, self._geo, float(s2), float(s6), wrapped[rows], segment, ok,
+                            work)
+            if self.near_srs:
+                ok &= self._refined_rows(target, segment, True)
+            rows, segment = rows[ok], segment[ok]
+            if rows.size:
+                out[rows] = self._unwrapped_within_limits(segment)
         return out
+
+    def _unwrapped_within_limits(self, segment: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``segment`` (rows within limits, in path order) unwrapped along the path, except
+        where unwrapping would take a joint beyond its limits (it keeps its value there)."""
+        unwrapped = np.unwrap(segment, axis=0)
+        lo, hi = self.robot.lower - K.LIMIT_EPS, self.robot.upper + K.LIMIT_EPS
+        keep = ((unwrapped >= lo) & (unwrapped <= hi)) | np.asarray(self.robot.continuous)
+        return np.where(keep, unwrapped, segment)
