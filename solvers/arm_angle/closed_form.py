@@ -69,12 +69,15 @@ ST_NOT_CONVERGED = 5  # near-S-R-S: the refined answer does not verify on the tr
 # geo[143:164] the model's own axes, geo[164:185] points on them (equal to geo[0:42] for an
 #             exactly S-R-S model), geo[185] 1.0 when they differ: a near-S-R-S arm, whose
 #             answers are refined on them (refine.py)
+# geo[186]    slack of cos θ4' beyond ±1 that is still solved (REACH_EPS for an exact model; on
+#             a near-S-R-S arm the idealised elbow may fall short of the true reach)
 G_AX, G_PT, G_S, G_W0, G_WT, G_RM, G_PM = 0, 21, 42, 45, 48, 51, 60
 G_PHI_S, G_PHI_W, G_K, G_RSW, G_Q4S, G_REF = 63, 64, 65, 66, 67, 68
 G_LO, G_HI, G_OPT, G_TRIG, G_Q4CS, G_MODE, G_WV, G_CONT = 69, 76, 83, 87, 115, 117, 119, 128
 G_NEAR, G_NEAR_ON = 135, 142
 G_TAX, G_TPT, G_REFINE = 143, 164, 185
-GEO_SIZE = 186
+G_REACH = 186  # slack of cos θ4' beyond ±1 still solved: REACH_EPS, or more for near-S-R-S
+GEO_SIZE = 187
 
 # ------------------------------------------------------------------ ψ-table layout
 T_COEF, T_Q4, T_U, T_RREF, T_ROT4, T_RT = 0, 30, 31, 34, 43, 52
@@ -160,7 +163,11 @@ def _pair(tab, row, a, b, u):
 def branch_tables(geo, target, sigma4, tab):
     """Fill the ψ-table ``tab`` (:data:`TAB_SIZE`) of elbow branch ``sigma4`` for ``target``.
 
-    A cos θ4' within :data:`STRAIGHT_EPS` of ±1 is taken as exactly ±1 (straight elbow).
+    A cos θ4' within :data:`STRAIGHT_EPS` of ±1 is taken as exactly ±1 (straight elbow). On a
+    near-S-R-S arm (``geo[G_REACH]`` above REACH_EPS) a cos θ4' within that slack of ±1, or
+    beyond by at most it, is solved at ``±(1 − slack)``: the idealised arm's reach differs from
+    the true one's by about the deviation, and a straight elbow is a singularity of the true
+    arm that Gauss-Newton could not leave, so the refinement starts from a slightly bent elbow.
     Each row is ``lᵀ R(ψ) v`` for a triple's (left, right) axis pair (l, v) ∈ {(ωa, ωc),
     (ωb, ωc), (n, ωc), (ωa, ωb), −(ωa, m)}. With ``R_s = Rot(u, ψ) R_ref`` the shoulder row is
     ``lᵀ Rot(u, ψ) (R_ref v)``; with ``R_w = R4ᵀ R_sᵀ R_t M0_Rᵀ`` the wrist row is
@@ -169,10 +176,13 @@ def branch_tables(geo, target, sigma4, tab):
     """
     w, length = wrist_target(geo, target)
     c4 = elbow_cosine(geo, length)
-    if c4 > 1.0 + REACH_EPS or c4 < -1.0 - REACH_EPS or length < 1e-12:
+    slack = geo[G_REACH]
+    if c4 > 1.0 + slack or c4 < -1.0 - slack or length < 1e-12:
         return ST_UNREACHABLE
     if abs(c4) > 1.0 - STRAIGHT_EPS:  # the elbow straight (or folded) to round-off: exactly
         c4 = 1.0 if c4 > 0.0 else -1.0
+    if slack > REACH_EPS and abs(c4) > 1.0 - slack:  # near-S-R-S: a bent start for refine.py
+        c4 = 1.0 - slack if c4 > 0.0 else -1.0 + slack
     s4 = sigma4 * math.sqrt(max(0.0, 1.0 - c4 * c4))  # sin θ4'
     tab[T_Q4] = geo[G_Q4S] + sigma4 * math.acos(c4)
     cq, sq = geo[G_Q4CS], geo[G_Q4CS + 1]

@@ -287,6 +287,12 @@ def srs_geometry(robot: Robot, tol: float = EXACT_TOLERANCE,
     geo[K.G_TAX:K.G_TAX + 21] = true_axes.ravel()
     geo[K.G_TPT:K.G_TPT + 21] = true_points.ravel()
     geo[K.G_REFINE] = 0.0 if exact else 1.0
+    # |SW|² = K + 2|s⊥||w⊥| cos θ4': a reach error Δ moves cos θ4' by 2 |SW| Δ / (2|s⊥||w⊥|).
+    # The true reach is measured from where axes 2 and 3 meet, which turns about axis 1 and
+    # lies up to about twice the deviation from S: Δ up to a few deviations (5, to be safe)
+    reach = math.sqrt(k_const + 2.0 * ns * nw)
+    geo[K.G_REACH] = K.REACH_EPS if exact else max(
+        K.REACH_EPS, 10.0 * reach * deviation.largest / (2.0 * ns * nw))
     return SRSGeometry(axes, points, shoulder, wrist0, wrist_in_tip, home, tuple(phis),
                        float(geo[K.G_Q4S]), reference_side, geo, exact, deviation, float(tol),
                        true_axes, true_points)

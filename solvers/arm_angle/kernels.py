@@ -33,6 +33,7 @@ from solvers.arm_angle.closed_form import (  # noqa: F401  (re-exported for solv
     G_PT,
     G_Q4CS,
     G_Q4S,
+    G_REACH,
     G_REF,
     G_REFINE,
     G_RM,
@@ -46,6 +47,7 @@ from solvers.arm_angle.closed_form import (  # noqa: F401  (re-exported for solv
     G_WV,
     GEO_SIZE,
     LIMIT_EPS,
+    REACH_EPS,
     ST_BAD_INPUT,
     ST_JOINT_LIMITS,
     ST_NOT_CONVERGED,
@@ -87,7 +89,8 @@ S_BUF = S_WORK + 32  # BUF_SIZE: feasible-arc scratch
 S_ROOTS = S_BUF + BUF_SIZE  # ROOTS_SIZE: crossing scratch
 S_SEED = S_ROOTS + ROOTS_SIZE  # 8: the seed, each joint represented within its range
 S_REF = S_SEED + 8  # 4: refinement on the true model: steps, position and rotation errors
-S_REF_WORK = S_REF + 4  # REFINE_WORK_SIZE: refinement scratch
+S_FIRST = S_REF + 4  # 8: the first refined attempt, while other starts are tried
+S_REF_WORK = S_FIRST + 8  # REFINE_WORK_SIZE: refinement scratch
 STATE_SIZE = S_REF_WORK + REFINE_WORK_SIZE
 
 
@@ -404,17 +407,115 @@ def solve_one(geo, target, seed, q_out, state):
 @kernel
 def on_true_model(geo, target, code, q_out, state):
     """Near-S-R-S arms: refine a solved answer of the idealised closed form on the model's own
-    axes (:func:`refine.refine`, within the limits). Returns ``code`` when the refined answer
-    meets the claim thresholds, else ST_NOT_CONVERGED (``q_out`` then holds the refined
-    attempt, within limits). Steps and final errors go to ``state[S_REF:S_REF + 3]`` (zeros
-    when nothing was refined)."""
+    axes (:func:`refine.refine`, within the limits). If that fails, or the idealised geometry
+    has no feasible arm angle (ST_JOINT_LIMITS), other starts are refined
+    (:func:`_other_starts`). Returns ``code`` (or the status of the start that worked) when a
+    refined answer meets the claim thresholds; else ST_NOT_CONVERGED (``q_out`` then holds the
+    first refined attempt, within limits) or ST_JOINT_LIMITS unchanged (``q_out`` unchanged).
+    Steps (over every attempt) and the final errors go to ``state[S_REF:S_REF + 3]`` (zeros
+    when nothing was refined; errors infinite when no attempt was kept)."""
     state[S_REF], state[S_REF + 1], state[S_REF + 2] = 0.0, 0.0, 0.0
-    if code != ST_SOLVED and code != ST_SINGULAR:
+    if code != ST_SOLVED and code != ST_SINGULAR and code != ST_JOINT_LIMITS:
         return code
-    ok, steps, perr, rerr = refine(geo, target, q_out, True,
-                                   state[S_REF_WORK:S_REF_WORK + REFINE_WORK_SIZE])
-    state[S_REF], state[S_REF + 1], state[S_REF + 2] = steps, perr, rerr
-    return code if ok else ST_NOT_CONVERGED
+    perr = rerr = math.inf
+    if code != ST_JOINT_LIMITS:
+        work = state[S_REF_WORK:S_REF_WORK + REFINE_WORK_SIZE]
+        ok, steps, perr, rerr = refine(geo, target, q_out, True, work)
+        state[S_REF], state[S_REF + 1], state[S_REF + 2] = steps, perr, rerr
+        if ok:
+            return code
+    first = state[S_FIRST:S_FIRST + 7]
+    for j in range(7):
+        first[j] = q_out[j]
+    found = _other_starts(geo, target, q_out, state)
+    if found >= 0:
+        return found
+    for j in range(7):
+        q_out[j] = first[j]
+    state[S_REF + 1], state[S_REF + 2] = perr, rerr
+    return ST_JOINT_LIMITS if code == ST_JOINT_LIMITS else ST_NOT_CONVERGED
+
+
+START_FRACTIONS = (0.5, 0.1, 0.9, 0.3, 0.7)  # where in a feasible arc another start is taken
+GRID_STARTS = 12  # arm angles per branch of the clamped starts
+MAX_STARTS = 48  # other starts refined at most
+
+
+@kernel
+def _start_works(geo, target, q_out, state, work):
+    """Refine the start in ``q_out``; on success record ψ, branch (of the idealised geometry),
+    errors and steps in ``state``. Returns the status (ST_SOLVED / ST_SINGULAR) or −1."""
+    good, steps, perr, rerr = refine(geo, target, q_out, True, work)
+    state[S_REF] += steps
+    if not good:
+        return -1
+    state[S_REF + 1], state[S_REF + 2] = perr, rerr
+    psi, b2, b4, b6 = configuration_arm_angle(geo, q_out)
+    info = state[S_INFO:S_INFO + 7]
+    if b2 != info[1] or b4 != info[2] or b6 != info[3]:
+        info[4] = 1.0
+    info[0], info[1], info[2], info[3] = psi, b2, b4, b6
+    singular = (abs(math.sin(q_out[1] + geo[G_PHI_S])) < 1e-9
+                or abs(math.sin(q_out[5] + geo[G_PHI_W])) < 1e-9)
+    return ST_SINGULAR if singular else ST_SOLVED
+
+
+@kernel
+def _other_starts(geo, target, q_out, state):
+    """Refine other closed-form answers of the idealised geometry until one meets the claim
+    thresholds, at most :data:`MAX_STARTS` of them: first, for every branch (the seed's
+    first, then in label order), arm angles spread over each of its feasible arcs
+    (:data:`START_FRACTIONS`); then, for every branch, :data:`GRID_STARTS` arm angles over
+    (−π, π] with the joints clamped into their limits. Needed near the boundary of the
+    workspace and of the limits, where the true arm's reach and joints depend on the
+    shoulder configuration (its axes miss): only some branches and arm angles reach, or the
+    idealised geometry has no feasible arm angle where the true one has. Returns the status of
+    the first that works (its ψ and branch, of the idealised geometry, in the info part of
+    ``state``), or −1."""
+    work = state[S_REF_WORK:S_REF_WORK + REFINE_WORK_SIZE]
+    tab = state[S_TAB:S_TAB + TAB_SIZE]  # the search is over: its tables can be reused
+    buf = state[S_BUF:S_BUF + BUF_SIZE]
+    roots = state[S_ROOTS:S_ROOTS + ROOTS_SIZE]
+    p2, p4, p6 = state[S_CACHE + 8], state[S_CACHE + 9], state[S_CACHE + 10]
+    tried = 0
+    for phase in range(2):
+        for e in range(2):
+            b4 = p4 if e == 0 else -p4
+            if branch_tables(geo, target, b4, tab) == ST_UNREACHABLE:
+                continue
+            for k in range(4):
+                b2 = p2 if k < 2 else -p2
+                b6 = p6 if k % 2 == 0 else -p6
+                if phase == 1:
+                    for m in range(GRID_STARTS):
+                        if tried >= MAX_STARTS:
+                            return -1
+                        psi = -math.pi + (m + 0.5) * TWO_PI / GRID_STARTS
+                        joints_at(tab, geo, b2, b6, psi, q_out)
+                        for j in range(7):
+                            if geo[G_CONT + j] == 0.0:
+                                q_out[j] = min(geo[G_HI + j], max(geo[G_LO + j], q_out[j]))
+                        tried += 1
+                        code = _start_works(geo, target, q_out, state, work)
+                        if code >= 0:
+                            return code
+                    continue
+                row, n = branch_arcs(tab, geo, b2, b6, buf, roots)
+                for i in range(n):
+                    lo = radians(buf[2 * (row + i)])
+                    hi = radians(buf[2 * (row + i) + 1])
+                    for f in START_FRACTIONS:
+                        if tried >= MAX_STARTS:
+                            return -1
+                        ok, _ = joints_at(tab, geo, b2, b6, lo + f * (hi - lo), q_out)
+                        if ok:
+                            tried += 1
+                            code = _start_works(geo, target, q_out, state, work)
+                            if code >= 0:
+                                return code
+                        if hi == lo:
+                            break
+    return -1
 
 
 @register

@@ -13,15 +13,21 @@ about the model's deviation from S-R-S. It is refined by damped Gauss-Newton on 
   axis-angle vector in rad);
 * space Jacobian at the tip: column i = ``(ω_i × (p − p_i), ω_i)``, with ω_i and p_i the axis
   and a point of joint i at q (Modern Robotics eq. 5.11, taken at the tip point);
-* step ``Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e`` (damped least squares, λ² = :data:`DAMPING`); a step that
-  does not reduce ``|e|²`` is halved, at most :data:`BACKTRACKS` times.
+* step ``Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e`` (damped least squares, Levenberg-Marquardt style): λ²
+  starts at :data:`DAMPING`; a step that does not reduce ``|e|²`` is tried again with λ²
+  multiplied by :data:`DAMPING_UP` (at most :data:`RETRIES` tries), and an accepted one
+  divides it again. The damping matters near a singularity of the true arm (a straight
+  elbow), where the undamped step is huge.
 
 With limits (``limited``), a joint whose step would leave its limits stops on the limit and
 drops out of J for the rest of that step (the others are solved again against the remaining
 error: an active set), so every iterate stays within the limits; continuous joints are never
-clamped. The iteration stops when both errors are at most :data:`STOP`, or after
-:data:`MAX_STEPS` steps. An answer counts as refined only when its position error is at most
-:data:`CLAIM_POSITION` and its rotation error at most :data:`CLAIM_ROTATION`: half the default
+clamped. The iteration stops when both errors are at most :data:`STOP`, after
+:data:`MAX_STEPS` accepted steps, when no try reduces the error, or when a step reduces |e| by
+less than 10 % (:data:`STALL`: converging to a local minimum, such as a straight elbow that
+cannot reach, rather than to a solution, where Gauss-Newton converges much faster). An
+answer counts as refined only when its position error is at most :data:`CLAIM_POSITION` and
+its rotation error at most :data:`CLAIM_ROTATION`: half the default
 verification tolerance (``testbed.verify``: 1e-5 m, 1e-4 rad), since the harness recomputes
 both with Pinocchio.
 """
@@ -43,10 +49,12 @@ from solvers.arm_angle.closed_form import (
 )
 from solvers.arm_angle.jit import kernel
 
-MAX_STEPS = 12  # Gauss-Newton steps at most
+MAX_STEPS = 20  # accepted steps at most
 STOP = 1e-12  # m and rad: both errors at most this end the iteration
-DAMPING = 1e-12  # λ² of J Jᵀ + λ² I (J's entries are O(1): m and dimensionless)
-BACKTRACKS = 4  # halvings of a step that does not reduce the error
+DAMPING = 1e-12  # least λ² of J Jᵀ + λ² I (J's entries are O(1): m and dimensionless)
+DAMPING_UP = 100.0  # λ² grows by this after a step that does not reduce the error
+RETRIES = 8  # tries with growing λ² per step (λ² up to 1e2)
+STALL = 0.81  # a step that leaves more than this of |e|² (|e| down by < 10 %) ends the iteration
 CLAIM_POSITION, CLAIM_ROTATION = 5e-6, 5e-5  # m, rad: half the default verification tolerance
 
 # scratch layout (``work``, :data:`WORK_SIZE` floats)
@@ -112,12 +120,13 @@ def pose_error(target, rot, pos, e, k):
 
 
 @kernel
-def _solve_free(work):
+def _solve_free(work, damping):
     """Δq for the free joints (``W_LOCK`` 0) from the remaining error ``W_E``: Cholesky of
-    ``J_f J_fᵀ + λ² I`` (6×6), written to ``W_DQ`` (locked joints untouched)."""
+    ``J_f J_fᵀ + λ² I`` (6×6, λ² = ``damping``), written to ``W_DQ`` (locked joints
+    untouched)."""
     for r in range(6):
         for c in range(r + 1):
-            acc = DAMPING if r == c else 0.0
+            acc = damping if r == c else 0.0
             for j in range(7):
                 if work[W_LOCK + j] == 0.0:
                     acc += work[W_JAC + 7 * r + j] * work[W_JAC + 7 * c + j]
@@ -150,15 +159,15 @@ def _solve_free(work):
 
 
 @kernel
-def _step(geo, q, limited, work):
-    """The Gauss-Newton step at ``q`` (Jacobian and error ``W_E0`` already computed) into
-    ``W_DQ``; with ``limited`` an active set keeps ``q + Δq`` within the limits."""
+def _step(geo, q, limited, damping, work):
+    """The damped Gauss-Newton step at ``q`` (Jacobian and error ``W_E0`` already computed)
+    into ``W_DQ``; with ``limited`` an active set keeps ``q + Δq`` within the limits."""
     for j in range(7):
         work[W_LOCK + j] = 0.0
     for r in range(6):
         work[W_E + r] = work[W_E0 + r]
     for _ in range(8):
-        _solve_free(work)
+        _solve_free(work, damping)
         if not limited:
             return
         held = False
@@ -187,22 +196,22 @@ def refine(geo, target, q, limited, work):
     rot, pos = true_pose(geo, q)
     perr, rerr = pose_error(target, rot, pos, work, W_E0)
     steps = 0
+    damping = DAMPING
     p_t, r_t, pos_t = perr, rerr, pos
     while steps < MAX_STEPS and (perr > STOP or rerr > STOP):
         _jacobian(geo, q, pos, work)
-        _step(geo, q, limited, work)
         current = perr * perr + rerr * rerr
-        factor = 1.0
         accepted = False
-        for _ in range(BACKTRACKS + 1):
+        for _ in range(RETRIES):
+            _step(geo, q, limited, damping, work)
             for j in range(7):
-                work[W_TRY + j] = q[j] + factor * work[W_DQ + j]
+                work[W_TRY + j] = q[j] + work[W_DQ + j]
             rot_t, pos_t = true_pose(geo, work[W_TRY:W_TRY + 7])
             p_t, r_t = pose_error(target, rot_t, pos_t, work, W_E)
             if p_t * p_t + r_t * r_t < current:
                 accepted = True
                 break
-            factor *= 0.5
+            damping *= DAMPING_UP
         if not accepted:
             break
         for j in range(7):
@@ -210,7 +219,10 @@ def refine(geo, target, q, limited, work):
         for r in range(6):
             work[W_E0 + r] = work[W_E + r]
         perr, rerr, pos = p_t, r_t, pos_t
+        damping = max(DAMPING, damping / DAMPING_UP)
         steps += 1
+        if p_t * p_t + r_t * r_t > STALL * current:  # stalled: a local minimum, not a root
+            break
     for j in range(7):
         q[j], _ = represent(q[j], geo[G_LO + j], geo[G_HI + j])
     return perr <= CLAIM_POSITION and rerr <= CLAIM_ROTATION, steps, perr, rerr
