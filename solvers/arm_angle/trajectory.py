@@ -14,16 +14,29 @@ Modes (``continuity``):
   the smallest step any branch and ψ allows at that sample plus ``tie_tolerance``, and a
   branch-label flip at a shoulder or wrist singularity (the configuration moving through it
   continuously) is taken like any other continuation.
-* ``"global"``: the whole path is planned. A beam of configurations (at most ``beam_width``
-  per branch: the two ends of the reachable ψ set, the best so far and evenly spaced others)
-  is propagated through the exact box sets of radius d; the smallest d for which the beam
-  reaches the last sample is found by bisection (to 1 % of d), the path is read back through
-  the beam, then each sample is moved to the configuration that minimises the larger of its
-  two steps (exact, box sets), which never raises the largest step and lowers the others.
-  What is optimal: the largest step, among the paths the beam represents, to 1 %; every
-  step of the returned path is checked exactly. It is never worse than greedy (greedy's path
-  is returned if the beam does no better). The first step, from the seed, is the smallest
-  possible and is not part of the minimax.
+* ``"global"``: the whole path is planned for the smallest largest step (then small steps).
+  Two searches over the exact box sets of radius d, each run at the smallest d for which it
+  reaches the last sample (exponential search up from twice the median step of the
+  anchor below, then bisection to 1 % of d):
+
+  - *reachable sets*: per sample and branch, the ψ intervals reachable from the seed; an
+    interval's interior is carried over by continuity from the box sets of its two ends
+    (and of its least singular point near a singularity, where branch labels flip), then
+    the path is read back from the last sample through exact box sets (a hull that
+    over-approximated shows as a failed read-back, so that d counts as infeasible);
+  - *beam*: at most ``beam_width`` configurations per branch per sample (the two ends of
+    the reachable ψ set, the best so far and evenly spaced others), each child exactly
+    within d of its parent.
+
+  Both also follow an anchor path (exact smallest-step greedy tracking), which carries them
+  through near-singular crossings that their own probes may straddle. The better result is
+  then smoothed: each sample moved to the configuration minimising the larger of its two
+  steps (exact), which never raises the largest step. What is optimal: the largest step
+  among the paths these searches represent, to 1 %; not proven globally optimal (measured
+  against the generating paths of ``experiments/harsh_paths.toml``: see the README). Every
+  step is checked exactly, and the result is never worse than greedy's (greedy's path is
+  returned otherwise). The first step, from the seed, is the smallest possible and is not
+  part of the minimax.
 * ``"none"``: every sample solved by :meth:`ArmAngleSolver.solve` from the previous answer
   (Hu 2020's rule as published: the previous branch, else the nearest feasible one).
 
@@ -52,7 +65,7 @@ _FAILURE_MESSAGES = {K.ST_UNREACHABLE: "wrist centre out of reach",
                      K.ST_JOINT_LIMITS: "no branch has a feasible arm angle"}
 BISECTION_RELATIVE = 0.01  # global: the bisection on the largest step stops at 1 % of it
 SMOOTHING_SWEEPS = 2  # global: passes over every sample after the beam
-HOT_ROUNDS = 50  # global: passes over the samples next to the largest steps
+HOT_ROUNDS = 2000  # global: passes over the samples next to the largest steps
 
 
 def _label(index: int) -> tuple[int, int, int]:
@@ -126,10 +139,12 @@ class _Beam:
         self.order = np.zeros(self.children.shape[0], dtype=np.int64)
         self.keep = np.zeros(self.children.shape[0], dtype=np.bool_)
 
-    def run(self, geo, tabs_all, usable, seed_probe, d, d_first, s) -> bool:
+    def run(self, geo, tabs_all, usable, seed_probe, d, d_first, anchor, anchor_info, s
+            ) -> bool:
         died = TR.beam_path(geo, tabs_all, usable, seed_probe, float(d), float(d_first),
-                            self.per_branch, self.history, self.counts, self.children,
-                            self.order, self.keep, s["work"], s["buf"], s["roots"], s["cand"])
+                            self.per_branch, anchor, anchor_info, self.history, self.counts,
+                            self.children, self.order, self.keep, s["work"], s["buf"],
+                            s["roots"], s["cand"])
         return died < 0
 
     def read_back(self, count: int) -> tuple[NDArray, NDArray]:
@@ -160,12 +175,26 @@ def global_results(solver, targets: NDArray, seed: NDArray, tie_tolerance: float
     if used.size == 0 or any(greedy[t].q is None for t in used):
         return _relabel(greedy, "global", "greedy kept: no usable sample")
     tabs = np.ascontiguousarray(tabs_all[used])
+    anchor_q, anchor_codes, anchor_out = greedy_arrays(geo, np.ascontiguousarray(targets[used]),
+                                                       seed, 0.0)
+    solved = (anchor_codes == K.ST_SOLVED) | (anchor_codes == K.ST_SINGULAR)
+    anchor_q[~solved] = np.nan
+    anchor_info = np.column_stack([
+        anchor_out[:, TR.O_PSI],
+        [4 * (r[TR.O_S4] < 0) + 2 * (r[TR.O_S2] < 0) + (r[TR.O_S6] < 0) for r in anchor_out],
+        anchor_codes == K.ST_SINGULAR]).astype(np.float64)
+    anchor = (np.ascontiguousarray(anchor_q), np.ascontiguousarray(anchor_info))
     d_first, _ = TR.smallest_step(geo, targets[used[0]], seed, TR.BIG_STEP, s["work"], tabs[0],
                                   s["buf"], s["roots"], 0, s["cand"])
     d_first += TR.STEP_RESOLUTION
     greedy_steps = np.array([greedy[t].info.get("step", 0.0) for t in used[1:]])
     upper = float(greedy_steps.max(initial=0.0))
-    path, info, largest = _plan(solver, tabs, seed, d_first, greedy_steps, beam_width, s)
+    anchor_steps = anchor_out[1:, TR.O_STEP][solved[1:]]
+    path, info, largest = None, None, np.inf
+    for planner in (_plan_reach, _plan):  # two searches with different blind spots: the better
+        p, i, lg = planner(solver, tabs, seed, d_first, anchor_steps, anchor, beam_width, s)
+        if p is not None and lg < largest:
+            path, info, largest = p, i, lg
     if path is None or largest > upper:  # never worse than greedy
         return _relabel(greedy, "global", "greedy kept: the beam did not beat its largest step")
     steps = _steps(geo, seed, path)
@@ -185,8 +214,56 @@ def global_results(solver, targets: NDArray, seed: NDArray, tie_tolerance: float
     return results
 
 
+def _plan_reach(solver, tabs: NDArray, seed: NDArray, d_first: float, greedy_steps: NDArray,
+                anchor, beam_width: int, s: dict
+                ) -> tuple[NDArray | None, NDArray | None, float]:
+    """Reachable-set search for the smallest threshold (exponential search up from twice
+    greedy's median step, then bisection to :data:`BISECTION_RELATIVE`), read-back,
+    smoothing. Returns (path, info, largest step after the first) or (None, None, inf)."""
+    geo = solver._geo
+    count = tabs.shape[0]
+    sets = np.zeros((count, 8, TR.MAX_R, TR.R_SIZE))
+    counts = np.zeros((count, 8), dtype=np.int64)
+    pieces = np.zeros((4096, TR.PC_SIZE))
+    hull = np.zeros((2, 3))
+    order = np.zeros(4096, dtype=np.int64)
+    cand = np.empty(14)
+    path = np.empty((count, 7))
+    info = np.empty((count, 3))
+
+    def feasible(d: float) -> bool:
+        died = TR.reach_forward(geo, tabs, seed, d, d_first, *anchor, sets, counts, pieces,
+                                hull, order, s["work"], s["buf"], s["roots"], cand)
+        if died >= 0:
+            return False
+        return TR.reach_back(geo, tabs, seed, d, d_first, sets, counts, path, info,
+                             s["work"], s["buf"], s["roots"], cand) < 0
+
+    upper = float(greedy_steps.max(initial=0.0))
+    lo, d = 0.0, max(2.0 * float(np.median(greedy_steps)) if count > 1 else 0.0,
+                     4 * TR.STEP_RESOLUTION)
+    while not feasible(d):
+        lo = d
+        if d >= 4.0 * max(upper, TR.STEP_RESOLUTION):
+            return None, None, np.inf
+        d *= 2.0
+    hi = d
+    while hi - lo > max(BISECTION_RELATIVE * hi, 2 * TR.STEP_RESOLUTION):
+        mid = 0.5 * (lo + hi)
+        if feasible(mid):
+            hi = mid
+        else:
+            lo = mid
+    feasible(hi)
+    largest = TR.smooth_path(geo, tabs, seed, path, info, SMOOTHING_SWEEPS, HOT_ROUNDS,
+                             d_first > hi, np.empty(count), s["work"], s["buf"], s["roots"],
+                             s["cand"])
+    return path, info, float(largest)
+
+
 def _plan(solver, tabs: NDArray, seed: NDArray, d_first: float, greedy_steps: NDArray,
-          beam_width: int, s: dict) -> tuple[NDArray | None, NDArray | None, float]:
+          anchor: tuple[NDArray, NDArray], beam_width: int, s: dict
+          ) -> tuple[NDArray | None, NDArray | None, float]:
     """Beam search for the smallest threshold (exponential search up from twice greedy's
     median step, then bisection to :data:`BISECTION_RELATIVE`), read-back, smoothing. Returns
     (path, info, largest step after the first) or (None, None, inf)."""
@@ -205,7 +282,7 @@ def _plan(solver, tabs: NDArray, seed: NDArray, d_first: float, greedy_steps: ND
         d = lo = hi = max(upper, TR.STEP_RESOLUTION)
     else:
         lo, d = 0.0, max(2.0 * float(np.median(greedy_steps)), TR.STEP_RESOLUTION)
-        while not beam.run(geo, tabs, usable, seed_probe, d, d_first, s):
+        while not beam.run(geo, tabs, usable, seed_probe, d, d_first, *anchor, s):
             lo = d
             if d >= 4.0 * upper:
                 return None, None, np.inf
@@ -213,11 +290,11 @@ def _plan(solver, tabs: NDArray, seed: NDArray, d_first: float, greedy_steps: ND
         hi = d
         while hi - lo > max(BISECTION_RELATIVE * hi, 2 * TR.STEP_RESOLUTION):
             mid = 0.5 * (lo + hi)
-            if beam.run(geo, tabs, usable, seed_probe, mid, d_first, s):
+            if beam.run(geo, tabs, usable, seed_probe, mid, d_first, *anchor, s):
                 hi = mid
             else:
                 lo = mid
-    beam.run(geo, tabs, usable, seed_probe, hi, d_first, s)
+    beam.run(geo, tabs, usable, seed_probe, hi, d_first, *anchor, s)
     path, info = beam.read_back(count)
     largest = TR.smooth_path(geo, tabs, seed, path, info, SMOOTHING_SWEEPS, HOT_ROUNDS,
                              d_first > hi, np.empty(count), s["work"], s["buf"], s["roots"],
