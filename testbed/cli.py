@@ -21,6 +21,12 @@ def _cmd_list(args: argparse.Namespace) -> int:
     from solvers.registry import solver_class
     from testbed.robots.catalog import ENTRIES
 
+    if getattr(args, "robot", None):
+        from solvers.arm_angle.geometry import srs_summary
+        from testbed import load_robot
+
+        print(srs_summary(load_robot(args.robot)))  # S-R-S exactly, near (within what), or not
+        return 0
     print("robots:")
     for entry in ENTRIES.values():
         print(f"  {entry.name:<16} {entry.description}")
@@ -175,7 +181,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``ik-testbed``."""
     parser = argparse.ArgumentParser(prog="ik-testbed", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("list", help="list robots and solvers").set_defaults(func=_cmd_list)
+    listing = sub.add_parser("list", help="list robots and solvers")
+    listing.add_argument("--robot", help="instead: whether this robot (name or URDF) is S-R-S")
+    listing.set_defaults(func=_cmd_list)
     demo = sub.add_parser("demo", help="solve a few NERO targets with every solver")
     demo.add_argument("--robot", default="nero")
     demo.add_argument("-n", type=int, default=20, help="number of targets")
