@@ -129,6 +129,12 @@ class ArmAngleSolver(Solver):
         if self.near_srs:
             self.solve = self._solve_near_srs  # type: ignore[method-assign]
             self._refine_work = np.empty(K.REFINE_WORK_SIZE)
+            self._refine_slot = slice(K.GEO_SIZE + K.S_REF, K.GEO_SIZE + K.S_REF + 3)
+            deviation = self.geometry.deviation.largest
+            self._geometry_text = (
+                f"idealised S-R-S (the model deviates by {deviation:.2g}, axis_tolerance "
+                f"{self.geometry.tolerance:g}): ψ, branch and feasible arm angles are those of "
+                "the idealised geometry; q is refined on the true model")
 
     @classmethod
     def check_robot(cls, robot: Robot, options: ArmAngleOptions | None = None) -> None:
@@ -217,24 +223,22 @@ class ArmAngleSolver(Solver):
         ``not_converged``. ``iterations`` is the number of Gauss-Newton steps; ``info`` adds
         ``refine_steps``, ``true_position_error`` (m) and ``true_rotation_error`` (rad) as the
         kernel computed them (the harness verifies independently) and ``geometry``: ψ,
-        the branch and the feasible arm angles are those of the idealised geometry."""
+        the branch and the feasible arm angles are those of the idealised geometry. (Kept
+        lean: it adds about 1 µs to the solve's Python part.)"""
         result = type(self).solve(self, target, seed)
         if result.q is None:
             return result
-        steps, perr, rerr = self._buffer[K.GEO_SIZE + K.S_REF:K.GEO_SIZE + K.S_REF + 3]
-        info = dict(result.info)
-        info.update(refine_steps=int(steps), true_position_error=float(perr),
-                    true_rotation_error=float(rerr), geometry=self._geometry_note())
+        steps, perr, rerr = self._buffer[self._refine_slot].tolist()
+        steps = int(steps)
+        info = result.info  # a fresh dict of this call
+        info["refine_steps"] = steps
+        info["true_position_error"] = perr
+        info["true_rotation_error"] = rerr
+        info["geometry"] = self._geometry_text
         message = result.message
         if result.status is not Status.NOT_CONVERGED:
-            message += f"; refined on the true model in {int(steps)} steps"
-        return IKResult(result.q, result.status, int(steps), message, info)
-
-    def _geometry_note(self) -> str:
-        """What ``info['geometry']`` says on a near-S-R-S arm."""
-        return (f"idealised S-R-S (the model deviates by {self.geometry.deviation.largest:.2g}, "
-                f"axis_tolerance {self.geometry.tolerance:g}): ψ, branch and feasible arm "
-                "angles are those of the idealised geometry; q is refined on the true model")
+            message += "; refined on the true model"
+        return IKResult(result.q, result.status, steps, message, info)
 
     def _refined_rows(self, target: NDArray[np.float64], rows: NDArray[np.float64],
                       limited: bool) -> NDArray[np.bool_]:
