@@ -205,3 +205,24 @@ def test_cli_list_robot_reports_the_srs_verdict(capsys, vendor_nero):
     assert "near-S-R-S" in out and "1e-06" in out
     assert main(["list", "--robot", "panda"]) == 0
     assert "not S-R-S" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("mode", ["greedy", "global", "none"])
+def test_trajectories_are_refined_on_the_true_model(arms, mode):
+    """The tracking kernels run on the idealised geometry; every configuration they return is
+    refined on the true model (0.5 mm offsets left unrefined failed 1e-5 m)."""
+    robot = arms[("iiwa14", 1e-3)]
+    solver = solvers.make("arm_angle", robot, axis_tolerance=1e-3)
+    _, qs = random_reachable_targets(robot, 2, seed=9)
+    for q0 in qs:
+        direction = np.random.default_rng(0).normal(size=7)
+        path = [np.clip(q0 + 0.3 * s * direction / np.linalg.norm(direction), robot.lower,
+                        robot.upper) for s in np.linspace(0, 1, 60)]
+        targets = [robot.fk(q) for q in path]
+        results = solver.solve_trajectory(targets, q0, continuity=mode)
+        for target, result in zip(targets, results):
+            assert result.status in (Status.SOLVED, Status.SINGULAR)
+            assert verify(robot, target, result.q).success
+            assert "refine_steps" in result.info
+        answers = np.array([r.q for r in results])
+        assert np.abs(np.diff(answers, axis=0)).max() < 0.1

@@ -161,13 +161,24 @@ def _pair(tab, row, a, b, u):
 
 @kernel
 def branch_tables(geo, target, sigma4, tab):
+    """Fill the ψ-table ``tab`` (:data:`TAB_SIZE`) of elbow branch ``sigma4`` for ``target``
+    (:func:`tables_for` without the bent start)."""
+    return tables_for(geo, target, sigma4, tab, False)
+
+
+@kernel
+def tables_for(geo, target, sigma4, tab, bent):
     """Fill the ψ-table ``tab`` (:data:`TAB_SIZE`) of elbow branch ``sigma4`` for ``target``.
 
     A cos θ4' within :data:`STRAIGHT_EPS` of ±1 is taken as exactly ±1 (straight elbow). On a
-    near-S-R-S arm (``geo[G_REACH]`` above REACH_EPS) a cos θ4' within that slack of ±1, or
-    beyond by at most it, is solved at ``±(1 − slack)``: the idealised arm's reach differs from
-    the true one's by about the deviation, and a straight elbow is a singularity of the true
-    arm that Gauss-Newton could not leave, so the refinement starts from a slightly bent elbow.
+    near-S-R-S arm (``geo[G_REACH]`` above REACH_EPS) a cos θ4' beyond ±1 by at most that
+    slack is solved at its mirror image ``±2 − cos θ4'``: the idealised arm's reach differs
+    from the true one's by about the deviation, and the refinement then starts from an elbow
+    bent about as much as the target lies beyond the idealised reach (continuous in the
+    target). With ``bent`` (the refinement's other starts), a cos θ4' within the slack of ±1
+    is solved at ``±(1 − slack)`` instead: a straight elbow is a singularity of the true arm
+    that Gauss-Newton may not leave, and a clearly bent start converges to the near-straight
+    answer.
     Each row is ``lᵀ R(ψ) v`` for a triple's (left, right) axis pair (l, v) ∈ {(ωa, ωc),
     (ωb, ωc), (n, ωc), (ωa, ωb), −(ωa, m)}. With ``R_s = Rot(u, ψ) R_ref`` the shoulder row is
     ``lᵀ Rot(u, ψ) (R_ref v)``; with ``R_w = R4ᵀ R_sᵀ R_t M0_Rᵀ`` the wrist row is
@@ -181,8 +192,11 @@ def branch_tables(geo, target, sigma4, tab):
         return ST_UNREACHABLE
     if abs(c4) > 1.0 - STRAIGHT_EPS:  # the elbow straight (or folded) to round-off: exactly
         c4 = 1.0 if c4 > 0.0 else -1.0
-    if slack > REACH_EPS and abs(c4) > 1.0 - slack:  # near-S-R-S: a bent start for refine.py
-        c4 = 1.0 - slack if c4 > 0.0 else -1.0 + slack
+    if slack > REACH_EPS:  # near-S-R-S
+        if bent and abs(c4) > 1.0 - slack:  # a clearly bent start for refine.py
+            c4 = 1.0 - slack if c4 > 0.0 else -1.0 + slack
+        elif abs(c4) > 1.0:  # beyond the idealised reach: mirrored into it
+            c4 = 2.0 - c4 if c4 > 0.0 else -2.0 - c4
     s4 = sigma4 * math.sqrt(max(0.0, 1.0 - c4 * c4))  # sin θ4'
     tab[T_Q4] = geo[G_Q4S] + sigma4 * math.acos(c4)
     cq, sq = geo[G_Q4CS], geo[G_Q4CS + 1]

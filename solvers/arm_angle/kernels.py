@@ -62,6 +62,7 @@ from solvers.arm_angle.closed_form import (  # noqa: F401  (re-exported for solv
     represent,
     sweep,
     sweep_nearest,
+    tables_for,
     wrap,
 )
 from solvers.arm_angle.intervals import (  # noqa: F401
@@ -463,7 +464,8 @@ def _start_works(geo, target, q_out, state, work):
 @kernel
 def _other_starts(geo, target, q_out, state):
     """Refine other closed-form answers of the idealised geometry until one meets the claim
-    thresholds, at most :data:`MAX_STARTS` of them: first, for every branch (the seed's
+    thresholds, at most :data:`MAX_STARTS` of them, near-straight elbows solved bent
+    (``closed_form.tables_for``): first, for every branch (the seed's
     first, then in label order), arm angles spread over each of its feasible arcs
     (:data:`START_FRACTIONS`); then, for every branch, :data:`GRID_STARTS` arm angles over
     (−π, π] with the joints clamped into their limits. Needed near the boundary of the
@@ -481,7 +483,7 @@ def _other_starts(geo, target, q_out, state):
     for phase in range(2):
         for e in range(2):
             b4 = p4 if e == 0 else -p4
-            if branch_tables(geo, target, b4, tab) == ST_UNREACHABLE:
+            if tables_for(geo, target, b4, tab, True) == ST_UNREACHABLE:
                 continue
             for k in range(4):
                 b2 = p2 if k < 2 else -p2

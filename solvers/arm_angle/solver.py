@@ -128,6 +128,7 @@ class ArmAngleSolver(Solver):
         true model; see :meth:`_solve_near_srs`)."""
         if self.near_srs:
             self.solve = self._solve_near_srs  # type: ignore[method-assign]
+            self.solve_trajectory = self._trajectory_near_srs  # type: ignore[method-assign]
             self._refine_work = np.empty(K.REFINE_WORK_SIZE)
             self._refine_slot = slice(K.GEO_SIZE + K.S_REF, K.GEO_SIZE + K.S_REF + 3)
             deviation = self.geometry.deviation.largest
@@ -239,6 +240,49 @@ class ArmAngleSolver(Solver):
         if result.status is not Status.NOT_CONVERGED:
             message += "; refined on the true model"
         return IKResult(result.q, result.status, steps, message, info)
+
+    def _trajectory_near_srs(self, targets: Sequence[ArrayLike] | NDArray[np.float64],
+                             seed: ArrayLike | None = None, continuity: str | None = None
+                             ) -> list[IKResult]:
+        """:meth:`solve_trajectory` of a near-S-R-S arm (it replaces it on such an instance):
+        the tracking runs on the idealised geometry, then every configuration it returns is
+        refined on the true model within the limits (:mod:`solvers.arm_angle.refine`); a
+        claimed success whose refinement fails becomes ``not_converged``. ``info['step']`` is
+        recomputed from the refined configurations; ``refine_steps`` and ``geometry`` are
+        added. (The continuity guarantees hold for the idealised configurations; refinement
+        moves each by about the model's deviation from S-R-S.)"""
+        results = type(self).solve_trajectory(self, targets, seed, continuity)
+        arr = np.asarray([np.asarray(t, dtype=np.float64) for t in targets])
+        previous = self._neutral if seed is None else self.robot.check_q(seed, "seed")
+        continuous = np.asarray(self.robot.continuous)
+        out = []
+        for target, result in zip(arr, results):
+            if result.q is None or "refine_steps" in result.info:  # none, or refined by solve
+                out.append(result)
+                if result.q is not None:
+                    previous = result.q
+                continue
+            q = result.q.copy()[None]
+            ok = np.zeros(1, dtype=np.bool_)
+            steps = np.zeros(1, dtype=np.int64)
+            K.refine_rows(self._geo, np.ascontiguousarray(target), q, True, ok, steps,
+                          self._refine_work)
+            info = dict(result.info)
+            info.update(refine_steps=int(steps[0]), geometry=self._geometry_text)
+            status, message = result.status, result.message
+            if status in (Status.SOLVED, Status.SINGULAR):
+                if ok[0]:
+                    message += "; refined on the true model"
+                else:
+                    status = Status.NOT_CONVERGED
+                    message = _MESSAGES[K.ST_NOT_CONVERGED]
+            if "step" in info:
+                delta = q[0] - previous
+                delta[continuous] = wrap_angle(delta[continuous])
+                info["step"] = float(np.abs(delta).max())
+            out.append(IKResult(q[0], status, int(steps[0]), message, info))
+            previous = q[0]
+        return out
 
     def _refined_rows(self, target: NDArray[np.float64], rows: NDArray[np.float64],
                       limited: bool) -> NDArray[np.bool_]:
