@@ -4,9 +4,9 @@ reachable targets of the true model, solved by ``arm_angle`` from the mid-range 
 verified with Pinocchio FK of the true model and its limits.
 
 Run ``.venv/bin/python -m tests.near_srs_table [-n 10000]``. Columns: the model's largest
-deviation from S-R-S and the ``axis_tolerance`` used; verified % of ``solve`` and of
+deviation from S-R-S and the ``axis_tolerance`` used; verified answers of ``solve`` and of
 ``solve_batch``; false successes (claimed, not verified: solve and batch together); the
-statuses that are not a success; verified % of the idealised closed form alone (the
+statuses that are not a success; verified answers of the idealised closed form alone (the
 refinement switched off: what bypassing the S-R-S test gives); median and p95 µs per
 ``solve`` call (timed back to back through the Python interface, verified afterwards), and
 the median of the exactly S-R-S built-in arm timed right after in the same process;
@@ -82,10 +82,10 @@ def measure(label: str, robot, reference, tolerance: float | None, n: int) -> di
                                                                           Status.SINGULAR))
     return {"label": label, "deviation": solver.geometry.deviation.largest,
             "tolerance": solver.geometry.tolerance, "n": n,
-            "verified": 100 * good.mean(), "verified_batch": 100 * good_batch.mean(),
+            "verified": int(good.sum()), "verified_batch": int(good_batch.sum()),
             "false": int(np.sum(claimed & ~good) + np.sum(claimed_batch & ~good_batch)),
             "others": ", ".join(f"{v} {k}" for k, v in sorted(others.items())) or "none",
-            "bypass": 100 * bypass / n, "median": float(np.median(times)),
+            "bypass": int(bypass), "median": float(np.median(times)),
             "p95": float(np.percentile(times, 95)), "exact_median": float(np.median(ref_times)),
             "steps_mean": float(steps.mean()), "steps_max": int(steps.max())}
 
@@ -95,8 +95,8 @@ def table(n: int) -> str:
     from tests.near_srs_arms import displaced_shoulder_robot
 
     folder = Path(tempfile.mkdtemp(prefix="near_srs_"))
-    lines = ["| arm | deviation | axis_tolerance | verified % (solve / batch) | false successes | "
-             "not solved | idealised alone verified % | median / p95 µs | exact arm median µs "
+    lines = ["| arm | deviation | axis_tolerance | verified (solve / batch) | false successes | "
+             "not solved | idealised alone verified | median / p95 µs | exact arm median µs "
              "| refinement steps mean / max |", "|---|---|---|---|---|---|---|---|---|---|"]
     for label, source, offset, tolerance in CASES:
         if source == "vendor":
@@ -107,8 +107,8 @@ def table(n: int) -> str:
         r = measure(label, robot, reference, tolerance, n)
         lines.append(
             f"| {r['label']} | {r['deviation']:.2g} | {r['tolerance']:g} | "
-            f"{r['verified']:.2f} / {r['verified_batch']:.2f} | {r['false']} | {r['others']} | "
-            f"{r['bypass']:.1f} | {r['median']:.1f} / {r['p95']:.1f} | {r['exact_median']:.1f} | "
+            f"{r['verified']} / {r['verified_batch']} of {n} | {r['false']} | {r['others']} | "
+            f"{r['bypass']} | {r['median']:.1f} / {r['p95']:.1f} | {r['exact_median']:.1f} | "
             f"{r['steps_mean']:.2f} / {r['steps_max']} |")
         print(lines[-1], flush=True)
     return "\n".join(lines)

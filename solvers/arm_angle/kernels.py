@@ -58,12 +58,14 @@ from solvers.arm_angle.closed_form import (  # noqa: F401  (re-exported for solv
     TWO_PI,
     branch_tables,
     configuration_arm_angle,
+    elbow_cosine,
     joints_at,
     represent,
     sweep,
     sweep_nearest,
     tables_for,
     wrap,
+    wrist_target,
 )
 from solvers.arm_angle.intervals import (  # noqa: F401
     BUF_SIZE,
@@ -439,7 +441,7 @@ def on_true_model(geo, target, code, q_out, state):
 
 START_FRACTIONS = (0.5, 0.1, 0.9, 0.3, 0.7)  # where in a feasible arc another start is taken
 GRID_STARTS = 12  # arm angles per branch of the clamped starts
-MAX_STARTS = 48  # other starts refined at most
+MAX_STARTS = 96  # other starts refined at most
 
 
 @kernel
@@ -464,59 +466,69 @@ def _start_works(geo, target, q_out, state, work):
 @kernel
 def _other_starts(geo, target, q_out, state):
     """Refine other closed-form answers of the idealised geometry until one meets the claim
-    thresholds, at most :data:`MAX_STARTS` of them, near-straight elbows solved bent
-    (``closed_form.tables_for``): first, for every branch (the seed's
-    first, then in label order), arm angles spread over each of its feasible arcs
-    (:data:`START_FRACTIONS`); then, for every branch, :data:`GRID_STARTS` arm angles over
-    (−π, π] with the joints clamped into their limits. Needed near the boundary of the
-    workspace and of the limits, where the true arm's reach and joints depend on the
-    shoulder configuration (its axes miss): only some branches and arm angles reach, or the
-    idealised geometry has no feasible arm angle where the true one has. Returns the status of
-    the first that works (its ψ and branch, of the idealised geometry, in the info part of
-    ``state``), or −1."""
+    thresholds, at most :data:`MAX_STARTS` of them, in three rounds:
+
+    1. arm angles spread over the feasible arcs (:data:`START_FRACTIONS`, one fraction at a
+       time over every branch, the seed's first), a near-straight elbow solved bent
+       (``closed_form.tables_for``);
+    2. the same with it solved as in the first attempt (only for a near-straight elbow:
+       otherwise the tables are the same);
+    3. :data:`GRID_STARTS` arm angles over (−π, π] per branch, bent, the joints clamped into
+       their limits.
+
+    Needed near the boundary of the workspace and of the limits, where the true arm's reach
+    and joints depend on the shoulder configuration (its axes miss): only some branches and
+    arm angles reach, a straight elbow can hold Gauss-Newton, or the idealised geometry has no
+    feasible arm angle where the true one has. Returns the status of the first that works (its
+    ψ and branch, of the idealised geometry, in the info part of ``state``), or −1."""
     work = state[S_REF_WORK:S_REF_WORK + REFINE_WORK_SIZE]
     tab = state[S_TAB:S_TAB + TAB_SIZE]  # the search is over: its tables can be reused
     buf = state[S_BUF:S_BUF + BUF_SIZE]
     roots = state[S_ROOTS:S_ROOTS + ROOTS_SIZE]
     p2, p4, p6 = state[S_CACHE + 8], state[S_CACHE + 9], state[S_CACHE + 10]
+    _, length = wrist_target(geo, target)
+    straight = abs(elbow_cosine(geo, length)) > 1.0 - geo[G_REACH]  # bent ≠ mirrored tables
     tried = 0
-    for phase in range(2):
-        for e in range(2):
-            b4 = p4 if e == 0 else -p4
-            if tables_for(geo, target, b4, tab, True) == ST_UNREACHABLE:
-                continue
-            for k in range(4):
-                b2 = p2 if k < 2 else -p2
-                b6 = p6 if k % 2 == 0 else -p6
-                if phase == 1:
-                    for m in range(GRID_STARTS):
-                        if tried >= MAX_STARTS:
-                            return -1
-                        psi = -math.pi + (m + 0.5) * TWO_PI / GRID_STARTS
-                        joints_at(tab, geo, b2, b6, psi, q_out)
-                        for j in range(7):
-                            if geo[G_CONT + j] == 0.0:
-                                q_out[j] = min(geo[G_HI + j], max(geo[G_LO + j], q_out[j]))
-                        tried += 1
-                        code = _start_works(geo, target, q_out, state, work)
-                        if code >= 0:
-                            return code
+    for phase in range(3):
+        if phase == 1 and not straight:
+            continue
+        count = GRID_STARTS if phase == 2 else len(START_FRACTIONS)
+        for m in range(count):
+            for b in range(8):
+                b4 = p4 if b < 4 else -p4
+                b2 = p2 if b % 4 < 2 else -p2
+                b6 = p6 if b % 2 == 0 else -p6
+                if tables_for(geo, target, b4, tab, phase != 1) == ST_UNREACHABLE:
+                    continue
+                if phase == 2:
+                    joints_at(tab, geo, b2, b6, -math.pi + (m + 0.5) * TWO_PI / GRID_STARTS,
+                              q_out)
+                    for j in range(7):
+                        if geo[G_CONT + j] == 0.0:
+                            q_out[j] = min(geo[G_HI + j], max(geo[G_LO + j], q_out[j]))
+                    if tried >= MAX_STARTS:
+                        return -1
+                    tried += 1
+                    code = _start_works(geo, target, q_out, state, work)
+                    if code >= 0:
+                        return code
                     continue
                 row, n = branch_arcs(tab, geo, b2, b6, buf, roots)
+                f = START_FRACTIONS[m]
                 for i in range(n):
                     lo = radians(buf[2 * (row + i)])
                     hi = radians(buf[2 * (row + i) + 1])
-                    for f in START_FRACTIONS:
-                        if tried >= MAX_STARTS:
-                            return -1
-                        ok, _ = joints_at(tab, geo, b2, b6, lo + f * (hi - lo), q_out)
-                        if ok:
-                            tried += 1
-                            code = _start_works(geo, target, q_out, state, work)
-                            if code >= 0:
-                                return code
-                        if hi == lo:
-                            break
+                    if hi == lo and m > 0:
+                        continue
+                    ok, _ = joints_at(tab, geo, b2, b6, lo + f * (hi - lo), q_out)
+                    if not ok:
+                        continue
+                    if tried >= MAX_STARTS:
+                        return -1
+                    tried += 1
+                    code = _start_works(geo, target, q_out, state, work)
+                    if code >= 0:
+                        return code
     return -1
 
 

@@ -17,8 +17,21 @@ Conventions
   singularity the sign is +1.
 * Singularities: a straight elbow gives both elbow branches the same q4 (ψ still rotates the
   shoulder); where a middle joint is singular (outer axes aligned) the documented choice is
-  ``q_first = 0`` with the last joint solving the rotation exactly; such answers have status
-  ``singular``. Answers are never NaN.
+  ``q_first = 0`` with the last joint solving the rotation exactly, moved along the singular
+  family by the least amount that puts both outer joints within their limits when ``q_first =
+  0`` does not (``closed_form.family_within_limits``); such answers have status ``singular``.
+  A stretched arm (S, E, W on axis 1) or a straight elbow with a singular wrist is singular at
+  every ψ: its feasible arm angles are those where some split of the coupled joints is within
+  the limits (``intervals.family_arcs``). Answers are never NaN (except the refined tools of
+  a near-S-R-S arm, below, where a refinement fails).
+* Near-S-R-S arms (deviation from S-R-S above ``geometry.EXACT_TOLERANCE`` = 1e-9, at most
+  the ``axis_tolerance`` option, default 1e-6; ``near_srs``): the closed form runs on the
+  nearest exactly S-R-S geometry (``geometry.py``) and every answer is refined on the true
+  model (``refine.py``): ``solve``, ``solve_batch``, ``solve_trajectory``, ``branches``,
+  ``sweep`` and ``self_motion``. A success is claimed only when the refined answer is within
+  half the default verification tolerance; otherwise ``not_converged``. ψ, branch labels and
+  ``feasible_intervals`` are those of the idealised geometry (``info['geometry']`` says so).
+  Exactly S-R-S arms run the same code as before, with no refinement.
 """
 
 from __future__ import annotations
