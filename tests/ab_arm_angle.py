@@ -10,7 +10,8 @@ Both run in this process on the same exactly S-R-S robots and targets:
    info (ψ, branch) or intervals differ bitwise;
 2. speed: ``solve`` through the Python interface, timed in blocks that alternate A and B
    (the host's speed drifts), median per call of each block, then the median over blocks and
-   the B/A ratio.
+   the B/A ratio; with ``--aa`` also the ratio of two A instances timed the same way (the
+   method's own noise).
 """
 
 from __future__ import annotations
@@ -105,6 +106,8 @@ def main() -> None:
     parser.add_argument("-n", type=int, default=10_000, help="targets per robot (answers)")
     parser.add_argument("--rounds", type=int, default=20, help="A/B timing rounds")
     parser.add_argument("--block", type=int, default=2000, help="solves per timing block")
+    parser.add_argument("--aa", action="store_true",
+                        help="also time A against a second A instance (the noise of the method)")
     args = parser.parse_args()
     old_mod = importlib.import_module(old_package(args.base) + ".solver")
     from solvers.arm_angle.solver import ArmAngleSolver
@@ -124,9 +127,15 @@ def main() -> None:
         d = compare(robot, old, new, args.n, np.random.default_rng(3))
         a, b = timing(robot, old, new, args.rounds, args.block)
         m = max(1, args.n // 10)
-        print(f"| {name} | {d['solve_mid']}/{args.n} differ | {d['solve_random_seed']}/{args.n}"
-              f" | {d['batch']}/{args.n} | {d['intervals']}/{m} | {d['branches']}/{m} | "
-              f"{a:.2f} | {b:.2f} | {b / a:.3f} |")
+        line = (f"| {name} | {d['solve_mid']}/{args.n} differ | {d['solve_random_seed']}/"
+                f"{args.n} | {d['batch']}/{args.n} | {d['intervals']}/{m} | {d['branches']}/{m} |"
+                f" {a:.2f} | {b:.2f} | {b / a:.3f} |")
+        if args.aa:
+            twin = old_mod.ArmAngleSolver(robot)
+            twin.warmup()
+            a1, a2 = timing(robot, old, twin, args.rounds, args.block)
+            line += f" A/A {a2 / a1:.3f} |"
+        print(line)
 
 
 if __name__ == "__main__":
