@@ -97,6 +97,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from testbed.bench import run_bench
 
+    if args.tracking:
+        from testbed.tracking_bench import run_tracking_bench
+
+        run_tracking_bench(("nero", "iiwa14"), args.out if args.out != "results/bench"
+                           else "results/bench_tracking")
+        return 0
     run_bench(args.robot, args.n, args.batch, args.out, overhead=args.overhead)
     return 0
 
@@ -177,6 +183,13 @@ def _cmd_feasible(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_viewer(args: argparse.Namespace) -> int:
+    from testbed.viewer import run_viewer
+
+    return run_viewer(args.robot, args.base, args.tip, args.host, args.port, args.results,
+                      args.seed)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``ik-testbed``."""
     parser = argparse.ArgumentParser(prog="ik-testbed", description=__doc__.splitlines()[0])
@@ -204,6 +217,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--batch", type=int, default=100_000, help="targets in the batch test")
     bench.add_argument("--out", default="results/bench", help="run directory of the bench")
     bench.add_argument("--overhead", action="store_true", help="peers: wrapper vs bare library")
+    bench.add_argument("--tracking", action="store_true",
+                       help="trajectory tracking: arm_angle's continuity modes vs baselines")
     bench.set_defaults(func=_cmd_bench)
     repro = sub.add_parser("reproduce", help="reproduce a paper's comparison (hu2020)")
     repro.add_argument("paper", choices=["hu2020"])
@@ -237,6 +252,15 @@ def build_parser() -> argparse.ArgumentParser:
     feas.add_argument("--seed", type=int, default=11)
     feas.add_argument("--out", default="results/feasible_psi/nero_feasible_psi.png")
     feas.set_defaults(func=_cmd_feasible)
+    view = sub.add_parser("viewer", help="interactive arm-angle viewer in the browser (viser)")
+    view.add_argument("--robot", default="nero", help="built-in name or URDF path")
+    view.add_argument("--base", help="base link (default: the robot's)")
+    view.add_argument("--tip", help="tip link (default: the robot's)")
+    view.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    view.add_argument("--port", type=int, default=8080, help="port (0: any free port)")
+    view.add_argument("--results", help="results directory to replay (trials.parquet)")
+    view.add_argument("--seed", type=int, default=11, help="seed of the first target")
+    view.set_defaults(func=_cmd_viewer)
     return parser
 
 
