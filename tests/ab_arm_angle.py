@@ -117,8 +117,9 @@ def main() -> None:
                          capture_output=True, text=True).stdout.strip()
     print(f"A = {args.base} ({rev}), B = working tree; {args.n} targets per robot")
     print("| robot | solve (mid-range seed) | solve (random seed) | solve_batch | "
-          "feasible_intervals | branches | A median µs | B median µs | B/A |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "feasible_intervals | branches | A median µs | B median µs | B/A |"
+          + (" A/A |" if args.aa else ""))
+    print("|---|---|---|---|---|---|---|---|---|" + ("---|" if args.aa else ""))
     for name in ("nero", "iiwa14", "hu2020"):
         robot = load_robot(name)
         old, new = old_mod.ArmAngleSolver(robot), ArmAngleSolver(robot)
@@ -134,7 +135,7 @@ def main() -> None:
             twin = old_mod.ArmAngleSolver(robot)
             twin.warmup()
             a1, a2 = timing(robot, old, twin, args.rounds, args.block)
-            line += f" A/A {a2 / a1:.3f} |"
+            line += f" {a2 / a1:.3f} |"
         print(line)
 
 

@@ -236,7 +236,8 @@ class ArmAngleSolver(Solver):
         configuration meets the refinement's thresholds, else its status is
         ``not_converged``. ``iterations`` is the number of Gauss-Newton steps; ``info`` adds
         ``refine_steps``, ``true_position_error`` (m) and ``true_rotation_error`` (rad) as the
-        kernel computed them (the harness verifies independently) and ``geometry``: ψ,
+        kernel computed them (infinite when no refined attempt was kept; the harness verifies
+        independently) and ``geometry``: ψ,
         the branch and the feasible arm angles are those of the idealised geometry. (Kept
         lean: it adds about 1 µs to the solve's Python part.)"""
         result = type(self).solve(self, target, seed)
@@ -250,7 +251,7 @@ class ArmAngleSolver(Solver):
         info["true_rotation_error"] = rerr
         info["geometry"] = self._geometry_text
         message = result.message
-        if result.status is not Status.NOT_CONVERGED:
+        if result.status is Status.SOLVED or result.status is Status.SINGULAR:
             message += "; refined on the true model"
         return IKResult(result.q, result.status, steps, message, info)
 
