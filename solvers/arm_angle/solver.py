@@ -111,7 +111,9 @@ class ArmAngleOptions:
 
 
 class ArmAngleSolver(Solver):
-    """Closed-form arm-angle IK for S-R-S arms (exact, no iteration)."""
+    """Closed-form arm-angle IK for S-R-S arms (exact, no iteration); a near-S-R-S arm is
+    solved on its idealised geometry and every answer refined on the true model (module
+    docstring)."""
 
     name = "arm_angle"
     description = "closed-form arm-angle IK for S-R-S arms, analytic feasible ψ, optimal ψ"
@@ -169,6 +171,7 @@ class ArmAngleSolver(Solver):
         self.solve_batch(target[None], self.robot.neutral[None])
         self.feasible_intervals(target)
         self.branches(target, 0.0)
+        self.self_motion(target, np.zeros(1))  # its sweep kernel
         if self._mode == K.MODE_OPTIMAL:  # the tracking kernels of solve_trajectory
             path = np.stack([target, self.robot.fk(self.robot.neutral + 0.01)])
             for mode in ("greedy", "global"):
