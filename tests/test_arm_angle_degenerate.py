@@ -70,25 +70,38 @@ def test_nero_straight_elbow_with_singular_shoulder_is_solved():
     assert verify(robot, target, result.q).success
 
 
-@pytest.mark.parametrize("huge", [1e160, -1e300])
+@pytest.mark.parametrize("huge", [1e160, -1e300, 1e5])
 def test_a_huge_finite_seed_entry_is_handled(solver, huge):
     """A seed entry of 1e160 overflowed the distance to the other branches' answers: where the
     seed's branch is infeasible, joint_limits with uninitialised q. A joint is an angle: the
-    seed is taken modulo 2π into its range."""
+    kernel takes the seed modulo 2π into its range. Tested on the compiled kernels directly
+    (the Python layer may refuse such seeds before they reach them) and, for 1e5, through
+    ``solve``/``solve_batch``."""
+    from solvers.arm_angle import kernels as K
+
     robot = solver.robot
     targets, _ = random_reachable_targets(robot, 300, seed=5)
     seed = robot.neutral.copy()
     seed[0] = huge
+    state = np.full(K.STATE_SIZE, np.nan)
     switched = 0
     for target in targets:
-        result = solver.solve(target, seed)
-        switched += result.info["branch_switched"]
-        assert result.status in (Status.SOLVED, Status.SINGULAR)
-        assert verify(robot, target, result.q).success
+        q = np.full(7, np.nan)
+        code = K.solve_one(solver._geo, target, seed, q, state)
+        switched += state[K.S_INFO + 4] == 1.0
+        assert code in (K.ST_SOLVED, K.ST_SINGULAR)
+        assert verify(robot, target, q).success
     assert switched >= 1  # the branch search, where the distance is computed, was exercised
-    q, status = solver.solve_batch(targets, np.tile(seed, (len(targets), 1)))
-    assert np.all(np.isin(status, (0, 3)))
-    assert all(verify(robot, t, qi).success for t, qi in zip(targets, q))
+    statuses = np.empty(len(targets), dtype=np.int64)
+    q_all = np.full((len(targets), 7), np.nan)
+    K.solve_many(solver._geo, targets, np.tile(seed, (len(targets), 1)), q_all, statuses)
+    assert np.all(np.isin(statuses, (0, 3)))
+    assert all(verify(robot, t, qi).success for t, qi in zip(targets, q_all))
+    if abs(huge) <= 1e6:
+        for target in targets[:50]:
+            result = solver.solve(target, seed)
+            assert result.status in (Status.SOLVED, Status.SINGULAR)
+            assert verify(robot, target, result.q).success
 
 
 def test_a_seed_shifted_by_2pi_gives_the_same_answer(solver):
