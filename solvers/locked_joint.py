@@ -46,7 +46,8 @@ class LockedOptions:
 
     locked_joint: int = option(3, "joint (1-based) held fixed; 3 suits an S-R-S arm")
     lock: str = option("seed", "locked value: the seed's only, or a scan", choices=("seed", "scan"))
-    step: float = option(0.05, "spacing of the scan grid of the locked joint (rad)")
+    step: float = option(0.05, "spacing of the scan grid of the locked joint (rad)",
+                         bounds=(1e-3, 1.0))
 
 
 class LockedJointSolver(Solver):

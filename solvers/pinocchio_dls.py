@@ -3,6 +3,10 @@ example, applied to the tip frame), joint limits enforced by clamping, optional 
 within the limits under a time budget (TRAC-IK style). Continuous joints are wrapped into their
 range instead of clamped (``Robot.into_limits``), so an iteration may cross ±π.
 
+Every solve stops at ``max_iterations`` per attempt or ``time_budget`` in all, whichever comes
+first; both are bounded (``DLSOptions``), so a solve always ends. A seed outside the limits is
+clipped into them.
+
 Iteration (Pinocchio docs, "Inverse kinematics (clik)"): with ``M`` the tip pose and ``M*`` the
 target, ``e = log(M⁻¹M*)``, ``J = −Jlog6(M*⁻¹M) · J_tip^local``,
 ``v = −Jᵀ (J Jᵀ + λ I)⁻¹ e``, ``q ← clip(q ⊕ step·v)``, until ``‖e‖ < eps``.
@@ -24,13 +28,18 @@ from solvers.base import IKResult, Solver, Status, option
 class DLSOptions:
     """Options of :class:`PinocchioDLS`."""
 
-    eps: float = option(1e-6, "convergence threshold on ‖log(M⁻¹M*)‖ (m and rad mixed)")
-    max_iterations: int = option(200, "iterations per attempt")
-    step: float = option(1.0, "integration step on the DLS velocity (the example's DT)")
-    damping: float = option(1e-6, "damping λ of J Jᵀ + λ I")
-    restarts: int = option(0, "extra attempts from random configurations within the limits")
-    time_budget: float = option(0.05, "total time (s) for one solve including restarts")
-    random_seed: int = option(0, "seed of the restart generator (reset at every solve)")
+    eps: float = option(1e-6, "convergence threshold on ‖log(M⁻¹M*)‖ (m and rad mixed)",
+                        bounds=(1e-15, 1.0))
+    max_iterations: int = option(200, "iterations per attempt", bounds=(1, 100_000))
+    step: float = option(1.0, "integration step on the DLS velocity (the example's DT)",
+                         bounds=(1e-6, 10.0))
+    damping: float = option(1e-6, "damping λ of J Jᵀ + λ I", bounds=(0.0, 1e6))
+    restarts: int = option(0, "extra attempts from random configurations within the limits",
+                           bounds=(0, 1_000_000))
+    time_budget: float = option(0.05, "total time (s) for one solve including restarts",
+                                bounds=(1e-6, 60.0))
+    random_seed: int = option(0, "seed of the restart generator (reset at every solve)",
+                              bounds=(0, 2**63 - 1))
 
 
 class PinocchioDLS(Solver):
@@ -57,7 +66,10 @@ class PinocchioDLS(Solver):
             jac = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
             jac = -pin.Jlog6(current_to_target.inverse()) @ jac
             v = -jac.T @ np.linalg.solve(jac @ jac.T + opt.damping * eye6, err)
-            q = into_limits(pin.integrate(model, q, v * opt.step))
+            stepped = into_limits(pin.integrate(model, q, v * opt.step))
+            if not np.isfinite(stepped).all():  # the error overflowed (a target far away)
+                return q, False, it
+            q = stepped
         pin.framesForwardKinematics(model, data, q)
         err = pin.log6(data.oMf[fid].actInv(target)).vector
         return q, bool(np.linalg.norm(err) < opt.eps), opt.max_iterations

@@ -42,9 +42,10 @@ SOLVE_TYPES = ("Speed", "Distance", "Manip1", "Manip2")
 class TracIKOptions:
     """Options of :class:`TracIKSolver`."""
 
-    timeout: float = option(0.005, "time budget of one solve (s); TRAC-IK's default")
+    timeout: float = option(0.005, "time budget of one solve (s); TRAC-IK's default",
+                            bounds=(1e-6, 60.0))
     eps: float = option(5e-6, "acceptance on each twist component (m, rad); 5e-6 implies the "
-                              "default tolerance profile")
+                              "default tolerance profile", bounds=(1e-15, 1.0))
     solve_type: str = option("Speed", "TRAC-IK solve type", choices=SOLVE_TYPES)
 
 
@@ -64,6 +65,7 @@ class TracIKSolver(Solver):
     description = "TRAC-IK (KDL Newton + SQP, pytracik) on the chain URDF (extra: peers)"
     Options = TracIKOptions
     deterministic = False  # random restarts until a wall-clock timeout
+    captures_stdout = True  # NLopt prints "NaNs from NLOpt!!" on stdout: kept in info["stdout"]
 
     @classmethod
     def skip(cls) -> str | None:

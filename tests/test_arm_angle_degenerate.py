@@ -70,38 +70,48 @@ def test_nero_straight_elbow_with_singular_shoulder_is_solved():
     assert verify(robot, target, result.q).success
 
 
-@pytest.mark.parametrize("huge", [1e160, -1e300, 1e5])
-def test_a_huge_finite_seed_entry_is_handled(solver, huge):
-    """A seed entry of 1e160 overflowed the distance to the other branches' answers: where the
-    seed's branch is infeasible, joint_limits with uninitialised q. A joint is an angle: the
-    kernel takes the seed modulo 2π into its range. Tested on the compiled kernels directly
-    (the Python layer may refuse such seeds before they reach them) and, for 1e5, through
-    ``solve``/``solve_batch``."""
-    from solvers.arm_angle import kernels as K
-
+@pytest.mark.parametrize("huge", [1e6, -1e6, 1e5 + 0.3])
+def test_a_large_seed_entry_is_taken_modulo_2pi(solver, huge):
+    """Before, a seed entry of 1e160 overflowed the distance to the other branches' answers:
+    where the seed's branch is infeasible, joint_limits with uninitialised q. The input contract
+    now refuses |q| > 1e6 (below); within it the kernel takes each seed joint modulo 2π into
+    its range (``kernels.normalise_seed``), so the branch search's distances and weights are
+    those of the same angle within limits."""
     robot = solver.robot
     targets, _ = random_reachable_targets(robot, 300, seed=5)
     seed = robot.neutral.copy()
     seed[0] = huge
-    state = np.full(K.STATE_SIZE, np.nan)
     switched = 0
     for target in targets:
-        q = np.full(7, np.nan)
-        code = K.solve_one(solver._geo, target, seed, q, state)
-        switched += state[K.S_INFO + 4] == 1.0
-        assert code in (K.ST_SOLVED, K.ST_SINGULAR)
-        assert verify(robot, target, q).success
+        result = solver.solve(target, seed)
+        switched += result.info["branch_switched"]
+        assert result.status in (Status.SOLVED, Status.SINGULAR)
+        assert verify(robot, target, result.q).success
     assert switched >= 1  # the branch search, where the distance is computed, was exercised
-    statuses = np.empty(len(targets), dtype=np.int64)
-    q_all = np.full((len(targets), 7), np.nan)
-    K.solve_many(solver._geo, targets, np.tile(seed, (len(targets), 1)), q_all, statuses)
-    assert np.all(np.isin(statuses, (0, 3)))
-    assert all(verify(robot, t, qi).success for t, qi in zip(targets, q_all))
-    if abs(huge) <= 1e6:
-        for target in targets[:50]:
-            result = solver.solve(target, seed)
-            assert result.status in (Status.SOLVED, Status.SINGULAR)
-            assert verify(robot, target, result.q).success
+    q, status = solver.solve_batch(targets, np.tile(seed, (len(targets), 1)))
+    assert np.all(np.isin(status, (0, 3)))
+    assert all(verify(robot, t, qi).success for t, qi in zip(targets, q))
+
+
+@pytest.mark.parametrize("huge", [1e160, -1e300])
+def test_a_huge_seed_entry_is_refused_or_normalised(solver, huge):
+    """1e160: refused with a clear error by solve, an invalid-input row in a batch; and the
+    kernel's own normalisation maps it to an angle within the joint's range regardless."""
+    from solvers.arm_angle import kernels as K
+    from testbed.errors import InvalidJointsError
+
+    robot = solver.robot
+    target = robot.fk(robot.neutral)
+    seed = robot.neutral.copy()
+    seed[0] = huge
+    with pytest.raises(InvalidJointsError, match="seed"):
+        solver.solve(target, seed)
+    _, status = solver.solve_batch(target[None], seed[None])
+    assert status[0] == K.ST_BAD_INPUT
+    out = np.empty(7)
+    K.normalise_seed(solver._geo, seed, out)
+    assert np.all(np.isfinite(out)) and robot.lower[0] <= out[0] <= robot.upper[0] + 2 * np.pi
+    np.testing.assert_array_equal(out[1:], seed[1:])
 
 
 def test_a_seed_shifted_by_2pi_gives_the_same_answer(solver):

@@ -80,7 +80,7 @@ def test_axis_tolerance_is_applied(arms):
     with pytest.raises(SolverError):
         ArmAngleSolver.check_robot(robot)
     for bad in (0.0, -1e-3, float("nan")):
-        with pytest.raises(SolverError, match="axis_tolerance must be a positive"):
+        with pytest.raises(SolverError, match="axis_tolerance"):
             solvers.make("arm_angle", robot, axis_tolerance=bad)
 
 

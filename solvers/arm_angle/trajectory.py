@@ -342,16 +342,8 @@ def _relabel(results: Sequence[IKResult], mode: str, note: str) -> list[IKResult
 
 
 def as_targets(targets: Sequence[ArrayLike] | NDArray) -> NDArray[np.float64]:
-    """Targets as one C-contiguous float64 array (T, 4, 4), checked in one pass."""
-    from testbed.errors import InvalidPoseError
+    """Targets as one C-contiguous float64 array (T, 4, 4), checked in one pass by the target
+    contract (:func:`testbed.poses.check_poses`: rigid to 1e-9, bottom row exact, det +1)."""
+    from testbed.poses import check_poses
 
-    try:
-        arr = np.ascontiguousarray(np.asarray(targets, dtype=np.float64))
-    except (TypeError, ValueError) as exc:
-        raise InvalidPoseError(f"targets: expected a sequence of 4x4 matrices ({exc})") from None
-    if arr.ndim != 3 or arr.shape[1:] != (4, 4):
-        raise InvalidPoseError(f"targets: expected shape (T, 4, 4), got {arr.shape}")
-    bad = np.flatnonzero(~np.isfinite(arr).all(axis=(1, 2)))
-    if bad.size:
-        raise InvalidPoseError(f"targets[{int(bad[0])}]: contains NaN or infinite entries")
-    return arr
+    return check_poses(targets, "targets")

@@ -100,8 +100,11 @@ class SolverPool:
         margin = limit_margin(self.robot, result.q)[0] if result.q is not None and \
             np.all(np.isfinite(result.q)) else math.nan
         q = None if result.q is None else np.array(result.q, dtype=float)
+        # a solver's own failure (Status.ERROR, e.g. its library raised) carries the reason
+        reason = result.message if result.status.value == "error" and result.message else \
+            verdict.reason
         return SolverAnswer(name, q, result.status.value, elapsed_us, verdict.success,
-                            verdict.reason, margin, verdict.position_error)
+                            reason, margin, verdict.position_error)
 
 
 class ComparisonWorker:

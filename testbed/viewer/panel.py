@@ -21,6 +21,7 @@ import numpy as np
 import viser
 
 from solvers.arm_angle.solver import BRANCH_LABELS, BranchLabel
+from testbed.errors import InvalidInputError
 from testbed.robots import Robot
 from testbed.viewer.comparison import SolverAnswer
 from testbed.viewer.replay import ReplayTrack
@@ -225,4 +226,4 @@ def parse_branch(text: str) -> BranchLabel:
     for label in BRANCH_LABELS:
         if format_branch(label) == text:
             return label
-    raise ValueError(f"branch: unknown label {text!r}")
+    raise InvalidInputError(f"branch: unknown label {text!r}")

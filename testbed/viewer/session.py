@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from solvers.arm_angle.solver import BRANCH_LABELS, ArmAngleSolver, BranchLabel
 from solvers.base import check_target
+from testbed.errors import InvalidInputError
 from testbed.metrics import limit_margin
 from testbed.poses import wrap_angle
 from testbed.verify import Verdict, verify
@@ -185,7 +186,7 @@ class ArmAngleSession:
         view = self.view
         branch = tuple(int(s) for s in branch)
         if branch not in BRANCH_LABELS:
-            raise ValueError(f"branch: expected one of {BRANCH_LABELS}, got {branch}")
+            raise InvalidInputError(f"branch: expected one of {BRANCH_LABELS}, got {branch}")
         feasible = view.intervals.get(branch, [])
         if view.q is None or not feasible:
             why = "the target has no answer" if view.q is None else \
