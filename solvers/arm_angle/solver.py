@@ -206,7 +206,7 @@ class ArmAngleSolver(Solver):
         if mode == "none" or self._mode != K.MODE_OPTIMAL:
             return super().solve_trajectory(targets, seed)
         arr = tracking.as_targets(targets)
-        start = self._neutral if seed is None else self.robot.check_q(seed, "seed")
+        start = self._neutral if seed is None else check_joints(seed, self.robot.nq, "seed")
         opt = self.options
         if mode == "greedy":
             return tracking.greedy_results(self._geo, arr, start, opt.tie_tolerance,
