@@ -231,8 +231,9 @@ def srs_geometry(robot: Robot, tol: float = EXACT_TOLERANCE,
     if problems:
         if robot.nq != 7:
             raise SolverError(problems[0])
-        raise SolverError(f"{robot.name} is not S-R-S: " + "; ".join(
-            f"({k}) {p}" for k, p in enumerate(problems, 1)))
+        listed = problems if len(problems) == 1 else [
+            f"({k}) {p}" for k, p in enumerate(problems, 1)]
+        raise SolverError(f"{robot.name} is not S-R-S: " + "; ".join(listed))
     axes, points, home = axes_at_zero(robot)
     true_axes, true_points = axes.copy(), points.copy()
     deviation, *centres = srs_deviation(robot)
