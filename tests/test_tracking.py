@@ -151,3 +151,21 @@ def test_an_unknown_continuity_mode_is_refused():
     solver = solvers.make("arm_angle", load_robot("nero"))
     with pytest.raises(SolverError, match="continuity"):
         solver.solve_trajectory([solver.robot.fk(solver.robot.neutral)], continuity="smooth")
+
+
+def test_arm_angle_tools_refuse_bad_arm_angles_branches_and_options():
+    from testbed.errors import InvalidInputError
+
+    robot = load_robot("nero")
+    solver = solvers.make("arm_angle", robot)
+    target = robot.fk(robot.neutral)
+    for call in (lambda: solver.branches(target, "a"),
+                 lambda: solver.sweep(target, [np.nan], (1, 1, 1)),
+                 lambda: solver.sweep(target, [0.1], (1, 2, 1)),
+                 lambda: solver.self_motion(target, [0.1], "x")):
+        with pytest.raises(InvalidInputError):
+            call()
+    for options in ({"beam_width": 1000}, {"delta_psi": 0.0}, {"tie_tolerance": -1.0},
+                    {"jump_threshold": 0.0}):
+        with pytest.raises(SolverError, match="out of bounds"):
+            solvers.make("arm_angle", robot, **options)

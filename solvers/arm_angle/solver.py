@@ -56,7 +56,7 @@ from solvers.arm_angle.geometry import (
 )
 from solvers.arm_angle.trajectory import MODES as TRACKING_MODES
 from solvers.base import IKResult, Solver, Status, check_target, option
-from testbed.errors import InvalidPoseError, SolverError
+from testbed.errors import InvalidInputError, InvalidPoseError, SolverError
 from testbed.poses import check_joints, check_pose, joint_rows, pose_batch, wrap_angle
 from testbed.robots import Robot
 
@@ -89,17 +89,45 @@ def _reject(target: NDArray[np.float64], seed: NDArray[np.float64]) -> None:
                            "Python check accepts it (please report this input)")
 
 
+def arm_angles(values: ArrayLike, name: str) -> NDArray[np.float64]:
+    """Arm angles (rad, any real values; used modulo 2π) as a C-contiguous float64 vector, or
+    :class:`InvalidInputError` naming ``name``."""
+    try:
+        arr = np.ascontiguousarray(np.asarray(values, dtype=np.float64).reshape(-1))
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name}: expected real arm angles in rad ({exc})") from None
+    if not np.isfinite(arr).all():
+        raise InvalidInputError(f"{name}: contains NaN or infinite values")
+    return arr
+
+
+def branch_label(branch: object) -> BranchLabel:
+    """``branch`` as a label (s2, s4, s6) of ±1 entries, or :class:`InvalidInputError`."""
+    try:
+        label = tuple(int(v) for v in branch)  # type: ignore[attr-defined]
+    except (TypeError, ValueError):
+        label = ()
+    if len(label) != 3 or any(v not in (-1, 1) for v in label):
+        raise InvalidInputError(f"branch: expected three signs (s2, s4, s6) of ±1, got "
+                                f"{branch!r}")
+    return label  # type: ignore[return-value]
+
+
 @dataclass(frozen=True)
 class ArmAngleOptions:
     """Options of :class:`ArmAngleSolver` (defaults: Hu 2020 Sec. 3)."""
 
-    weight_a: float = option(2.38, "a of the limit weight w(x), Hu 2020 eq. 20/27")
-    weight_b: float = option(2.28, "b of the limit weight w(x), Hu 2020 eq. 20/27")
-    delta_psi: float = option(1e-3, "finite-difference step Δψ of the linearisation, eq. 28")
+    weight_a: float = option(2.38, "a of the limit weight w(x), Hu 2020 eq. 20/27",
+                             bounds=(1e-6, 1e3))
+    weight_b: float = option(2.28, "b of the limit weight w(x), Hu 2020 eq. 20/27",
+                             bounds=(0.0, 1e6))
+    delta_psi: float = option(1e-3, "finite-difference step Δψ of the linearisation, eq. 28",
+                              bounds=(1e-9, 0.5))
     danger_threshold: float = option(
         0.8, "|x| above which a joint is 'dangerous' (eq. 31-32), reported as a bit mask in "
         "info['dangerous_joints'] (bit j for joint j + 1). The optimum is always moved into "
-        "the full feasible set, which implies the paper's rule for the dangerous joints")
+        "the full feasible set, which implies the paper's rule for the dangerous joints",
+        bounds=(0.0, 1.0))
     axis_tolerance: float = option(
         DEFAULT_AXIS_TOLERANCE, "S-R-S test: distance (m) within which the shoulder (wrist) "
         "axes must meet and angle (rad) within which consecutive ones must be perpendicular. "
@@ -112,11 +140,13 @@ class ArmAngleOptions:
         choices=TRACKING_MODES)
     tie_tolerance: float = option(
         0.01, "rad: greedy tracking keeps Hu's answer, or lets Hu's objective choose, among "
-        "continuations whose step is within this of the smallest possible")
+        "continuations whose step is within this of the smallest possible",
+        bounds=(0.0, 3.2))
     jump_threshold: float = option(
         0.1, "rad: a step is reported as an unavoidable discontinuity (info['discontinuity']) "
-        "when the smallest possible step exceeds this")
-    beam_width: int = option(6, "global tracking: configurations kept per branch per sample")
+        "when the smallest possible step exceeds this", bounds=(1e-6, 7.0))
+    beam_width: int = option(6, "global tracking: configurations kept per branch per sample",
+                             bounds=(1, 64))
 
 
 class ArmAngleSolver(Solver):
@@ -384,9 +414,10 @@ class ArmAngleSolver(Solver):
         """
         out = []
         target = check_target(target)
+        psi = float(arm_angles(psi, "psi")[0])
         for label, table in self._each_branch(target):
             q = np.empty(7)
-            K.joints_at(table, self._geo, float(label[0]), float(label[2]), float(psi), q)
+            K.joints_at(table, self._geo, float(label[0]), float(label[2]), psi, q)
             out.append((label, q))
         if self.near_srs and out:
             rows = np.array([q for _, q in out])
@@ -401,8 +432,8 @@ class ArmAngleSolver(Solver):
         On a near-S-R-S arm each row is refined on the true model as in :meth:`branches`
         (NaN and not within where that fails) and ``within`` is decided after refinement."""
         target = check_target(target)
-        psis = np.ascontiguousarray(psis, dtype=np.float64).reshape(-1)
-        s2, s4, s6 = branch
+        psis = arm_angles(psis, "psis")
+        s2, s4, s6 = branch_label(branch)
         table = self._table(target, s4)
         if table is None:
             return np.empty((0, 7)), np.empty(0, dtype=np.bool_)
@@ -467,7 +498,9 @@ class ArmAngleSolver(Solver):
         every row is refined on the true model within the limits (NaN where that fails).
         """
         target = check_target(target)
-        psis = np.asarray(psis, dtype=np.float64).reshape(-1)
+        psis = arm_angles(psis, "psis")
+        if branch is not None:
+            branch = branch_label(branch)
         intervals = self.feasible_intervals(target)
         out = np.full((psis.size, 7), np.nan)
         if not intervals:
