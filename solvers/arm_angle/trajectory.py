@@ -17,8 +17,7 @@ Modes (``continuity``):
 * ``"global"``: the whole path is planned for the smallest largest step (then small steps).
   Two searches over the exact box sets of radius d, each run at the smallest d for which it
   reaches the last sample (exponential search up from twice the median step of the
-  anchor below, then bisection to 3 % of d; a later search only tries to beat the
-  earlier ones):
+  anchor below, then bisection to 2 % of d):
 
   - *reachable sets*: per sample and branch, the ψ intervals reachable from the seed; an
     interval's interior is carried over by continuity from the box sets of its two ends
@@ -33,7 +32,7 @@ Modes (``continuity``):
   through near-singular crossings that their own probes may straddle. The better result is
   then smoothed: each sample moved to the configuration minimising the larger of its two
   steps (exact), which never raises the largest step. What is optimal: the largest step
-  among the paths these searches represent, to 3 %; not proven globally optimal (measured
+  among the paths these searches represent, to 2 %; not proven globally optimal (measured
   against the generating paths of ``experiments/harsh_paths.toml``: see the README). Every
   step is checked exactly, and the result is never worse than greedy's (greedy's path is
   returned otherwise). The first step, from the seed, is the smallest possible and is not
@@ -64,7 +63,7 @@ _STATUS = {K.ST_SOLVED: Status.SOLVED, K.ST_UNREACHABLE: Status.UNREACHABLE,
            K.ST_JOINT_LIMITS: Status.JOINT_LIMITS, K.ST_SINGULAR: Status.SINGULAR}
 _FAILURE_MESSAGES = {K.ST_UNREACHABLE: "wrist centre out of reach",
                      K.ST_JOINT_LIMITS: "no branch has a feasible arm angle"}
-BISECTION_RELATIVE = 0.03  # global: the bisection on the largest step stops at 3 % of it
+BISECTION_RELATIVE = 0.02  # global: the bisection on the largest step stops at 2 % of it
 SMOOTHING_SWEEPS = 2  # global: passes over every sample after the beam
 HOT_ROUNDS = 2000  # global: passes over the samples next to the largest steps
 
@@ -193,11 +192,13 @@ def global_results(solver, targets: NDArray, seed: NDArray, tie_tolerance: float
     upper = float(greedy_steps.max(initial=0.0))
     anchor_steps = anchor_out[1:, TR.O_STEP][solved[1:]]
     path, info, largest = None, None, np.inf
-    # searches with different blind spots (the beam's differ with its width): the best
+    # searches with different blind spots (the beam's differ with its width), each smoothed:
+    # the best (smoothing can lower a search's largest step several times over, so none is
+    # skipped on its threshold alone)
     for planner, width in ((_plan_reach, beam_width), (_plan, beam_width),
                            (_plan, 2 * beam_width)):
-        p, i, lg = planner(solver, tabs, seed, d_first, anchor_steps, anchor, width, largest,
-                           s)
+        p, i, lg, _ = planner(solver, tabs, seed, d_first, anchor_steps, anchor, width,
+                              np.inf, s)
         if p is not None and lg < largest:
             path, info, largest = p, i, lg
     if path is None or largest > upper:  # never worse than greedy
@@ -258,9 +259,10 @@ def _start_threshold(steps: NDArray) -> float:
 
 def _plan_reach(solver, tabs: NDArray, seed: NDArray, d_first: float, anchor_steps: NDArray,
                 anchor, beam_width: int, beat: float, s: dict
-                ) -> tuple[NDArray | None, NDArray | None, float]:
+                ) -> tuple[NDArray | None, NDArray | None, float, float]:
     """Reachable-set search for the smallest threshold (:func:`_smallest_feasible`), read-back,
-    smoothing. Returns (path, info, largest step after the first) or (None, None, inf)."""
+    smoothing. Returns (path, info, largest step after the first, threshold) or Nones and
+    infinities."""
     geo = solver._geo
     count = tabs.shape[0]
     sets = np.zeros((count, 8, TR.MAX_R, TR.R_SIZE))
@@ -283,16 +285,17 @@ def _plan_reach(solver, tabs: NDArray, seed: NDArray, d_first: float, anchor_ste
     upper = max(float(anchor_steps.max(initial=0.0)), TR.STEP_RESOLUTION)
     hi = _smallest_feasible(feasible, _start_threshold(anchor_steps), 4.0 * upper, beat)
     if hi is None:
-        return None, None, np.inf
+        return None, None, np.inf, np.inf
     feasible(hi)
-    return path, info, _smooth(geo, tabs, seed, path, info, d_first > hi, s)
+    return path, info, _smooth(geo, tabs, seed, path, info, d_first > hi, s), hi
 
 
 def _plan(solver, tabs: NDArray, seed: NDArray, d_first: float, anchor_steps: NDArray,
           anchor: tuple[NDArray, NDArray], beam_width: int, beat: float, s: dict
-          ) -> tuple[NDArray | None, NDArray | None, float]:
+          ) -> tuple[NDArray | None, NDArray | None, float, float]:
     """Beam search for the smallest threshold (:func:`_smallest_feasible`), read-back,
-    smoothing. Returns (path, info, largest step after the first) or (None, None, inf)."""
+    smoothing. Returns (path, info, largest step after the first, threshold) or Nones and
+    infinities."""
     geo = solver._geo
     count = tabs.shape[0]
     usable = np.ones(count, dtype=np.bool_)
@@ -310,10 +313,10 @@ def _plan(solver, tabs: NDArray, seed: NDArray, d_first: float, anchor_steps: ND
     upper = max(float(anchor_steps.max(initial=0.0)), TR.STEP_RESOLUTION)
     hi = _smallest_feasible(feasible, _start_threshold(anchor_steps), 4.0 * upper, beat)
     if hi is None:
-        return None, None, np.inf
+        return None, None, np.inf, np.inf
     feasible(hi)
     path, info = beam.read_back(count)
-    return path, info, _smooth(geo, tabs, seed, path, info, d_first > hi, s)
+    return path, info, _smooth(geo, tabs, seed, path, info, d_first > hi, s), hi
 
 
 def _smooth(geo, tabs, seed, path, info, skip_first, s) -> float:
