@@ -137,6 +137,12 @@ def _cmd_list(args: argparse.Namespace) -> int:
     from solvers.registry import solver_class
     from testbed.robots.catalog import ENTRIES
 
+    if getattr(args, "robot", None):
+        from solvers.arm_angle.geometry import srs_summary
+        from testbed import load_robot
+
+        print(srs_summary(load_robot(args.robot)))  # S-R-S exactly, near (within what), or not
+        return 0
     print("robots:")
     for entry in ENTRIES.values():
         print(f"  {entry.name:<16} {entry.description}")
@@ -349,6 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
     listing = command("list", "list robots and solvers", _cmd_list)
     listing.add_argument("--options", action="store_true",
                          help="also each solver's options: default, meaning and bounds")
+    listing.add_argument("--robot", help="instead: whether this robot (name or URDF) is S-R-S")
     demo = command("demo", "solve a few NERO targets with every solver", _cmd_demo)
     demo.add_argument("--robot", default="nero")
     demo.add_argument("-n", type=_int_in(1, 10_000), default=20, help="number of targets")

@@ -33,17 +33,24 @@ from solvers.arm_angle.closed_form import (  # noqa: F401  (re-exported for solv
     G_PT,
     G_Q4CS,
     G_Q4S,
+    G_REACH,
     G_REF,
+    G_REFINE,
     G_RM,
     G_RSW,
     G_S,
+    G_TAX,
+    G_TPT,
     G_TRIG,
     G_W0,
     G_WT,
     G_WV,
     GEO_SIZE,
+    LIMIT_EPS,
+    REACH_EPS,
     ST_BAD_INPUT,
     ST_JOINT_LIMITS,
+    ST_NOT_CONVERGED,
     ST_SINGULAR,
     ST_SOLVED,
     ST_UNREACHABLE,
@@ -51,9 +58,14 @@ from solvers.arm_angle.closed_form import (  # noqa: F401  (re-exported for solv
     TWO_PI,
     branch_tables,
     configuration_arm_angle,
+    elbow_cosine,
     joints_at,
+    represent,
     sweep,
+    sweep_nearest,
+    tables_for,
     wrap,
+    wrist_target,
 )
 from solvers.arm_angle.intervals import (  # noqa: F401
     BUF_SIZE,
@@ -65,6 +77,8 @@ from solvers.arm_angle.intervals import (  # noqa: F401
     radians,
 )
 from solvers.arm_angle.jit import kernel, register
+from solvers.arm_angle.refine import WORK_SIZE as REFINE_WORK_SIZE
+from solvers.arm_angle.refine import refine, refine_rows  # noqa: F401
 
 MODE_OPTIMAL, MODE_FIXED, MODE_GRID = 0, 1, 2  # what entry() computes
 
@@ -76,7 +90,11 @@ S_TAB = 32  # two ψ-tables: the seed's elbow branch, then the other
 S_WORK = S_TAB + 2 * TAB_SIZE  # 4 × 8: two linearisation samples, a candidate, a spare
 S_BUF = S_WORK + 32  # BUF_SIZE: feasible-arc scratch
 S_ROOTS = S_BUF + BUF_SIZE  # ROOTS_SIZE: crossing scratch
-STATE_SIZE = S_ROOTS + ROOTS_SIZE
+S_SEED = S_ROOTS + ROOTS_SIZE  # 8: the seed, each joint represented within its range
+S_REF = S_SEED + 8  # 4: refinement on the true model: steps, position and rotation errors
+S_FIRST = S_REF + 4  # 8: the first refined attempt, while other starts are tried
+S_REF_WORK = S_FIRST + 8  # REFINE_WORK_SIZE: refinement scratch
+STATE_SIZE = S_REF_WORK + REFINE_WORK_SIZE
 
 
 # ------------------------------------------------------------------ optimal arm angle
@@ -261,6 +279,17 @@ def bad_input(target, seed):
 
 
 @kernel
+def normalise_seed(geo, seed, out):
+    """``out`` (7) = the seed with each joint represented within its limits when a 2π shift
+    allows it (else the representative nearest to them): a joint is an angle, so ``q + 2πk``
+    is the same configuration, and this keeps the distances and limit weights of a solve
+    finite and meaningful for any finite seed (a seed of 1e160 overflowed them). A seed
+    within the limits is copied unchanged."""
+    for j in range(7):
+        out[j], _ = represent(seed[j], geo[G_LO + j], geo[G_HI + j])
+
+
+@kernel
 def seed_state(geo, seed, cache):
     """(ψ, s2, s4, s6) of the seed, reusing ``cache`` (CACHE_SIZE,: the last seed, its state,
     its limit weights w(x_i) of eq. 20 and the dangerous-joint mask) when the seed is the same
@@ -329,9 +358,11 @@ def _search(mode, geo, target, seed, step, q_out, state):
     grid modes."""
     if bad_input(target, seed):
         return ST_BAD_INPUT
+    seed_r = state[S_SEED:S_SEED + 7]  # the seed as an angle within (or nearest) its range
+    normalise_seed(geo, seed, seed_r)
     cache = state[S_CACHE:S_CACHE + CACHE_SIZE]
     info = state[S_INFO:S_INFO + 7]
-    psi_prev, p2, p4, p6 = seed_state(geo, seed, cache)
+    psi_prev, p2, p4, p6 = seed_state(geo, seed_r, cache)
     weights = cache[11:18]
     flat = True
     for j in range(7):
@@ -343,7 +374,7 @@ def _search(mode, geo, target, seed, step, q_out, state):
     info[0], info[1], info[2], info[3], info[4], info[5] = psi_prev, p2, p4, p6, 0.0, -1.0
     if st == ST_UNREACHABLE:
         return ST_UNREACHABLE
-    ok, psi, sing = _branch_answer(mode, tab_seed, geo, p2, p6, seed, weights, psi_prev, step,
+    ok, psi, sing = _branch_answer(mode, tab_seed, geo, p2, p6, seed_r, weights, psi_prev, step,
                                    flat, q_out, state, False)
     if ok:
         info[0] = psi
@@ -360,15 +391,15 @@ def _search(mode, geo, target, seed, step, q_out, state):
             for b6 in (1.0, -1.0):
                 if b4 == p4 and b2 == p2 and b6 == p6:
                     continue
-                ok, psi, sing = _branch_answer(mode, tab, geo, b2, b6, seed, weights, psi_prev,
+                ok, psi, sing = _branch_answer(mode, tab, geo, b2, b6, seed_r, weights, psi_prev,
                                                step, flat, cand, state, True)
                 if not ok:
                     continue
                 found += 1
                 d = 0.0
                 for j in range(7):
-                    d += (cand[j] - seed[j]) ** 2
-                if d < best_d:
+                    d += (cand[j] - seed_r[j]) ** 2
+                if d < best_d or found == 1:  # (the first one even if d overflowed)
                     best_d = d
                     for j in range(7):
                         q_out[j] = cand[j]
@@ -392,7 +423,135 @@ def solve_one(geo, target, seed, q_out, state):
     (target, seed). Returns a status code (ST_*); ST_BAD_INPUT for a non-finite or misshapen
     target or seed.
     """
-    return _search(MODE_OPTIMAL, geo, target, seed, 0.0, q_out, state)
+    code = _search(MODE_OPTIMAL, geo, target, seed, 0.0, q_out, state)
+    if geo[G_REFINE] != 0.0:
+        code = on_true_model(geo, target, code, q_out, state)
+    return code
+
+
+@kernel
+def on_true_model(geo, target, code, q_out, state):
+    """Near-S-R-S arms: refine a solved answer of the idealised closed form on the model's own
+    axes (:func:`refine.refine`, within the limits). If that fails, or the idealised geometry
+    has no feasible arm angle (ST_JOINT_LIMITS), other starts are refined
+    (:func:`_other_starts`). Returns ``code`` (or the status of the start that worked) when a
+    refined answer meets the claim thresholds; else ST_NOT_CONVERGED (``q_out`` then holds the
+    first refined attempt, within limits) or ST_JOINT_LIMITS unchanged (``q_out`` unchanged).
+    Steps (over every attempt) and the final errors go to ``state[S_REF:S_REF + 3]`` (zeros
+    when nothing was refined; errors infinite when no attempt was kept)."""
+    state[S_REF], state[S_REF + 1], state[S_REF + 2] = 0.0, 0.0, 0.0
+    if code != ST_SOLVED and code != ST_SINGULAR and code != ST_JOINT_LIMITS:
+        return code
+    perr = rerr = math.inf
+    if code != ST_JOINT_LIMITS:
+        work = state[S_REF_WORK:S_REF_WORK + REFINE_WORK_SIZE]
+        ok, steps, perr, rerr = refine(geo, target, q_out, True, work)
+        state[S_REF], state[S_REF + 1], state[S_REF + 2] = steps, perr, rerr
+        if ok:
+            return code
+    first = state[S_FIRST:S_FIRST + 7]
+    for j in range(7):
+        first[j] = q_out[j]
+    found = _other_starts(geo, target, q_out, state)
+    if found >= 0:
+        return found
+    for j in range(7):
+        q_out[j] = first[j]
+    state[S_REF + 1], state[S_REF + 2] = perr, rerr
+    return ST_JOINT_LIMITS if code == ST_JOINT_LIMITS else ST_NOT_CONVERGED
+
+
+START_FRACTIONS = (0.5, 0.1, 0.9, 0.3, 0.7)  # where in a feasible arc another start is taken
+GRID_STARTS = 12  # arm angles per branch of the clamped starts
+MAX_STARTS = 96  # other starts refined at most
+
+
+@kernel
+def _start_works(geo, target, q_out, state, work):
+    """Refine the start in ``q_out``; on success record ψ, branch (of the idealised geometry),
+    errors and steps in ``state``. Returns the status (ST_SOLVED / ST_SINGULAR) or −1."""
+    good, steps, perr, rerr = refine(geo, target, q_out, True, work)
+    state[S_REF] += steps
+    if not good:
+        return -1
+    state[S_REF + 1], state[S_REF + 2] = perr, rerr
+    psi, b2, b4, b6 = configuration_arm_angle(geo, q_out)
+    info = state[S_INFO:S_INFO + 7]
+    if b2 != info[1] or b4 != info[2] or b6 != info[3]:
+        info[4] = 1.0
+    info[0], info[1], info[2], info[3] = psi, b2, b4, b6
+    singular = (abs(math.sin(q_out[1] + geo[G_PHI_S])) < 1e-9
+                or abs(math.sin(q_out[5] + geo[G_PHI_W])) < 1e-9)
+    return ST_SINGULAR if singular else ST_SOLVED
+
+
+@kernel
+def _other_starts(geo, target, q_out, state):
+    """Refine other closed-form answers of the idealised geometry until one meets the claim
+    thresholds, at most :data:`MAX_STARTS` of them, in three rounds:
+
+    1. arm angles spread over the feasible arcs (:data:`START_FRACTIONS`, one fraction at a
+       time over every branch, the seed's first), a near-straight elbow solved bent
+       (``closed_form.tables_for``);
+    2. the same with it solved as in the first attempt (only for a near-straight elbow:
+       otherwise the tables are the same);
+    3. :data:`GRID_STARTS` arm angles over (−π, π] per branch, bent, the joints clamped into
+       their limits.
+
+    Needed near the boundary of the workspace and of the limits, where the true arm's reach
+    and joints depend on the shoulder configuration (its axes miss): only some branches and
+    arm angles reach, a straight elbow can hold Gauss-Newton, or the idealised geometry has no
+    feasible arm angle where the true one has. Returns the status of the first that works (its
+    ψ and branch, of the idealised geometry, in the info part of ``state``), or −1."""
+    work = state[S_REF_WORK:S_REF_WORK + REFINE_WORK_SIZE]
+    tab = state[S_TAB:S_TAB + TAB_SIZE]  # the search is over: its tables can be reused
+    buf = state[S_BUF:S_BUF + BUF_SIZE]
+    roots = state[S_ROOTS:S_ROOTS + ROOTS_SIZE]
+    p2, p4, p6 = state[S_CACHE + 8], state[S_CACHE + 9], state[S_CACHE + 10]
+    _, length = wrist_target(geo, target)
+    straight = abs(elbow_cosine(geo, length)) > 1.0 - geo[G_REACH]  # bent ≠ mirrored tables
+    tried = 0
+    for phase in range(3):
+        if phase == 1 and not straight:
+            continue
+        count = GRID_STARTS if phase == 2 else len(START_FRACTIONS)
+        for m in range(count):
+            for b in range(8):
+                b4 = p4 if b < 4 else -p4
+                b2 = p2 if b % 4 < 2 else -p2
+                b6 = p6 if b % 2 == 0 else -p6
+                if tables_for(geo, target, b4, tab, phase != 1) == ST_UNREACHABLE:
+                    continue
+                if phase == 2:
+                    joints_at(tab, geo, b2, b6, -math.pi + (m + 0.5) * TWO_PI / GRID_STARTS,
+                              q_out)
+                    for j in range(7):
+                        if geo[G_CONT + j] == 0.0:
+                            q_out[j] = min(geo[G_HI + j], max(geo[G_LO + j], q_out[j]))
+                    if tried >= MAX_STARTS:
+                        return -1
+                    tried += 1
+                    code = _start_works(geo, target, q_out, state, work)
+                    if code >= 0:
+                        return code
+                    continue
+                row, n = branch_arcs(tab, geo, b2, b6, buf, roots)
+                f = START_FRACTIONS[m]
+                for i in range(n):
+                    lo = radians(buf[2 * (row + i)])
+                    hi = radians(buf[2 * (row + i) + 1])
+                    if hi == lo and m > 0:
+                        continue
+                    ok, _ = joints_at(tab, geo, b2, b6, lo + f * (hi - lo), q_out)
+                    if not ok:
+                        continue
+                    if tried >= MAX_STARTS:
+                        return -1
+                    tried += 1
+                    code = _start_works(geo, target, q_out, state, work)
+                    if code >= 0:
+                        return code
+    return -1
 
 
 @register
@@ -413,11 +572,23 @@ def solve_many(geo, targets, seeds, q_out, status):
 def fixed_one(geo, target, seed, q_out, state):
     """Closed-form joints at the seed's own arm angle and branch, limits ignored (the
     "non-optimised" column of Hu 2020 Table 2). Returns ST_SOLVED, ST_JOINT_LIMITS (q_out is
-    still filled) or ST_UNREACHABLE."""
+    still filled) or ST_UNREACHABLE; on a near-S-R-S arm a solved answer is refined on the
+    true model (:func:`on_true_model`)."""
+    code = _fixed(geo, target, seed, q_out, state)
+    if geo[G_REFINE] != 0.0:
+        code = on_true_model(geo, target, code, q_out, state)
+    return code
+
+
+@kernel
+def _fixed(geo, target, seed, q_out, state):
+    """Body of :func:`fixed_one` (the closed form on the solver's geometry)."""
     if bad_input(target, seed):
         return ST_BAD_INPUT
     cache = state[S_CACHE:S_CACHE + CACHE_SIZE]
-    psi, p2, p4, p6 = seed_state(geo, seed, cache)
+    seed_r = state[S_SEED:S_SEED + 7]
+    normalise_seed(geo, seed, seed_r)
+    psi, p2, p4, p6 = seed_state(geo, seed_r, cache)
     tab = state[S_TAB:S_TAB + TAB_SIZE]
     st = branch_tables(geo, target, p4, tab)
     info = state[S_INFO:S_INFO + 7]
@@ -436,8 +607,11 @@ def grid_one(geo, target, seed, step, q_out, state):
     """The sampled counterpart of :func:`solve_one` (as the vendor's NERO solver searches):
     scan ψ on a grid of ``step`` for the seed's branch, keep within-limits samples, take the
     least weighted joint motion; if the branch has no feasible sample, the other branches'
-    best sample nearest the seed."""
-    return _search(MODE_GRID, geo, target, seed, step, q_out, state)
+    best sample nearest the seed. Refined on the true model of a near-S-R-S arm."""
+    code = _search(MODE_GRID, geo, target, seed, step, q_out, state)
+    if geo[G_REFINE] != 0.0:
+        code = on_true_model(geo, target, code, q_out, state)
+    return code
 
 
 @kernel

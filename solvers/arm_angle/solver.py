@@ -17,15 +17,30 @@ Conventions
   singularity the sign is +1.
 * Singularities: a straight elbow gives both elbow branches the same q4 (ψ still rotates the
   shoulder); where a middle joint is singular (outer axes aligned) the documented choice is
-  ``q_first = 0`` with the last joint solving the rotation exactly; such answers have status
-  ``singular``. Answers are never NaN.
+  ``q_first = 0`` with the last joint solving the rotation exactly, moved along the singular
+  family by the least amount that puts both outer joints within their limits when ``q_first =
+  0`` does not (``closed_form.family_within_limits``); such answers have status ``singular``.
+  A stretched arm (S, E, W on axis 1) or a straight elbow with a singular wrist is singular at
+  every ψ: its feasible arm angles are those where some split of the coupled joints is within
+  the limits (``intervals.family_arcs``). Answers are never NaN (except the refined tools of
+  a near-S-R-S arm, below, where a refinement fails).
+* Near-S-R-S arms (deviation from S-R-S above ``geometry.EXACT_TOLERANCE`` = 1e-9, at most
+  the ``axis_tolerance`` option, default 1e-6; ``near_srs``): the closed form runs on the
+  nearest exactly S-R-S geometry (``geometry.py``) and every answer is refined on the true
+  model (``refine.py``): ``solve``, ``solve_batch``, ``solve_trajectory``, ``branches``,
+  ``sweep`` and ``self_motion``. A success is claimed only when the refined answer is within
+  half the default verification tolerance; otherwise ``not_converged``. ψ, branch labels and
+  ``feasible_intervals`` are those of the idealised geometry (``info['geometry']`` says so).
+  Exactly S-R-S arms run the same code as before, with no refinement.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from itertools import product
 
 import numpy as np
@@ -33,10 +48,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from solvers.arm_angle import kernels as K
 from solvers.arm_angle import trajectory as tracking
-from solvers.arm_angle.geometry import SRSGeometry, srs_geometry
+from solvers.arm_angle.geometry import (
+    DEFAULT_AXIS_TOLERANCE,
+    EXACT_TOLERANCE,
+    SRSGeometry,
+    srs_geometry,
+)
 from solvers.arm_angle.trajectory import MODES as TRACKING_MODES
 from solvers.base import IKResult, Solver, Status, check_target, option
-from testbed.errors import InvalidPoseError, SolverError
+from testbed.errors import InvalidInputError, InvalidPoseError, SolverError
 from testbed.poses import check_joints, check_pose, joint_rows, pose_batch, wrap_angle
 from testbed.robots import Robot
 
@@ -51,10 +71,13 @@ BRANCH_LABELS: tuple[BranchLabel, ...] = tuple(
 _F64, _NDARRAY, _empty = np.dtype(np.float64), np.ndarray, np.empty
 _entry, _ST_BAD_INPUT, _ST_UNREACHABLE = K.entry, K.ST_BAD_INPUT, K.ST_UNREACHABLE
 _STATUS = {K.ST_SOLVED: Status.SOLVED, K.ST_UNREACHABLE: Status.UNREACHABLE,
-           K.ST_JOINT_LIMITS: Status.JOINT_LIMITS, K.ST_SINGULAR: Status.SINGULAR}
+           K.ST_JOINT_LIMITS: Status.JOINT_LIMITS, K.ST_SINGULAR: Status.SINGULAR,
+           K.ST_NOT_CONVERGED: Status.NOT_CONVERGED}
 _MESSAGES = {K.ST_SOLVED: "closed form", K.ST_UNREACHABLE: "wrist centre out of reach",
              K.ST_JOINT_LIMITS: "no branch has a feasible arm angle",
-             K.ST_SINGULAR: "closed form at a singular configuration"}
+             K.ST_SINGULAR: "closed form at a singular configuration",
+             K.ST_NOT_CONVERGED: "closed form of the idealised S-R-S geometry; its refinement "
+             "on the true model did not reach the tolerance"}
 
 
 def _reject(target: NDArray[np.float64], seed: NDArray[np.float64]) -> None:
@@ -66,18 +89,50 @@ def _reject(target: NDArray[np.float64], seed: NDArray[np.float64]) -> None:
                            "Python check accepts it (please report this input)")
 
 
+def arm_angles(values: ArrayLike, name: str) -> NDArray[np.float64]:
+    """Arm angles (rad, any real values; used modulo 2π) as a C-contiguous float64 vector, or
+    :class:`InvalidInputError` naming ``name``."""
+    try:
+        arr = np.ascontiguousarray(np.asarray(values, dtype=np.float64).reshape(-1))
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name}: expected real arm angles in rad ({exc})") from None
+    if not np.isfinite(arr).all():
+        raise InvalidInputError(f"{name}: contains NaN or infinite values")
+    return arr
+
+
+def branch_label(branch: object) -> BranchLabel:
+    """``branch`` as a label (s2, s4, s6) of ±1 entries, or :class:`InvalidInputError`."""
+    try:
+        label = tuple(int(v) for v in branch)  # type: ignore[attr-defined]
+    except (TypeError, ValueError):
+        label = ()
+    if len(label) != 3 or any(v not in (-1, 1) for v in label):
+        raise InvalidInputError(f"branch: expected three signs (s2, s4, s6) of ±1, got "
+                                f"{branch!r}")
+    return label  # type: ignore[return-value]
+
+
 @dataclass(frozen=True)
 class ArmAngleOptions:
     """Options of :class:`ArmAngleSolver` (defaults: Hu 2020 Sec. 3)."""
 
-    weight_a: float = option(2.38, "a of the limit weight w(x), Hu 2020 eq. 20/27")
-    weight_b: float = option(2.28, "b of the limit weight w(x), Hu 2020 eq. 20/27")
-    delta_psi: float = option(1e-3, "finite-difference step Δψ of the linearisation, eq. 28")
+    weight_a: float = option(2.38, "a of the limit weight w(x), Hu 2020 eq. 20/27",
+                             bounds=(1e-6, 1e3))
+    weight_b: float = option(2.28, "b of the limit weight w(x), Hu 2020 eq. 20/27",
+                             bounds=(0.0, 1e6))
+    delta_psi: float = option(1e-3, "finite-difference step Δψ of the linearisation, eq. 28",
+                              bounds=(1e-9, 0.5))
     danger_threshold: float = option(
         0.8, "|x| above which a joint is 'dangerous' (eq. 31-32), reported as a bit mask in "
         "info['dangerous_joints'] (bit j for joint j + 1). The optimum is always moved into "
-        "the full feasible set, which implies the paper's rule for the dangerous joints")
-    axis_tolerance: float = option(1e-9, "distance (m) within which axes must meet (S-R-S test)")
+        "the full feasible set, which implies the paper's rule for the dangerous joints",
+        bounds=(0.0, 1.0))
+    axis_tolerance: float = option(
+        DEFAULT_AXIS_TOLERANCE, "S-R-S test: distance (m) within which the shoulder (wrist) "
+        "axes must meet and angle (rad) within which consecutive ones must be perpendicular. "
+        f"Beyond {EXACT_TOLERANCE:g} the arm is near-S-R-S: solved on the idealised geometry, "
+        "every answer refined on the true model")
     continuity: str = option(
         "greedy", "solve_trajectory: 'greedy' (each step at most the smallest possible plus "
         "tie_tolerance, over all branches and ψ), 'global' (the whole path's largest step "
@@ -85,21 +140,29 @@ class ArmAngleOptions:
         choices=TRACKING_MODES)
     tie_tolerance: float = option(
         0.01, "rad: greedy tracking keeps Hu's answer, or lets Hu's objective choose, among "
-        "continuations whose step is within this of the smallest possible")
+        "continuations whose step is within this of the smallest possible",
+        bounds=(0.0, 3.2))
     jump_threshold: float = option(
         0.1, "rad: a step is reported as an unavoidable discontinuity (info['discontinuity']) "
-        "when the smallest possible step exceeds this")
-    beam_width: int = option(6, "global tracking: configurations kept per branch per sample")
+        "when the smallest possible step exceeds this", bounds=(1e-6, 7.0))
+    beam_width: int = option(6, "global tracking: configurations kept per branch per sample",
+                             bounds=(1, 64))
 
 
 class ArmAngleSolver(Solver):
-    """Closed-form arm-angle IK for S-R-S arms (exact, no iteration)."""
+    """Closed-form arm-angle IK for S-R-S arms (exact, no iteration); a near-S-R-S arm is
+    solved on its idealised geometry and every answer refined on the true model (module
+    docstring)."""
 
     name = "arm_angle"
     description = "closed-form arm-angle IK for S-R-S arms, analytic feasible ψ, optimal ψ"
     Options = ArmAngleOptions
 
     def __init__(self, robot: Robot, options: ArmAngleOptions | None = None) -> None:
+        options = self.Options() if options is None else options
+        # The S-R-S test depends on an option (axis_tolerance), so the base class's check of
+        # the robot runs with these options rather than the defaults.
+        self.check_robot = partial(type(self).check_robot, options=options)
         super().__init__(robot, options)
         self.geometry: SRSGeometry = srs_geometry(robot, self.options.axis_tolerance)
         opt = self.options
@@ -114,10 +177,29 @@ class ArmAngleSolver(Solver):
         self._iv_scratch = (np.empty(K.BUF_SIZE), np.empty(K.ROOTS_SIZE))
         self._neutral = np.array(robot.neutral)
         self.compile_seconds: float | None = None
+        self.near_srs = not self.geometry.exact
+        """Whether the robot is near-S-R-S (solved on the idealised geometry, refined on the
+        true model; see :meth:`_solve_near_srs`)."""
+        if self.near_srs:
+            self.solve = self._solve_near_srs  # type: ignore[method-assign]
+            self.solve_trajectory = self._trajectory_near_srs  # type: ignore[method-assign]
+            self._refine_work = np.empty(K.REFINE_WORK_SIZE)
+            self._refine_slot = slice(K.GEO_SIZE + K.S_REF, K.GEO_SIZE + K.S_REF + 3)
+            deviation = self.geometry.deviation.largest
+            self._geometry_text = (
+                f"idealised S-R-S (the model deviates by {deviation:.2g}, axis_tolerance "
+                f"{self.geometry.tolerance:g}): ψ, branch and feasible arm angles are those of "
+                "the idealised geometry; q is refined on the true model")
 
     @classmethod
-    def check_robot(cls, robot: Robot) -> None:
-        srs_geometry(robot)  # raises SolverError with the joints that miss
+    def check_robot(cls, robot: Robot, options: ArmAngleOptions | None = None) -> None:
+        """Raise :class:`SolverError` listing every failing S-R-S test of ``robot`` within
+        ``options.axis_tolerance`` (default options when None)."""
+        tol = (cls.Options() if options is None else options).axis_tolerance
+        if not (math.isfinite(tol) and tol > 0.0):
+            raise SolverError(f"solver {cls.name!r}: axis_tolerance must be a positive number "
+                              f"of metres (radians for perpendicularity), got {tol!r}")
+        srs_geometry(robot, tol)
 
     def warmup(self) -> None:
         """Compile (or load from the numba cache) every kernel once; the time is recorded in
@@ -128,6 +210,7 @@ class ArmAngleSolver(Solver):
         self.solve_batch(target[None], self.robot.neutral[None])
         self.feasible_intervals(target)
         self.branches(target, 0.0)
+        self.self_motion(target, np.zeros(1))  # its sweep kernel
         if self._mode == K.MODE_OPTIMAL:  # the tracking kernels of solve_trajectory
             path = np.stack([target, self.robot.fk(self.robot.neutral + 0.01)])
             for mode in ("greedy", "global"):
@@ -191,6 +274,90 @@ class ArmAngleSolver(Solver):
         q[(status == K.ST_UNREACHABLE) | (status == K.ST_BAD_INPUT)] = np.nan
         return q, status
 
+    # ------------------------------------------------------------------ near-S-R-S arms
+    def _solve_near_srs(self, target: ArrayLike, seed: ArrayLike | None = None) -> IKResult:
+        """:meth:`solve` of a near-S-R-S arm (``near_srs``; it replaces ``solve`` on such an
+        instance, so an exact S-R-S arm runs exactly the code above).
+
+        The compiled solve is the closed form on the idealised geometry followed by the
+        refinement of its answer on the true model (:mod:`solvers.arm_angle.refine`, within
+        the limits); the answer is claimed (``solved``/``singular``) only when the refined
+        configuration meets the refinement's thresholds, else its status is
+        ``not_converged``. ``iterations`` is the number of Gauss-Newton steps; ``info`` adds
+        ``refine_steps``, ``true_position_error`` (m) and ``true_rotation_error`` (rad) as the
+        kernel computed them (infinite when no refined attempt was kept; the harness verifies
+        independently) and ``geometry``: ψ,
+        the branch and the feasible arm angles are those of the idealised geometry. (Kept
+        lean: it adds about 1 µs to the solve's Python part.)"""
+        result = type(self).solve(self, target, seed)
+        if result.q is None:
+            return result
+        steps, perr, rerr = self._buffer[self._refine_slot].tolist()
+        steps = int(steps)
+        info = result.info  # a fresh dict of this call
+        info["refine_steps"] = steps
+        info["true_position_error"] = perr
+        info["true_rotation_error"] = rerr
+        info["geometry"] = self._geometry_text
+        message = result.message
+        if result.status is Status.SOLVED or result.status is Status.SINGULAR:
+            message += "; refined on the true model"
+        return IKResult(result.q, result.status, steps, message, info)
+
+    def _trajectory_near_srs(self, targets: Sequence[ArrayLike] | NDArray[np.float64],
+                             seed: ArrayLike | None = None, continuity: str | None = None
+                             ) -> list[IKResult]:
+        """:meth:`solve_trajectory` of a near-S-R-S arm (it replaces it on such an instance):
+        the tracking runs on the idealised geometry, then every configuration it returns is
+        refined on the true model within the limits (:mod:`solvers.arm_angle.refine`); a
+        claimed success whose refinement fails becomes ``not_converged``. ``info['step']`` is
+        recomputed from the refined configurations; ``refine_steps`` and ``geometry`` are
+        added. (The continuity guarantees hold for the idealised configurations; refinement
+        moves each by about the model's deviation from S-R-S.)"""
+        results = type(self).solve_trajectory(self, targets, seed, continuity)
+        arr = np.asarray([np.asarray(t, dtype=np.float64) for t in targets])
+        previous = self._neutral if seed is None else self.robot.check_q(seed, "seed")
+        continuous = np.asarray(self.robot.continuous)
+        out = []
+        for target, result in zip(arr, results):
+            if result.q is None or "refine_steps" in result.info:  # none, or refined by solve
+                out.append(result)
+                if result.q is not None:
+                    previous = result.q
+                continue
+            q = result.q.copy()[None]
+            ok = np.zeros(1, dtype=np.bool_)
+            steps = np.zeros(1, dtype=np.int64)
+            K.refine_rows(self._geo, np.ascontiguousarray(target), q, True, ok, steps,
+                          self._refine_work)
+            info = dict(result.info)
+            info.update(refine_steps=int(steps[0]), geometry=self._geometry_text)
+            status, message = result.status, result.message
+            if status in (Status.SOLVED, Status.SINGULAR):
+                if ok[0]:
+                    message += "; refined on the true model"
+                else:
+                    status = Status.NOT_CONVERGED
+                    message = _MESSAGES[K.ST_NOT_CONVERGED]
+            if "step" in info:
+                delta = q[0] - previous
+                delta[continuous] = wrap_angle(delta[continuous])
+                info["step"] = float(np.abs(delta).max())
+            out.append(IKResult(q[0], status, int(steps[0]), message, info))
+            previous = q[0]
+        return out
+
+    def _refined_rows(self, target: NDArray[np.float64], rows: NDArray[np.float64],
+                      limited: bool) -> NDArray[np.bool_]:
+        """Refine ``rows`` (n, 7) in place on the true model of a near-S-R-S arm (within the
+        limits if ``limited``); rows whose refinement fails become NaN. Returns which
+        rows were refined."""
+        ok = np.zeros(rows.shape[0], dtype=np.bool_)
+        K.refine_rows(self._geo, target, rows, limited, ok, np.zeros(rows.shape[0], np.int64),
+                      self._refine_work)
+        rows[~ok] = np.nan
+        return ok
+
     def solve_trajectory(self, targets: Sequence[ArrayLike] | NDArray[np.float64],
                          seed: ArrayLike | None = None, continuity: str | None = None
                          ) -> list[IKResult]:
@@ -206,7 +373,7 @@ class ArmAngleSolver(Solver):
         if mode == "none" or self._mode != K.MODE_OPTIMAL:
             return super().solve_trajectory(targets, seed)
         arr = tracking.as_targets(targets)
-        start = self._neutral if seed is None else self.robot.check_q(seed, "seed")
+        start = self._neutral if seed is None else check_joints(seed, self.robot.nq, "seed")
         opt = self.options
         if mode == "greedy":
             return tracking.greedy_results(self._geo, arr, start, opt.tie_tolerance,
@@ -236,29 +403,54 @@ class ArmAngleSolver(Solver):
 
         Up to 8 solutions, one per branch label (see :data:`BRANCH_LABELS`), in that order;
         none when the wrist centre is out of reach. Each joint is represented within its limits
-        when some 2π shift allows it. With ``labels=True`` returns ``(label, q)`` pairs.
+        when some 2π shift allows it. With ``labels=True`` returns ``(label, q)`` pairs. Where
+        a triple is exactly singular (only the sum or difference of its outer joints is
+        defined) the split is the documented one, moved along that family into the limits
+        when possible (``closed_form.family_within_limits``), so a ψ inside
+        :meth:`feasible_intervals` gives joints within the limits.
+
+        On a near-S-R-S arm (``near_srs``) ψ is the idealised geometry's and each solution is
+        refined on the true model (limits ignored, as here); one whose refinement fails is NaN.
         """
         out = []
-        for label, table in self._each_branch(check_target(target)):
+        target = check_target(target)
+        psi = float(arm_angles(psi, "psi")[0])
+        for label, table in self._each_branch(target):
             q = np.empty(7)
-            K.joints_at(table, self._geo, float(label[0]), float(label[2]), float(psi), q)
+            K.joints_at(table, self._geo, float(label[0]), float(label[2]), psi, q)
             out.append((label, q))
+        if self.near_srs and out:
+            rows = np.array([q for _, q in out])
+            self._refined_rows(target, rows, False)
+            out = [(label, row) for (label, _), row in zip(out, rows)]
         return out if labels else [q for _, q in out]
 
     def sweep(self, target: ArrayLike, psis: ArrayLike, branch: BranchLabel
               ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Closed-form joints of ``branch`` at every ψ of ``psis``, ignoring limits, and whether
-        each row is within limits: ``(q (n, 7), within (n,))``. Empty arrays if unreachable."""
+        each row is within limits: ``(q (n, 7), within (n,))``. Empty arrays if unreachable.
+        On a near-S-R-S arm each row is refined on the true model as in :meth:`branches`
+        (NaN and not within where that fails) and ``within`` is decided after refinement."""
         target = check_target(target)
-        psis = np.ascontiguousarray(psis, dtype=np.float64).reshape(-1)
-        s2, s4, s6 = branch
+        psis = arm_angles(psis, "psis")
+        s2, s4, s6 = branch_label(branch)
         table = self._table(target, s4)
         if table is None:
             return np.empty((0, 7)), np.empty(0, dtype=np.bool_)
         q = np.empty((psis.size, 7))
         within = np.empty(psis.size, dtype=np.bool_)
         K.sweep(table, self._geo, float(s2), float(s6), psis, q, within)
+        if self.near_srs and psis.size:
+            refined = self._refined_rows(target, q, False)
+            within = refined & self._within_limits(q)
         return q, within
+
+    def _within_limits(self, rows: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Per row: every joint within its limits (to the kernels' round-off allowance), or
+        continuous."""
+        lo, hi = self.robot.lower - K.LIMIT_EPS, self.robot.upper + K.LIMIT_EPS
+        inside = ((rows >= lo) & (rows <= hi)) | np.asarray(self.robot.continuous)
+        return np.all(inside, axis=1)
 
     def arm_angle(self, q: ArrayLike) -> float:
         """Arm angle ψ ∈ (−π, π] of configuration ``q`` (the inverse map of :meth:`branches`)."""
@@ -274,9 +466,15 @@ class ArmAngleSolver(Solver):
         """For every branch, the exact set of ψ ∈ (−π, π] where all joints are within limits,
         as sorted disjoint closed intervals (empty list: infeasible; empty dict: unreachable).
         A set that is a single arm angle (joints exactly on limits whose arcs only touch) is a
-        zero-width interval ``(ψ, ψ)``.
+        zero-width interval ``(ψ, ψ)``. Where a triple is singular at every ψ (the stretched
+        arm; a straight elbow with a singular wrist) a ψ counts as feasible when some split of
+        its coupled outer joints is within their limits (the split :meth:`branches` returns).
 
-        Computed analytically (see :func:`intervals.joint_intervals`), no sampling.
+        Computed analytically (see :func:`intervals.joint_intervals`), no sampling. On a
+        near-S-R-S arm (``near_srs``) these are the intervals of the idealised geometry: the
+        refined answers on the true model differ from the idealised ones by about the model's
+        deviation from S-R-S, so near a boundary of these intervals the true model's feasible
+        set can differ by as much.
         """
         buffer = np.empty((K.MAX_IV, 2))
         result: dict[BranchLabel, list[tuple[float, float]]] = {}
@@ -292,11 +490,17 @@ class ArmAngleSolver(Solver):
         fixed at ``target``; rows where ψ is infeasible are NaN.
 
         ``branch`` defaults to the branch with the widest feasible set. Within each feasible
-        interval the joints are unwrapped (no 2π jumps); they start within their limits and the
-        path stays feasible, so they remain within them.
+        interval the rows are computed in order of ψ, an exactly singular triple's split
+        chosen nearest the previous row (``closed_form.sweep_nearest``), and unwrapped (no 2π
+        jumps); a joint that unwrapping would take beyond its limits keeps its represented
+        value instead, and a row whose closed-form joints are not within the limits (round-off
+        at a boundary) is NaN, so every row returned is within the limits. On a near-S-R-S arm
+        every row is refined on the true model within the limits (NaN where that fails).
         """
         target = check_target(target)
-        psis = np.asarray(psis, dtype=np.float64).reshape(-1)
+        psis = arm_angles(psis, "psis")
+        if branch is not None:
+            branch = branch_label(branch)
         intervals = self.feasible_intervals(target)
         out = np.full((psis.size, 7), np.nan)
         if not intervals:
@@ -308,13 +512,27 @@ class ArmAngleSolver(Solver):
         s2, s4, s6 = branch
         table = self._table(target, s4)
         wrapped = wrap_angle(psis)
+        work = np.empty(K.GEO_SIZE)
         for lo, hi in intervals[branch]:
             inside = np.flatnonzero((wrapped >= lo) & (wrapped <= hi))
             rows = inside[np.argsort(wrapped[inside], kind="stable")]
+            if not rows.size:
+                continue
             segment = np.empty((rows.size, 7))
-            K.sweep(table, self._geo, float(s2), float(s6), wrapped[rows], segment,
-                    np.empty(rows.size, dtype=np.bool_))
-            # The first row is represented within limits and the path is continuous and feasible
-            # on the whole interval, so unwrapping keeps every row within limits.
-            out[rows] = np.unwrap(segment, axis=0) if rows.size else segment
+            ok = np.empty(rows.size, dtype=np.bool_)
+            K.sweep_nearest(table, self._geo, float(s2), float(s6), wrapped[rows], segment, ok,
+                            work)
+            if self.near_srs:
+                ok &= self._refined_rows(target, segment, True)
+            rows, segment = rows[ok], segment[ok]
+            if rows.size:
+                out[rows] = self._unwrapped_within_limits(segment)
         return out
+
+    def _unwrapped_within_limits(self, segment: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``segment`` (rows within limits, in path order) unwrapped along the path, except
+        where unwrapping would take a joint beyond its limits (it keeps its value there)."""
+        unwrapped = np.unwrap(segment, axis=0)
+        lo, hi = self.robot.lower - K.LIMIT_EPS, self.robot.upper + K.LIMIT_EPS
+        keep = ((unwrapped >= lo) & (unwrapped <= hi)) | np.asarray(self.robot.continuous)
+        return np.where(keep, unwrapped, segment)
