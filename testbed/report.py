@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from testbed.metrics import joint_path, shifted_geometric_mean
+from testbed.metrics import shifted_geometric_mean
 
 SHIFT_S = 1e-5
 
@@ -127,12 +127,10 @@ def write_report(run_dir: Path, baseline: str | None = None) -> Path:
     baseline = baseline or meta.get("baseline")
     summary = summarize(frame, meta["time_budget_s"], baseline)
     summary.to_csv(run_dir / "summary.csv", index=False)
-    numeric = summary.select_dtypes("number").columns
-    summary.to_latex(run_dir / "summary.tex", index=False, na_rep="--",
-                     float_format=lambda v: f"{v:.3g}",
-                     columns=[c for c in summary.columns if c in numeric or c in
-                              ("robot", "variant", "task")])
-    figures = _figures(frame, run_dir)
+    from testbed.latex import latex_summary
+
+    (run_dir / "summary.tex").write_text(latex_summary(summary, meta["experiment"]))
+    figures = _figures(frame, run_dir, meta)
 
     tol = meta["tolerance"]
     header = [
@@ -238,78 +236,8 @@ def _save(fig, path: Path, layout: bool = True) -> Path:
     return path
 
 
-def _figures(frame: pd.DataFrame, run_dir: Path) -> list[Path]:
-    import matplotlib
+def _figures(frame: pd.DataFrame, run_dir: Path, meta: dict | None = None) -> list[Path]:
+    """Every figure of the run (:func:`testbed.figures.make_figures`): PNG + SVG, PNG paths."""
+    from testbed.figures import make_figures
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    made = []
-    timed = frame[frame["task_kind"].isin(["random_poses", "trajectory"])
-                  & frame["time_ns"].notna()]
-    for task, group in timed.groupby("task", sort=False):
-        fig, ax = plt.subplots(figsize=(8, 3.5))
-        labels, data = [], []
-        for (robot, variant), g in group.groupby(["robot", "variant"], sort=False):
-            labels.append(f"{robot}\n{variant}")
-            data.append(g["time_ns"].to_numpy(dtype=float) / 1e3)
-        ax.boxplot(data, whis=(1, 99), showfliers=False)
-        ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=7)
-        ax.set_yscale("log")
-        ax.set_ylabel("solve time (µs)")
-        ax.set_title(f"{task}: time per solve (whiskers p1-p99)")
-        made.append(_save(fig, run_dir / f"times_{task}.png"))
-        fig, ax = plt.subplots(figsize=(8, 3.5))
-        for (robot, variant), g in group.groupby(["robot", "variant"], sort=False):
-            m = g.loc[g["verified"], "margin_fraction"].dropna()
-            if len(m):
-                ax.hist(m, bins=40, range=(0, 0.5), histtype="step", label=f"{robot} {variant}")
-        ax.set_xlabel("joint-limit margin (fraction of range, min over joints)")
-        ax.set_ylabel("solutions")
-        ax.set_title(f"{task}: joint-limit margin of verified solutions")
-        ax.legend(fontsize=7)
-        made.append(_save(fig, run_dir / f"margins_{task}.png"))
-    for (robot, task), group in frame[frame["task_kind"] == "trajectory"].groupby(
-            ["robot", "task"], sort=False):
-        variants = [v for v, g in group.groupby("variant", sort=False) if g["q"].notna().any()]
-        if not variants:
-            continue
-        fig, axes = plt.subplots(len(variants), 2, figsize=(10, 2.2 * len(variants)),
-                                 squeeze=False)
-        for ax_row, variant in zip(axes, variants):
-            g = group[(group["variant"] == variant) & (group["repetition"] == 0)]
-            lines = ax_row[0].plot(joint_path(g["q"]), lw=1)
-            steps = np.arange(len(g))
-            jumps = g["jump_exceeds"].to_numpy(dtype=bool)
-            failed = ~g["verified"].to_numpy(dtype=bool)
-            for x in steps[jumps]:
-                ax_row[0].axvline(x, color="red", lw=0.6, alpha=0.6)
-            if failed.any():
-                ax_row[0].plot(steps[failed], np.zeros(failed.sum()), "kx", ms=4)
-            ax_row[0].set_ylabel(f"{variant}\nq (rad)", fontsize=8)
-            ax_row[1].semilogy(np.maximum(g["step_jump"].to_numpy(dtype=float), 1e-12), lw=1)
-            if "reference_step" in g and g["reference_step"].notna().any():
-                ax_row[1].semilogy(g["reference_step"].to_numpy(dtype=float), "k:", lw=0.8)
-            ax_row[1].axhline(0.1, color="red", lw=0.6, ls="--")
-            ax_row[1].set_ylabel("step (rad)", fontsize=8)
-        for ax in axes[-1]:
-            ax.set_xlabel("sample")
-        axes[0, 0].set_title("joint paths (red: steps > 0.1 rad, x: failed)", fontsize=9)
-        axes[0, 1].set_title("per-step joint jump, L∞ (dotted: generating path)", fontsize=9)
-        fig.suptitle(f"{robot} {task}", fontsize=10)
-        fig.legend(lines, [f"q{j + 1}" for j in range(len(lines))], fontsize=7, ncol=7,
-                   loc="upper right")
-        fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / (2.2 * len(variants))))
-        made.append(_save(fig, run_dir / f"trajectory_{robot}_{task}.png", layout=False))
-    sweeps = frame[(frame["task_kind"] == "self_motion") & (frame["status"] == "solved")]
-    for (robot, task, variant), group in sweeps.groupby(["robot", "task", "variant"], sort=False):
-        fig, ax = plt.subplots(figsize=(8, 3))
-        for index, g in group.groupby("index"):
-            ax.semilogy(g["psi"], np.maximum(g["position_error"], 1e-17), ".", ms=2,
-                        label=f"target {index}")
-        ax.set_xlabel("arm angle ψ (rad)")
-        ax.set_ylabel("end-effector drift (m)")
-        ax.set_title(f"{robot} {task} {variant}: drift along the null-space sweep")
-        ax.legend(fontsize=7)
-        made.append(_save(fig, run_dir / f"self_motion_{robot}_{task}_{variant}.png"))
-    return made
+    return make_figures(frame, run_dir, meta)
