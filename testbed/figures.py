@@ -131,7 +131,7 @@ def _pyplot():
     return plt
 
 
-def _save(fig, run_dir: Path, stem: str, vector: str) -> Path:
+def save_figure(fig, run_dir: Path, stem: str, vector: str = VECTOR_FORMAT) -> Path:
     """Write ``stem.png`` (DPI) and ``stem.<vector>`` without dates; close; return the PNG."""
     plt = _pyplot()
     png = run_dir / f"{stem}.png"
@@ -585,6 +585,33 @@ def _self_motion_figure(plt, group, robot, task, variant):
     return fig
 
 
+def label_limits(ax, lower, upper, names: list[str] | None = None, colours=None,
+                 unit: str = "°", scale: float = 1.0) -> None:
+    """Dashed lines at every distinct joint limit (values in rad × ``scale``), each labelled
+    at the right edge with the joints it belongs to ("θ2, θ4 lower −120°"); a line of one
+    joint takes that joint's colour from ``colours``. Call it after setting the y limits:
+    lines outside them are left out."""
+    low, high = sorted(ax.get_ylim())
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    names = names or [f"θ{j + 1}" for j in range(len(lower))]
+    lines: dict[float, list[tuple[int, str]]] = {}
+    for j in range(len(lower)):
+        for side, value in (("lower", lower[j]), ("upper", upper[j])):
+            if np.isfinite(value):
+                lines.setdefault(round(float(value) * scale, 6), []).append((j, side))
+    for value, owners in sorted(lines.items()):
+        if not low <= value <= high:
+            continue
+        single = len(owners) == 1 and colours is not None
+        colour = colours[owners[0][0]] if single else "0.45"
+        ax.axhline(value, color=colour, lw=0.8, ls="--", zorder=0.5)
+        sides = sorted({side for _, side in owners})
+        text = ", ".join(names[j] for j, _ in owners) + " " + "/".join(sides) + \
+            f" {value:.4g}{unit}".replace("-", "−")
+        ax.annotate(text, (1.005, value), xycoords=("axes fraction", "data"), fontsize=6.5,
+                    va="center", color=colour, annotation_clip=False)
+
+
 def make_figures(frame: pd.DataFrame, run_dir: Path, meta: dict | None = None,
                  vector: str = VECTOR_FORMAT) -> list[Path]:
     """Write every figure of the module docstring into ``run_dir`` as PNG (``DPI``) and
@@ -607,7 +634,7 @@ def make_figures(frame: pd.DataFrame, run_dir: Path, meta: dict | None = None,
 
     def keep(fig, stem):
         if fig is not None:
-            made.append(_save(fig, run_dir, stem, vector))
+            made.append(save_figure(fig, run_dir, stem, vector))
 
     timed = frame[frame["task_kind"].isin(_TIMED_KINDS)]
     if "time_ns" in timed:

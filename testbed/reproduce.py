@@ -4,7 +4,8 @@ Hu, Zhang, Dong, Wu, "Inverse kinematic optimization for 7-DoF serial manipulato
 limits", J. Tsinghua Univ. (Sci. & Tech.) 60(12), 2020. The arc experiment of Sec. 4 is run by
 the experiment runner from ``experiments/hu2020_arc.toml``; this module then writes
 ``table2.md`` (the paper's final joints at T1 beside ours, per joint and column) and
-``figure9.png`` (joint positions over time, one panel per method, limits drawn).
+``figure9.png`` / ``.svg`` (joint positions over time, one panel per method, labelled limits,
+the paper's final values overlaid).
 """
 
 from __future__ import annotations
@@ -101,35 +102,57 @@ def write_table2(frame: pd.DataFrame, out: Path) -> Path:
 
 def write_figure9(frame: pd.DataFrame, robot_lower: np.ndarray, robot_upper: np.ndarray,
                   out: Path) -> Path:
-    """``figure9.png``: joint positions (°) over time (s), one panel per method, limits."""
+    """``figure9.png`` and ``figure9.svg``: joint positions (°) over time (s, the paper's 1 ms
+    period), one panel per method (repetition 0). Each dashed line is a joint limit labelled
+    with its joints; where the method has a column in the paper's Table 2 (:data:`OURS`), the
+    paper's final joints at T1 are overlaid as open circles at the end of the run and the
+    panel's title gives the largest difference. Returns the PNG path."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
+    from testbed.figures import JOINT_COLOURS, label_limits, save_figure
+
+    paper_of = {variant: column for column, variant in OURS.items() if variant}
     variants = list(dict.fromkeys(frame["variant"]))
-    fig, axes = plt.subplots(len(variants), 1, figsize=(8, 2.4 * len(variants)), sharex=True)
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for ax, variant in zip(np.atleast_1d(axes), variants):
+    nq = len(robot_lower)
+    colours = list(JOINT_COLOURS[:nq])
+    fig, axes = plt.subplots(len(variants), 1, figsize=(9, 2.3 * len(variants) + 0.9),
+                             sharex=True, squeeze=False, layout="constrained")
+    for ax, variant in zip(axes[:, 0], variants):
         g = frame[(frame["variant"] == variant) & (frame["repetition"] == 0)]
-        q = joint_path(g["q"])
+        q = np.rad2deg(joint_path(g["q"]))
         t = np.arange(len(q)) * PERIOD_S
-        for j in range(7):
-            ax.plot(t, np.rad2deg(q[:, j]), color=colours[j], lw=1.2, label=f"θ{j + 1}")
-        for value in sorted(set(np.round(np.rad2deg(np.r_[robot_lower, robot_upper]), 6))):
-            ax.axhline(value, color="0.5", lw=0.6, ls="--")
-        ax.set_ylabel(f"{variant}\njoint (°)", fontsize=8)
-        ax.set_ylim(-160, 160)
-    np.atleast_1d(axes)[0].legend(ncol=7, fontsize=7, loc="upper center",
-                                  bbox_to_anchor=(0.5, 1.35))
-    np.atleast_1d(axes)[-1].set_xlabel("time (s)")
-    fig.suptitle("Hu 2020 Fig. 9 reproduced: joints along the arc (dashed: joint limits)",
-                 y=0.995, fontsize=10)
-    fig.tight_layout()
-    path = out / "figure9.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+        for j in range(nq):
+            ax.plot(t, q[:, j], color=colours[j], lw=1.2)
+        ax.set_ylim(-165, 165)
+        label_limits(ax, robot_lower, robot_upper, colours=colours, scale=180.0 / np.pi)
+        title = variant
+        column = paper_of.get(variant)
+        if column is not None and len(q):
+            paper = np.asarray(TABLE2[column], dtype=float)
+            for j in range(nq):
+                ax.plot(t[-1], paper[j], "o", ms=7, mfc="none", mec=colours[j], mew=1.4,
+                        zorder=5)
+            title += (f" — Table 2 \u201c{column}\u201d: largest |ours − paper| at T1 = "
+                      f"{np.nanmax(np.abs(q[-1] - paper)):.3f}°")
+        ax.set_title(title, fontsize=8.5, loc="left")
+        ax.set_ylabel("joint (°)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(lw=0.4, alpha=0.4)
+    axes[-1, 0].set_xlabel("time (s)")
+    handles = [Line2D([], [], color=c, lw=1.5) for c in colours]
+    labels = [f"θ{j + 1}" for j in range(nq)]
+    handles += [Line2D([], [], ls="", marker="o", ms=7, mfc="none", mec="0.2", mew=1.4),
+                Line2D([], [], color="0.45", ls="--", lw=0.8)]
+    labels += ["paper, Table 2 (at T1)", "joint limit"]
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8,
+               frameon=False)
+    fig.suptitle("Hu et al. 2020, Fig. 9 reproduced: joints along the arc T0 → T1",
+                 fontsize=10)
+    return save_figure(fig, Path(out), "figure9")
 
 
 def reproduce_hu2020(out: Path | None = None, progress: bool = True) -> Path:
