@@ -25,10 +25,11 @@ lualatex and xelatex.
 Conventions: identifiers (robot, variant, task names) are escaped (``_ % & # $ { } ~ ^ \``
 and ``< > |``; a cell starting with ``[`` is braced so ``\\`` cannot take it as its optional
 argument; Greek letters become math, other non-ASCII characters their ASCII base letter).
-Numbers: integers as integers; other values to 3 significant figures, without exponent
-between 1e-3 and 1e6 (values ≥ 100 rounded to an integer), beyond that as
-``$m \times 10^{e}$``; percentages (columns ending ``_pct``) with one decimal, more where that
-would round a value to 0 or 100 it is not; NaN and None as ``--``. Numeric columns are
+Numbers: integers (and float columns holding only whole numbers, e.g. counts with a missing
+row) as integers; other values to 3 significant figures (1055.4 → 1060, 0.07213 → 0.0721),
+without exponent between 1e-3 and 1e6, beyond that as ``$m \times 10^{e}$``; percentages
+(columns ending ``_pct``) with one decimal, more where that would round a value to 0 or 100
+it is not (99.98 stays 99.98); NaN and None as ``--``. Numeric columns are
 right-aligned, text columns left-aligned. Headers are LaTeX (not escaped) with their unit.
 """
 
@@ -118,9 +119,8 @@ def _sci(value: float) -> str:
 
 
 def format_number(value: object, sig: int = 3) -> str:
-    """A number as a table cell: integers exact, floats to ``sig`` significant figures (≥ 100:
-    an integer; below 1e-3 or from 1e6 on: ``$m \\times 10^{e}$``), NaN/None as ``--``,
-    ±∞ as ``$\\infty$``."""
+    """A number as a table cell: integers exact, floats to ``sig`` significant figures (below
+    1e-3 or from 1e6 on: ``$m \\times 10^{e}$``), NaN/None as ``--``, ±∞ as ``$\\infty$``."""
     if _is_missing(value):
         return "--"
     if isinstance(value, (bool, np.bool_)):
