@@ -495,6 +495,10 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
             np.full(len(g), np.nan)
         right.semilogy(steps, np.where(jump > 0, jump, np.nan), lw=1.0,
                        color=colours.get(variant, "0.3"))
+        if not np.any(np.isfinite(jump) & (jump > 0)):  # nothing to scale a log axis by
+            right.set_ylim(threshold / 10, threshold * 10)
+            right.annotate("no nonzero step", (0.5, 0.5), xycoords="axes fraction",
+                           ha="center", fontsize=7, color="0.4")
         if "reference_step" in g and g["reference_step"].notna().any():
             right.semilogy(steps, g["reference_step"].to_numpy(dtype=float), ":", lw=1.2,
                            color="black")
@@ -519,10 +523,15 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
         seen["over"] |= bool(over.any())
         seen["reported"] |= bool(reported.any())
         if failed.any() or reported.any():  # an empty band at the top for the marks
-            lo, hi = left.get_ylim()
-            left.set_ylim(lo, hi + 0.25 * (hi - lo))
-            lo, hi = right.get_ylim()
-            if lo > 0:
+            finite = q[np.isfinite(q)]
+            if len(finite):
+                lo, hi = float(finite.min()), float(finite.max())
+                pad = max(hi - lo, 1.0) * 0.05
+                left.set_ylim(lo - pad, hi + pad + 0.25 * max(hi - lo, 1.0))
+            positive = jump[np.isfinite(jump) & (jump > 0)]
+            if len(positive):
+                lo = min(float(positive.min()), threshold) / 1.5
+                hi = max(float(positive.max()), threshold) * 1.5
                 right.set_ylim(lo, hi * (hi / lo) ** 0.25)
         n_fail, n_over = int(failed.sum()), int(over.sum())
         left.set_ylabel("q (rad)", fontsize=8)
