@@ -200,3 +200,54 @@ def test_tolerates_extra_and_missing_optional_columns(tmp_path):
     pngs = make_figures(frame, tmp_path, None)
     assert {"times_random_poses", "trajectory_nero_line"} <= {p.stem for p in pngs}
     assert make_figures(frame.iloc[:0], tmp_path / "empty", {}) == []
+
+
+def test_limit_lines_are_labelled_with_their_joints():
+    plt = figures._pyplot()
+    fig, ax = plt.subplots()
+    ax.set_ylim(-200, 200)
+    lower, upper = np.deg2rad([-150, -120, -150]), np.deg2rad([150, 120, 100])
+    figures.label_limits(ax, lower, upper, colours=["r", "g", "b"], scale=180 / np.pi)
+    texts = {t.get_text(): t.get_color() for t in ax.texts}
+    assert texts == {"θ1, θ3 lower −150°": "0.45", "θ2 lower −120°": "g",
+                     "θ3 upper 100°": "b", "θ2 upper 120°": "g", "θ1 upper 150°": "r"}
+    assert len([ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]) == 5
+    plt.close(fig)
+
+
+def test_figure9_overlays_the_papers_final_joints(tmp_path, monkeypatch):
+    from testbed.reproduce import OURS, TABLE2, write_figure9
+
+    rows = []
+    for column, variant in OURS.items():
+        if variant is None:
+            continue
+        end = np.deg2rad(TABLE2[column])
+        for i in range(5):
+            rows.append({"variant": variant, "repetition": 0, "index": i,
+                         "q": list(end * (0.5 + 0.5 * i / 4))})
+    rows += [{"variant": "mink", "repetition": 0, "index": i, "q": [0.0] * 7}
+             for i in range(5)]
+    frame = pd.DataFrame(rows)
+    captured = {}
+    original = figures.save_figure
+
+    def keep(fig, run_dir, stem, vector="svg"):
+        captured["fig"] = fig
+        captured["markers"] = [
+            [(float(ln.get_xdata()[0]), float(ln.get_ydata()[0])) for ln in ax.get_lines()
+             if ln.get_marker() == "o"] for ax in fig.axes]
+        captured["titles"] = [ax.get_title(loc="left") for ax in fig.axes]
+        return original(fig, run_dir, stem, vector)
+
+    monkeypatch.setattr(figures, "save_figure", keep)
+    lower, upper = np.deg2rad([-150, -120] * 3 + [-150]), np.deg2rad([150, 120] * 3 + [150])
+    png = write_figure9(frame, lower, upper, tmp_path)
+    assert png == tmp_path / "figure9.png" and png.is_file()
+    assert (tmp_path / "figure9.svg").is_file()
+    fixed, paper, other = captured["markers"][:3]
+    assert [y for _, y in paper] == pytest.approx(TABLE2["the paper's method"])
+    assert [y for _, y in fixed] == pytest.approx(TABLE2["non-optimised (ψ held at 1 rad)"])
+    assert [x for x, _ in paper] == pytest.approx([4e-3] * 7)  # last sample, 1 ms period
+    assert other == []  # no paper column for mink
+    assert "0.000°" in captured["titles"][1] and "Table 2" in captured["titles"][1]
