@@ -587,10 +587,9 @@ def _self_motion_figure(plt, group, robot, task, variant):
     axes[1].set_xlabel("arm angle ψ (rad)")
     for ax in axes:
         ax.grid(which="both", lw=0.4, alpha=0.4)
-    fig.legend(handles, labels, loc="outside right upper", fontsize=8, frameon=False)
-    axes[0].set_title(f"{robot} {task} {variant}: end-effector drift along the null-space "
-                      f"sweep (feasible ψ; exact zeros drawn at {FLOOR_DRIFT:g})", fontsize=9,
-                      loc="left")
+    fig.legend(handles, labels, loc="outside right center", fontsize=8, frameon=False)
+    fig.suptitle(f"{robot} {task} {variant}: end-effector drift along the null-space sweep\n"
+                 f"(feasible ψ only; exact zeros drawn at {FLOOR_DRIFT:g})", fontsize=9)
     return fig
 
 
