@@ -77,11 +77,12 @@ def _base_name(variant: str) -> str:
 
 
 def _shade(colour: str, offset: float) -> str:
-    """``colour`` with its HLS lightness moved by ``offset`` (clamped to 0.15-0.85)."""
+    """``colour`` with its HLS lightness moved by ``offset`` (clamped to 0.2-0.75, so that a
+    shade stays visible on white)."""
     from matplotlib.colors import to_hex, to_rgb
 
     h, lightness, s = colorsys.rgb_to_hls(*to_rgb(colour))
-    lightness = float(np.clip(lightness + offset, 0.15, 0.85))
+    lightness = float(np.clip(lightness + offset, 0.2, 0.75))
     return to_hex(colorsys.hls_to_rgb(h, lightness, s))
 
 
@@ -109,7 +110,7 @@ def variant_colours(variants: Iterable[str] | Mapping[str, str]) -> dict[str, st
             index = len(order) + zlib.crc32(solver.encode()) % spare
         base = PALETTE[index % len(PALETTE)]
         members = sorted(members)
-        offsets = [0.0] if len(members) == 1 else np.linspace(-0.18, 0.24, len(members))
+        offsets = [0.0] if len(members) == 1 else np.linspace(-0.16, 0.16, len(members))
         for variant, offset in zip(members, offsets):
             colours[variant] = _shade(base, float(offset))
     return colours
@@ -406,7 +407,18 @@ def _label_time(seconds: float) -> str:
     return f"{_num(seconds * 1e6)} µs"
 
 
+def _percent(value: float) -> str:
+    """One decimal, more (up to 2) where one would show 0 or 100 for a value that is not."""
+    for decimals in (1, 2):
+        text = f"{value:.{decimals}f}"
+        if float(text) not in (0.0, 100.0) or value in (0.0, 100.0):
+            return text
+    return ">99.99" if value > 50 else "<0.01"
+
+
 def _budget_figure(plt, trials, task, budget, colours):
+    from matplotlib.transforms import ScaledTranslation
+
     budgets = budgets_for(trials["time"].to_numpy(dtype=float), budget)
     blocks = []
     for robot, part in trials.groupby("robot", sort=False):
@@ -426,11 +438,14 @@ def _budget_figure(plt, trials, task, budget, colours):
     for ax, (robot, labels, values) in zip(axes[:, 0], blocks):
         image = ax.imshow(values, cmap="viridis", vmin=0, vmax=100, aspect="auto")
         for (i, j), v in np.ndenumerate(values):
-            ax.text(j, i, f"{v:.1f}", ha="center", va="center", fontsize=7,
+            ax.text(j, i, _percent(v), ha="center", va="center", fontsize=7,
                     color="black" if v > 55 else "white")
         ax.set_yticks(range(len(labels)), labels, fontsize=8)
-        for tick, variant in zip(ax.get_yticklabels(), labels):
-            tick.set_color(colours.get(variant, "black"))
+        ax.tick_params(axis="y", pad=14)
+        beside = ax.get_yaxis_transform() + ScaledTranslation(-8 / 72, 0, fig.dpi_scale_trans)
+        ax.scatter(np.zeros(len(labels)), np.arange(len(labels)), marker="s", s=40,
+                   c=[colours.get(v, "0.5") for v in labels], transform=beside, clip_on=False)
+        ax.set_ylim(len(labels) - 0.5, -0.5)
         ax.set_xticks(range(len(budgets)), [_label_time(b) for b in budgets], fontsize=8)
         ax.set_title(robot, fontsize=9, loc="left")
     axes[-1, 0].set_xlabel("per-solve time budget b (the last column: the config's budget)")
