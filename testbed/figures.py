@@ -523,9 +523,10 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
         over = _flag(g, "jump_exceeds")
         reported = _flag(g, "claimed_discontinuity")
         for ax in (left, right):
-            for x in steps[over]:
-                ax.axvline(x, color="#d62728", lw=0.6, alpha=0.5, zorder=0)
             top = ax.get_xaxis_transform()  # x in data, y in axes fraction
+            if over.any():  # one collection, however many steps
+                ax.vlines(steps[over], 0, 1, transform=top, color="#d62728", lw=0.6,
+                          alpha=0.5, zorder=0)
             if failed.any():
                 ax.plot(steps[failed], np.full(failed.sum(), 0.94), "x", color="black",
                         ms=5, mew=1.2, transform=top, clip_on=False)
@@ -551,7 +552,8 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
         n_fail, n_over = int(failed.sum()), int(over.sum())
         left.set_ylabel("q (rad)", fontsize=8)
         right.set_ylabel("joint step, L∞ (rad)", fontsize=8)
-        left.set_title(f"{variant}: {n_fail} failed, {n_over} steps > {threshold:g} rad",
+        left.set_title(f"{variant}: {n_fail} failed, {n_over} step{'s' * (n_over != 1)} > "
+                       f"{threshold:g} rad",
                        fontsize=8, loc="left", color=colours.get(variant, "black"))
         for ax in (left, right):
             ax.tick_params(labelsize=7)
