@@ -637,15 +637,37 @@ def label_limits(ax, lower, upper, names: list[str] | None = None, colours=None,
                     va="center", color=colour, annotation_clip=False)
 
 
+def _first_mode(frame: pd.DataFrame) -> str | None:
+    """The first ``timing_mode`` of a frame that has several (None: one or no such column)."""
+    if "timing_mode" not in frame:
+        return None
+    modes = list(dict.fromkeys(frame["timing_mode"].dropna()))
+    return str(modes[0]) if len(modes) > 1 else None
+
+
+def _by_timing_mode(frame: pd.DataFrame):
+    """((task, mode), rows) per task, split by ``timing_mode`` only where a run has several
+    (e.g. "blocked" and "interleaved": their times are not to be pooled); mode None else."""
+    several = _first_mode(frame) is not None
+    for task, group in frame.groupby("task", sort=False):
+        if not several:
+            yield (task, None), group
+            continue
+        for mode, part in group.groupby(group["timing_mode"].fillna("unknown"), sort=False):
+            yield (task, str(mode)), part
+
+
 def make_figures(frame: pd.DataFrame, run_dir: Path, meta: dict | None = None,
                  vector: str = VECTOR_FORMAT) -> list[Path]:
     """Write every figure of the module docstring into ``run_dir`` as PNG (``DPI``) and
     ``vector`` ("svg", "pdf" or "" for none); returns the PNG paths in a stable order.
 
     ``frame``: the trial DataFrame (columns of :mod:`testbed.runner`; extra columns are
-    ignored, missing optional ones skip their marks). ``meta``: the run's metadata.json; used
-    are ``time_budget_s`` (s, the profiles' vertical line and the budget view's last column)
-    and ``config`` (a trajectory task's ``jump_threshold``)."""
+    ignored, missing optional ones skip their marks; a ``timing_mode`` column with several
+    values splits the time figures and profiles per mode, stems ``times_<task>_<mode>`` and
+    so on). ``meta``: the run's metadata.json; used are ``time_budget_s`` (s, the profiles'
+    vertical line and the budget view's last column) and ``config`` (a trajectory task's
+    ``jump_threshold``)."""
     plt = _pyplot()
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -664,18 +686,25 @@ def make_figures(frame: pd.DataFrame, run_dir: Path, meta: dict | None = None,
     timed = frame[frame["task_kind"].isin(_TIMED_KINDS)]
     if "time_ns" in timed:
         timed = timed[timed["time_ns"].notna()]
-    for task, group in timed.groupby("task", sort=False):
+    for (task, mode), group in _by_timing_mode(timed):
         kind = group["task_kind"].iloc[0]
-        keep(_times_figure(plt, group, task, kind, colours), f"times_{task}")
-        keep(_margins_figure(plt, group, task, colours), f"margins_{task}")
+        name, suffix = (task, "") if mode is None else (f"{task} ({mode} timing)", f"_{mode}")
+        keep(_times_figure(plt, group, name, kind, colours), f"times_{task}{suffix}")
+        if mode is None or mode == _first_mode(timed):  # margins do not depend on timing
+            keep(_margins_figure(plt, group, task, colours), f"margins_{task}")
         if kind == "random_poses":
             trials = _trials(group)
             if not trials.empty:
-                keep(_time_profile(plt, trials, task, budget, colours), f"profile_{task}")
-                keep(_ratio_profile(plt, trials, task, colours), f"profile_ratio_{task}")
-                keep(_budget_figure(plt, trials, task, budget, colours), f"budget_{task}")
+                keep(_time_profile(plt, trials, name, budget, colours),
+                     f"profile_{task}{suffix}")
+                keep(_ratio_profile(plt, trials, name, colours),
+                     f"profile_ratio_{task}{suffix}")
+                keep(_budget_figure(plt, trials, name, budget, colours),
+                     f"budget_{task}{suffix}")
     if "q" in frame:
         paths = frame[frame["task_kind"] == "trajectory"]
+        if _first_mode(paths) is not None:  # the joint paths of one timing mode
+            paths = paths[paths["timing_mode"] == _first_mode(paths)]
         for (robot, task), group in paths.groupby(["robot", "task"], sort=False):
             threshold = _jump_threshold(meta, task, group)
             keep(_trajectory_figure(plt, group, robot, task, threshold, colours),

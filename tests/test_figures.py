@@ -251,3 +251,18 @@ def test_figure9_overlays_the_papers_final_joints(tmp_path, monkeypatch):
     assert [x for x, _ in paper] == pytest.approx([4e-3] * 7)  # last sample, 1 ms period
     assert other == []  # no paper column for mink
     assert "0.000°" in captured["titles"][1] and "Table 2" in captured["titles"][1]
+
+
+def test_two_timing_modes_are_not_pooled(tmp_path):
+    frame = synthetic_frame(n=6, steps=5)
+    frame = frame[frame["robot"] == "nero"]
+    interleaved = frame[frame["task_kind"] != "self_motion"].copy()
+    interleaved["timing_mode"] = "interleaved"
+    interleaved["time_ns"] *= 2
+    pngs = make_figures(pd.concat([frame, interleaved]), tmp_path, synthetic_meta())
+    stems = {p.stem for p in pngs}
+    for mode in ("blocked", "interleaved"):
+        assert {f"times_random_poses_{mode}", f"profile_random_poses_{mode}",
+                f"budget_random_poses_{mode}", f"times_line_{mode}"} <= stems
+    assert {"margins_random_poses", "trajectory_nero_line"} <= stems
+    assert "times_random_poses" not in stems
