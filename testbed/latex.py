@@ -19,8 +19,8 @@ r"""LaTeX tables of run summaries, ready to ``\input`` into a paper.
 
 Required packages: ``booktabs`` (``\toprule``, ``\midrule``, ``\bottomrule``) only; everything
 else is the LaTeX kernel (``\shortstack`` for two-line headers, ``$\mu$s`` for microseconds, so
-no text-companion fonts are needed; no ``siunitx``). The output compiles with pdflatex,
-lualatex and xelatex.
+no text-companion fonts are needed; no ``siunitx``). Checked with pdflatex and lualatex of
+Debian's TeX Live 2022 (``tests/test_latex.py`` compiles it where an engine is installed).
 
 Conventions: identifiers (robot, variant, task names) are escaped (``_ % & # $ { } ~ ^ \``
 and ``< > |``; a cell starting with ``[`` is braced so ``\\`` cannot take it as its optional
