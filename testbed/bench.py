@@ -42,7 +42,8 @@ def run_bench(robot: str, n: int, batch: int, out: str | Path, overhead: bool = 
         "tasks": [{"kind": "random_poses", "name": "random_poses", "n": n}],
     })
     out = Path(out)
-    run_experiment(config, out, json.dumps(config.model_dump()), "bench", progress=True)
+    run_experiment(config, out, json.dumps(config.model_dump()), "bench", progress=True,
+                   force=True)
     write_report(out)
     frame = pd.read_parquet(out / "trials.parquet")
     meta = json.loads((out / "metadata.json").read_text())

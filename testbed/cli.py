@@ -126,7 +126,7 @@ def _run_dir(path: str, argument: str = "RUN_DIR") -> Path:
         raise RunDataError(f"{argument} {path[:200]}: not a directory (a run directory made by "
                            "`ik-testbed run CONFIG`)")
     for name in ("trials.parquet", "metadata.json"):
-        if not (run_dir / name).is_file():
+        if not (run_dir / name).exists():
             raise RunDataError(f"{argument} {path[:200]}: no {name} (run `ik-testbed run "
                                "CONFIG` first)")
     return run_dir
@@ -146,9 +146,16 @@ def _cmd_list(args: argparse.Namespace) -> int:
     print("robots:")
     for entry in ENTRIES.values():
         print(f"  {entry.name:<16} {entry.description}")
+    if getattr(args, "solver", None):
+        if args.solver not in solvers.registered():
+            raise UsageError(f"--solver {args.solver[:60]!r}: not a registered solver; "
+                             f"registered: {', '.join(solvers.registered())}")
+        args.options = True
     print("solvers:")
     missing = solvers.unavailable()
     for name in solvers.registered():
+        if getattr(args, "solver", None) and name != args.solver:
+            continue
         if name in missing:
             print(f"  {name:<16} UNAVAILABLE: {missing[name]}")
             continue
@@ -194,12 +201,22 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from testbed.config import load_config
-    from testbed.runner import run_experiment
+    from testbed.runner import RunInterrupted, run_experiment
 
     config, text, digest = load_config(args.config)
     out = _writable_dir(args.out if args.out else Path("results") / config.name, "--out")
+    if args.workers and args.scheduler:
+        raise UsageError("--workers and --scheduler exclude each other (--workers starts a "
+                         "local cluster, --scheduler uses an existing one)")
     start = time.perf_counter()
-    run_experiment(config, out, text, digest, progress=not args.no_progress)
+    try:
+        run_experiment(config, out, text, digest, progress=not args.no_progress,
+                       resume=args.resume, force=args.force, workers=args.workers or 0,
+                       scheduler=args.scheduler, robots=args.robot, variants=args.solver,
+                       tasks=args.task)
+    except RunInterrupted as exc:
+        print(f"ik-testbed: {exc}", file=sys.stderr)
+        return 130
     print(f"wrote {out / 'trials.parquet'} and {out / 'metadata.json'} "
           f"in {time.perf_counter() - start:.0f} s; next: ik-testbed report {out}")
     return 0
@@ -225,6 +242,35 @@ def _cmd_report(args: argparse.Namespace) -> int:
                          f"variants: {', '.join(variants)}")
     path = write_report(run_dir, args.baseline)
     print(f"wrote {path}, {path.with_suffix('.csv')}, {path.with_suffix('.tex')} and figures")
+    return 0
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from testbed.reverify import reverify
+
+    run_dir = _run_dir(args.run_dir)
+    mismatches, checked = reverify(run_dir)
+    if mismatches.empty:
+        print(f"{checked} rows re-verified from their stored targets and q with a fresh "
+              "model: every verdict reproduced")
+        return 0
+    print(mismatches.to_string(index=False))
+    print(f"{len(mismatches)} of {checked} verdicts differ")
+    return 1
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from testbed.compare import compare_runs, print_comparison
+
+    a, b = _run_dir(args.run_a, "DIR_A"), _run_dir(args.run_b, "DIR_B")
+    flagged = print_comparison(compare_runs(a, b, args.time_tolerance, args.step_tolerance))
+    return 1 if flagged else 0
+
+
+def _cmd_config(args: argparse.Namespace) -> int:
+    from testbed.config_docs import config_reference
+
+    print(config_reference())
     return 0
 
 
@@ -356,16 +402,47 @@ def build_parser() -> argparse.ArgumentParser:
     listing.add_argument("--options", action="store_true",
                          help="also each solver's options: default, meaning and bounds")
     listing.add_argument("--robot", help="instead: whether this robot (name or URDF) is S-R-S")
+    listing.add_argument("--solver", help="only this solver, with its options")
     demo = command("demo", "solve a few NERO targets with every solver", _cmd_demo)
-    demo.add_argument("--robot", default="nero")
+    demo.add_argument("--robot", default="nero", help="built-in robot name or URDF path")
     demo.add_argument("-n", type=_int_in(1, 10_000), default=20, help="number of targets")
-    demo.add_argument("--seed", type=_SEED, default=0)
+    demo.add_argument("--seed", type=_SEED, default=0, help="seed of the random targets")
     run = command("run", "run an experiment config (TOML)", _cmd_run)
-    run.add_argument("config")
-    run.add_argument("--out", help="output directory (default results/<config name>)")
+    run.add_argument("config", help="experiment config (TOML; keys: docs/configs.md, "
+                     "`ik-testbed config --schema`)")
+    run.add_argument("--out", help="output directory (default results/<config name>); a "
+                     "non-empty one needs --resume or --force")
+    run.add_argument("--resume", action="store_true",
+                     help="continue an interrupted run in --out: finished shards are kept")
+    run.add_argument("--force", action="store_true",
+                     help="replace the run files already in --out")
+    run.add_argument("--workers", type=_int_in(1, 1024),
+                     help="run shards on a Dask LocalCluster of N single-threaded processes")
+    run.add_argument("--scheduler", help="run shards on an existing Dask cluster (address "
+                     "tcp://HOST:PORT or a scheduler file path)")
+    run.add_argument("--solver", action="append", help="run only this solver or variant "
+                     "(repeatable)")
+    run.add_argument("--robot", action="append", help="run only this robot of the config "
+                     "(repeatable)")
+    run.add_argument("--task", action="append", help="run only this task (repeatable)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    check = command("verify", "re-verify every stored row of a run with a fresh model",
+                    _cmd_verify)
+    check.add_argument("run_dir", help="run directory (trials.parquet, metadata.json)")
+    comp = command("compare", "differences between two runs, flagged beyond the spread "
+                   "(exit 1 when flagged)", _cmd_compare)
+    comp.add_argument("run_a", help="the reference run directory")
+    comp.add_argument("run_b", help="the run directory compared with it")
+    comp.add_argument("--time-tolerance", type=_float_in(0.0, 100.0), default=0.5,
+                      help="relative widening of A's repetition range of median times "
+                      "(default 0.5)")
+    comp.add_argument("--step-tolerance", type=_float_in(0.0, 100.0), default=0.05,
+                      help="relative growth of the largest trajectory step that is flagged")
+    conf = command("config", "document the experiment config format", _cmd_config)
+    conf.add_argument("--schema", action="store_true",
+                      help="every key with its type, default, unit and meaning (Markdown)")
     report = command("report", "summary tables and figures of a run directory", _cmd_report)
-    report.add_argument("run_dir")
+    report.add_argument("run_dir", help="run directory (trials.parquet, metadata.json)")
     report.add_argument("--baseline", help="variant for the speed ratios (default: config's)")
     bench = command("bench", "speed of arm_angle beside the baselines, and batch", _cmd_bench)
     bench.add_argument("--robot", default="nero")

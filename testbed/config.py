@@ -50,16 +50,15 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Field,
     ValidationError,
     ValidationInfo,
     field_validator,
-    model_validator,
 )
 
 from testbed.errors import ConfigError, SolverError, TestbedError
+from testbed.tasks import RandomPosesSpec, SelfMotionSpec, TrajectorySpec, task_kind, task_kinds
+from testbed.tasks.base import MAX_TARGETS, Name, Strict
 from testbed.verify import TOLERANCES
 
 if sys.version_info >= (3, 11):
@@ -68,29 +67,18 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 
-MAX_TARGETS = 1_000_000
-"""Largest number of targets (poses) of one task, and of ψ samples × targets of a sweep."""
 MAX_VARIANTS = 1000
 """Largest number of solver variants of one config."""
-NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$"
-"""Experiment, task and label names: safe as file names (they name result files)."""
-
-Name = Annotated[str, Field(pattern=NAME_PATTERN)]
-Vector3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-Matrix3 = Annotated[list[Vector3], Field(min_length=3, max_length=3)]
-Count = Annotated[int, Field(ge=1, le=MAX_TARGETS)]
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+_Strict = Strict
 
 
 class SolverSpec(_Strict):
     """One solver entry; list-valued options expand into a grid of variants."""
 
-    name: str
-    label: Name | None = None
-    options: dict[str, Any] = Field(default_factory=dict)
+    name: str = Field(description="registered solver (`ik-testbed list`)")
+    label: Name | None = Field(None, description="variant name instead of the solver's")
+    options: dict[str, Any] = Field(default_factory=dict, description="the solver's options; "
+                                    "a list of values expands into one variant per value")
 
     @field_validator("name")
     @classmethod
@@ -136,145 +124,54 @@ class SolverSpec(_Strict):
         return out
 
 
-class RandomPosesTask(_Strict):
-    """``n`` targets from q uniform within limits; initial guess by ``seed_policy``."""
-
-    kind: Literal["random_poses"]
-    name: Name = "random_poses"
-    n: Count = 1000
-    seed_policy: Literal["neutral", "random", "near"] = "neutral"
-    sigma: float = Field(0.1, ge=0.0, le=10.0, description="noise (rad) of the 'near' policy")
+RandomPosesTask = RandomPosesSpec
+TrajectoryTask = TrajectorySpec
+SelfMotionTask = SelfMotionSpec
 
 
-_POSE_PATHS = ("circle", "line", "arc")
-PATH_KEYS: dict[str, tuple[str, ...]] = {
-    "radius": ("circle",), "plane": ("circle",), "displacement": ("line",),
-    "points": ("arc",), "start_rotation": ("arc",), "end_rotation": ("arc",),
-    "acceleration_fraction": ("line", "arc"), "n": _POSE_PATHS, "start_q": _POSE_PATHS,
-    "initial_psi": _POSE_PATHS, "initial_branch": _POSE_PATHS,
-    "waypoints": ("joints",), "waypoint_count": ("random_joints",),
-    "margin": ("random_joints",), "max_step": ("joints", "random_joints")}
-"""The paths that use each key of a trajectory task that not every path uses (a key given
-to another path is refused, not silently ignored)."""
+def _task_union() -> Any:
+    """The discriminated union of every task kind's ``Spec`` (built-in and plugins)."""
+    from typing import Union
+
+    specs = tuple(kind.Spec for kind in task_kinds().values())
+    return Annotated[Union[specs], Field(discriminator="kind")]  # noqa: UP007
 
 
-class TrajectoryTask(_Strict):
-    """A path of ``n`` poses solved in order, each from the previous answer.
-
-    ``circle``: centre = tip position at ``start_q`` (or a seeded random q), orientation held,
-    radius ``radius`` in the plane ``plane`` of the base frame. ``line``: from the start pose
-    by ``displacement`` (m), orientation held. ``arc``: through ``points`` (three positions, m),
-    orientation interpolated from ``start_rotation`` to ``end_rotation`` (row-major 3×3, or the
-    start pose's), position and orientation on one trapezoidal velocity profile.
-    ``initial_psi`` (S-R-S robots): the first seed is the closed-form solution at the first
-    target with that arm angle, on ``initial_branch`` (s2, s4, s6) or the branch of ``start_q``.
-    ``joints``: the FK of the piecewise-linear joint path through ``waypoints`` sampled at
-    ``max_step`` (a continuous solution exists by construction; ``n`` is not used).
-    ``random_joints``: the same through ``waypoint_count`` random in-limit configurations.
-    ``robots`` limits the task to some of the config's robots (joint values are per robot).
-    """
-
-    kind: Literal["trajectory"]
-    name: Name = "trajectory"
-    path: Literal["circle", "line", "arc", "joints", "random_joints"]
-    robots: list[str] | None = Field(None, min_length=1,
-                                     description="robots the task is for (default: all)")
-    n: Annotated[int, Field(ge=2, le=MAX_TARGETS)] = 200
-    start_q: list[float] | None = Field(None, min_length=1, max_length=64)
-    radius: float = Field(0.05, gt=0.0, le=100.0)
-    plane: Literal["xy", "yz", "xz"] = "yz"
-    displacement: Vector3 = Field(default_factory=lambda: [0.0, 0.1, 0.0])
-    points: Annotated[list[Vector3], Field(min_length=3, max_length=3)] | None = None
-    start_rotation: Matrix3 | None = None
-    end_rotation: Matrix3 | None = None
-    acceleration_fraction: float = Field(0.25, gt=0.0, le=0.5)
-    initial_psi: float | None = None
-    initial_branch: Annotated[list[Literal[-1, 1]], Field(min_length=3, max_length=3)] | None \
-        = None
-    jump_threshold: float = Field(0.1, gt=0.0, description="rad; larger steps are counted")
-    waypoints: list[Annotated[list[float], Field(min_length=1, max_length=64)]] | None = Field(
-        None, max_length=10_000, description="path 'joints': configurations (rad) the joint "
-        "path goes through; the first is the start")
-    waypoint_count: int = Field(3, ge=2, le=1000, description="path 'random_joints': random "
-                                "in-limit configurations the joint path goes through")
-    margin: float = Field(0.05, ge=0.0, le=10.0,
-                          description="path 'random_joints': rad kept from limits")
-    max_step: float = Field(0.002, gt=0.0, le=1.0, description="paths 'joints' and "
-                            "'random_joints': largest joint move (rad) between samples")
-
-    @field_validator("start_rotation", "end_rotation")
-    @classmethod
-    def _is_rotation(cls, rows: list[list[float]] | None) -> list[list[float]] | None:
-        if rows is not None:
-            from testbed.poses import check_pose, make_pose
-
-            try:
-                check_pose(make_pose(rows), "rotation")
-            except TestbedError as exc:
-                raise ValueError(str(exc).removeprefix("rotation: rotation block is ")
-                                 .removeprefix("rotation: ")) from None
-        return rows
-
-    @model_validator(mode="after")
-    def _path_keys(self) -> TrajectoryTask:
-        if self.path == "arc":
-            if self.points is None:
-                raise ValueError("path 'arc' needs points = three [x, y, z] positions")
-            p0, pm, p1 = (np.asarray(p) for p in self.points)
-            normal = np.cross(pm - p0, p1 - p0)
-            if not np.linalg.norm(normal) > 1e-9 * max(1.0, np.abs(self.points).max()) ** 2:
-                raise ValueError("points: the three arc points are on one line (or equal)")
-        if self.path == "joints" and (self.waypoints is None or len(self.waypoints) < 2):
-            raise ValueError("path 'joints' needs waypoints = at least two configurations")
-        unused = sorted(k for k in self.model_fields_set
-                        if self.path not in PATH_KEYS.get(k, (self.path,)))
-        if unused:
-            users = " / ".join(sorted(PATH_KEYS[unused[0]]))
-            raise ValueError(f"{', '.join(unused)}: not used by path '{self.path}' (only by "
-                             f"{users})")
-        if self.path == "joints":
-            length = sum(max(abs(a - b) for a, b in zip(p, q))
-                         for p, q in zip(self.waypoints, self.waypoints[1:])
-                         if len(p) == len(q))
-            if length / self.max_step > MAX_TARGETS:
-                raise ValueError(f"waypoints and max_step give {length / self.max_step:.3g} "
-                                 f"samples, more than {MAX_TARGETS}")
-        return self
-
-
-class SelfMotionTask(_Strict):
-    """For ``n`` random reachable targets, a sweep of ``n_psi`` arm angles over (−π, π]."""
-
-    kind: Literal["self_motion"]
-    name: Name = "self_motion"
-    n: Count = 5
-    n_psi: Annotated[int, Field(ge=2, le=MAX_TARGETS)] = 721
-
-    @model_validator(mode="after")
-    def _bounded(self) -> SelfMotionTask:
-        if self.n * self.n_psi > MAX_TARGETS:
-            raise ValueError(f"n × n_psi = {self.n * self.n_psi} exceeds {MAX_TARGETS} sweep "
-                             "points")
-        return self
-
-
-Task = Annotated[RandomPosesTask | TrajectoryTask | SelfMotionTask, Field(discriminator="kind")]
+Task = _task_union()
 
 
 class ExperimentConfig(_Strict):
     """A whole experiment."""
 
-    name: Name
-    description: str = ""
-    robots: list[str] = Field(min_length=1)
-    solvers: list[SolverSpec] = Field(min_length=1)
-    tasks: list[Task] = Field(min_length=1)
-    tolerance: str = "default"
+    name: Name = Field(description="experiment name (default output results/<name>)")
+    description: str = Field("", description="free text, printed in the report")
+    robots: list[str] = Field(min_length=1, description="built-in robot names or URDF paths")
+    solvers: list[SolverSpec] = Field(min_length=1, description="`[[solvers]]` tables")
+    tasks: list[Task] = Field(min_length=1, description="`[[tasks]]` tables, by `kind`")
+    tolerance: str = Field("default", description="verification profile: default (1e-5 m, "
+                           "1e-4 rad), trac_ik (twist 1e-5), loose (5e-3 m, 0.05 rad)")
     time_budget: float = Field(0.05, gt=0.0, le=3600.0,
-                               description="s; failures are charged this")
-    repetitions: int = Field(1, ge=1, le=1000)
-    seed: int = Field(0, ge=0, le=2**63 - 1)
-    baseline: str | None = None
+                               description="s per solve: every solver that accepts a budget "
+                               "gets it as a deadline; a solve not verified within it is "
+                               "charged this in the shifted geometric mean")
+    repetitions: int = Field(1, ge=1, le=1000, description="times every task is run")
+    resample: bool = Field(False, description="repetitions draw new targets (True) or time "
+                           "the same targets again (False)")
+    timing: list[Literal["blocked", "interleaved"]] = Field(
+        default_factory=lambda: ["blocked"], min_length=1, max_length=2,
+        description="timing modes: blocked (a variant's solves back to back, warm) and/or "
+        "interleaved (variants take turns per target: the cache-cold latency a planner sees)")
+    chunk_size: int = Field(1000, ge=1, le=MAX_TARGETS, description="targets per shard (the "
+                            "unit of work that is saved, resumed and distributed)")
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="base seed of every task's targets")
+    baseline: str | None = Field(None, description="variant the speed ratios divide by")
+
+    @field_validator("timing")
+    @classmethod
+    def _unique_modes(cls, modes: list[str]) -> list[str]:
+        if len(set(modes)) != len(modes):
+            raise ValueError(f"timing modes are listed twice: {modes}")
+        return modes
 
     @field_validator("robots")
     @classmethod
@@ -346,7 +243,7 @@ def _is_file(name: str) -> bool:
 
 def _describe(error: ValidationError) -> str:
     lines = []
-    tags = {"random_poses", "trajectory", "self_motion"}
+    tags = set(task_kinds())
     for item in error.errors():
         key = ""
         for part in item["loc"]:
@@ -371,42 +268,9 @@ def _describe(error: ValidationError) -> str:
     return "; ".join(lines).replace("\n", " ")
 
 
-def _first_pose(robot: Any, task: TrajectoryTask, seed: int) -> tuple[Any, Any]:
-    """(start configuration, first target) of a trajectory task as the runner builds them."""
-    from testbed.runner import build_task
-
-    inst = build_task(robot, task.model_copy(update={"n": 2, "initial_psi": None}), seed)
-    return inst.start, inst.targets[0]
-
-
-def _check_joints(q: Any, robot: Any, key: str, within_limits: bool = True) -> None:
-    """A configuration of ``robot`` given in a config: its joint count, at most 1e6 rad, and
-    (``within_limits``) within its limits (a continuous joint takes any angle); ConfigError
-    naming ``key`` otherwise."""
-    from testbed.poses import MAX_JOINT_ABS
-
-    arr = np.asarray(q, dtype=np.float64)
-    if arr.shape != (robot.nq,):
-        raise ConfigError(f"{key}': robot {robot.name} has {robot.nq} joints, got {arr.size} "
-                          "values")
-    huge = np.flatnonzero(np.abs(arr) > MAX_JOINT_ABS)
-    if huge.size:
-        raise ConfigError(f"{key}[{int(huge[0])}]': {arr[huge[0]]:g} is beyond ±"
-                          f"{MAX_JOINT_ABS:g} rad")
-    if not within_limits:
-        return
-    limited = ~np.asarray(robot.continuous, dtype=bool)
-    outside = np.flatnonzero(limited & ((arr < robot.lower) | (arr > robot.upper)))
-    if outside.size:
-        j = int(outside[0])
-        raise ConfigError(f"{key}[{j}]': {arr[j]:g} is beyond joint {j + 1}'s limits "
-                          f"[{robot.lower[j]:.4g}, {robot.upper[j]:.4g}] of {robot.name}")
-
-
 def validate_for_robots(config: ExperimentConfig) -> None:
     """The checks of a config against each of its robots (module docstring); raises
     :class:`ConfigError` naming the key."""
-    import solvers
     from testbed.robots import load_robot
 
     for t, task in enumerate(config.tasks):
@@ -419,54 +283,11 @@ def validate_for_robots(config: ExperimentConfig) -> None:
             robot = load_robot(robot_name)
         except TestbedError as exc:
             raise ConfigError(f"config key 'robots[{r}]': {exc}") from None
-        helper = None
         for t, task in enumerate(config.tasks):
-            if not isinstance(task, TrajectoryTask) or (task.robots and
-                                                        robot_name not in task.robots):
+            if task.robots and robot_name not in task.robots:
                 continue
-            key = f"config key 'tasks[{t}]"
-            if task.path == "joints":
-                for w, point in enumerate(task.waypoints or []):  # may leave the limits
-                    _check_joints(point, robot, f"{key}.waypoints[{w}]", within_limits=False)
-                continue  # reachable by construction (the FK of in-limit configurations)
-            if task.path == "random_joints":
-                span = float(np.max(robot.upper - robot.lower))
-                samples = (task.waypoint_count - 1) * span / task.max_step
-                if samples > MAX_TARGETS:
-                    raise ConfigError(f"{key}.max_step': up to {samples:.3g} samples on "
-                                      f"{robot.name}, more than {MAX_TARGETS}")
-                if not np.all(robot.upper - robot.lower > 2 * task.margin):
-                    raise ConfigError(f"{key}.margin': {task.margin:g} rad leaves no range of "
-                                      f"some joint of {robot.name}")
-                continue
-            if task.start_q is not None:
-                _check_joints(task.start_q, robot, f"{key}.start_q")
-            if helper is None:
-                try:
-                    helper = solvers.make("arm_angle", robot)
-                except TestbedError as exc:
-                    helper = exc
-            if isinstance(helper, TestbedError):
-                if task.initial_psi is not None:
-                    raise ConfigError(f"{key}.initial_psi': needs an S-R-S robot; {helper}")
-                continue
-            try:
-                start, first = _first_pose(robot, task, config.seed)
-            except TestbedError as exc:
-                raise ConfigError(f"{key}': {exc}") from None
-            feasible = helper.feasible_intervals(first)
-            if not any(feasible.values()):
-                why = "out of reach" if not feasible else "beyond the joint limits on every branch"
-                raise ConfigError(f"{key}': the first point of trajectory '{task.name}' is {why} "
-                                  f"of {robot.name} (position {np.round(first[:3, 3], 4).tolist()}"
-                                  " m)")
-            if task.initial_psi is not None:
-                branch = tuple(task.initial_branch) if task.initial_branch else \
-                    helper.branch_of(start)
-                if not dict(helper.branches(first, task.initial_psi, labels=True)).get(branch) \
-                        is not None:
-                    raise ConfigError(f"{key}.initial_psi': no closed-form solution of the first "
-                                      f"point on branch {branch} at ψ = {task.initial_psi:g}")
+            task_kind(task.kind).validate_for_robot(robot, task, f"config key 'tasks[{t}]",
+                                                    config.seed)
 
 
 def load_config(path: str | Path, check_robots: bool = True

@@ -25,70 +25,45 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from testbed.metrics import joint_path, shifted_geometric_mean
+from testbed.errors import TestbedError
+from testbed.metrics import joint_path
+from testbed.results import Results
+from testbed.shards import atomic_write_text
+from testbed.tasks import task_kind, task_kinds
 
 SHIFT_S = 1e-5
 
 
-def _time_stats(group: pd.DataFrame, budget: float) -> dict:
-    t = group["time_ns"].to_numpy(dtype=float) / 1e9
-    charged = np.where(group["verified"].to_numpy(dtype=bool), t, max(budget, 0.0))
-    return {
-        "median_us": np.median(t) * 1e6, "p95_us": np.percentile(t, 95) * 1e6,
-        "p99_us": np.percentile(t, 99) * 1e6,
-        "sgm_us": shifted_geometric_mean(charged, SHIFT_S) * 1e6,
-    }
-
-
 def summarize(frame: pd.DataFrame, budget: float, baseline: str | None) -> pd.DataFrame:
-    """One row per (robot, variant, task) with the aggregates listed in the module docstring."""
+    """One row per (robot, variant, task, timing mode): the task kind's aggregates
+    (:meth:`testbed.tasks.base.TaskKind.summarize`), refusals as a ``note``, and the speed
+    ratio to the baseline variant on the same robot, task and timing mode."""
     out = []
-    for (robot, variant, task), group in frame.groupby(["robot", "variant", "task"], sort=False):
+    keys = ["robot", "variant", "task", "timing_mode"]
+    for (robot, variant, task, mode), group in frame.groupby(keys, sort=False, dropna=False):
         kind = group["task_kind"].iloc[0]
-        row = {"robot": robot, "variant": variant, "task": task, "kind": kind}
+        row = {"robot": robot, "variant": variant, "task": task, "timing_mode": mode,
+               "kind": kind}
         status = group["status"].iloc[0]
         if status in ("refused", "not_supported"):
             row["note"] = status + ": " + str(group["message"].iloc[0])[:120]
             out.append(row)
             continue
-        verified = group["verified"].to_numpy(dtype=bool)
-        if kind == "self_motion":
-            feasible = group["status"] == "solved"
-            row.update(n=int(group["index"].nunique()), feasible_pct=100 * feasible.mean(),
-                       verified_pct=100 * verified[feasible.to_numpy()].mean()
-                       if feasible.any() else np.nan,
-                       drift_max_m=group.loc[feasible, "position_error"].max(),
-                       drift_rot_max_rad=group.loc[feasible, "rotation_error"].max(),
-                       max_step_rad=group["step_jump"].max(),
-                       sweep_us=group.groupby("index")["time_ns"].sum().median() / 1e3)
+        try:
+            plugin = task_kind(kind)
+        except TestbedError:
+            row["note"] = f"task kind {kind!r} is not installed here"
             out.append(row)
             continue
-        row.update(n=len(group), verified_pct=100 * verified.mean(),
-                   false_successes=int((group["claimed_success"] & ~group["verified"]).sum()),
-                   errors=int((group["status"] == "error").sum()))
-        row.update(_time_stats(group, budget))
-        margins = group.loc[group["verified"], "margin"]
-        row.update(margin_median=margins.median(), margin_min=margins.min())
-        if kind == "trajectory":
-            row.update(jump_max=group["step_jump"].max(), jump_median=group["step_jump"].median(),
-                       jumps_over=int(group["jump_exceeds"].sum()),
-                       elbow_step_max_mm=1e3 * group["elbow_step"].max(),
-                       psi_step_max=group["psi_step"].abs().max(),
-                       failures=int((~group["verified"]).sum()))
-            if "claimed_discontinuity" in group:
-                row["jumps_reported"] = int(group["claimed_discontinuity"].fillna(False).sum())
-            if "reference_step" in group and group["reference_step"].notna().any():
-                reference = group["reference_step"].max()
-                row.update(reference_jump_max=reference,
-                           jump_ratio=row["jump_max"] / reference if reference > 0 else np.nan)
+        row.update(plugin.summarize(group, budget))
         out.append(row)
     summary = pd.DataFrame(out)
     if baseline and "sgm_us" in summary:
-        ref = summary[summary["variant"] == baseline].set_index(["robot", "task"])["sgm_us"]
+        ref = summary[summary["variant"] == baseline].set_index(
+            ["robot", "task", "timing_mode"])["sgm_us"]
         summary["ratio_vs_baseline"] = [
-            r.sgm_us / ref.get((r.robot, r.task), np.nan) if pd.notna(r.sgm_us) else np.nan
-            for r in summary.itertuples()
-        ]
+            r.sgm_us / ref.get((r.robot, r.task, r.timing_mode), np.nan)
+            if pd.notna(r.sgm_us) else np.nan for r in summary.itertuples()]
     return summary
 
 
@@ -110,20 +85,59 @@ def _markdown_table(frame: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-RANDOM_COLS = ["robot", "variant", "task", "n", "verified_pct", "false_successes", "median_us",
-               "p95_us", "p99_us", "sgm_us", "ratio_vs_baseline", "margin_median", "margin_min"]
-TRAJ_COLS = ["robot", "variant", "task", "n", "verified_pct", "failures", "false_successes",
-             "median_us", "jump_max", "reference_jump_max", "jump_ratio", "jumps_over",
-             "jumps_reported", "elbow_step_max_mm", "psi_step_max", "margin_min"]
-SELF_COLS = ["robot", "variant", "task", "n", "feasible_pct", "verified_pct", "drift_max_m",
-             "drift_rot_max_rad", "max_step_rad", "sweep_us"]
+SUMMARY_GLOSSARY: dict[str, tuple[str, str]] = {
+    "n": ("", "solves (self-motion: targets swept)"),
+    "claimed_pct": ("%", "solves the solver claimed solved"),
+    "verified_pct": ("%", "solves the harness verified (FK within tolerance, limits) within "
+                     "the time budget"),
+    "false_successes": ("", "claimed solved but not verified (false_pose: pose beyond the "
+                        "tolerance; false_limits: beyond a joint limit)"),
+    "over_budget": ("", "verified, but slower than the time budget (not counted verified)"),
+    "errors": ("", "solves that raised inside the solver"),
+    "median_us": ("µs", "median solve time (several repetitions: median of their medians)"),
+    "p95_us": ("µs", "95th percentile of solve time"), "p99_us": ("µs", "99th percentile"),
+    "spread_us": ("µs", "min-max of the repetitions' median times"),
+    "sgm_us": ("µs", "shifted geometric mean of solve time (shift 10 µs), every solve not "
+               "verified within the budget charged the budget (qpbenchmark's rule)"),
+    "ratio_vs_baseline": ("", "sgm_us / the baseline variant's sgm_us (same robot, task, "
+                          "timing mode; < 1 is faster)"),
+    "margin_median": ("rad", "median joint-limit margin of verified solutions (distance of "
+                      "the closest joint to its nearer limit)"),
+    "margin_min": ("rad", "smallest joint-limit margin of verified solutions"),
+    "failures": ("", "trajectory samples not verified"),
+    "jump_max": ("rad", "largest per-step joint jump along the path (L∞)"),
+    "reference_jump_max": ("rad", "largest step of the generating joint path (joint-space "
+                           "paths: a continuous solution exists with steps this small)"),
+    "jump_ratio": ("", "jump_max / reference_jump_max"),
+    "jumps_over": ("", "steps larger than the task's jump_threshold"),
+    "jumps_reported": ("", "steps the solver itself reported as unavoidable jumps"),
+    "elbow_step_max_mm": ("mm", "largest elbow displacement between samples"),
+    "psi_step_max": ("rad", "largest arm-angle change between samples (S-R-S robots)"),
+    "feasible_pct": ("%", "self-motion: arm angles of the sweep with a solution in limits"),
+    "drift_max_m": ("m", "self-motion: largest end-effector position drift along the sweep"),
+    "drift_rot_max_rad": ("rad", "self-motion: largest orientation drift along the sweep"),
+    "max_step_rad": ("rad", "self-motion: largest joint step between ψ samples"),
+    "sweep_us": ("µs", "self-motion: median time of one whole sweep"),
+    "timing_mode": ("", "blocked (a variant's solves back to back) or interleaved (variants "
+                    "take turns per target)"),
+}
+"""Meaning and unit of every summary column (written into each summary.md)."""
+
+
+def _glossary(columns: list[str]) -> list[str]:
+    lines = ["## Columns", "", "| column | unit | meaning |", "|---|---|---|"]
+    for c in columns:
+        if c in SUMMARY_GLOSSARY:
+            unit, doc = SUMMARY_GLOSSARY[c]
+            lines.append(f"| `{c}` | {unit or '–'} | {doc} |")
+    return lines + [""]
 
 
 def write_report(run_dir: Path, baseline: str | None = None) -> Path:
     """Write ``summary.{md,csv,tex}`` and the figures into ``run_dir``; returns summary.md."""
     run_dir = Path(run_dir)
-    frame = pd.read_parquet(run_dir / "trials.parquet")
-    meta = json.loads((run_dir / "metadata.json").read_text())
+    results = Results.read(run_dir)
+    frame, meta = results.frame, results.meta
     baseline = baseline or meta.get("baseline")
     summary = summarize(frame, meta["time_budget_s"], baseline)
     summary.to_csv(run_dir / "summary.csv", index=False)
@@ -144,10 +158,20 @@ def write_report(run_dir: Path, baseline: str | None = None) -> Path:
         ("tolerance", f"{tol['name']}: {tol['position']} m, {tol['rotation']} rad, limits "
                       f"±{tol['limits']} rad" + (f", twist {tol['twist']}" if tol["twist"]
                                                    else "")),
-        ("time budget", f"{meta['time_budget_s']} s per solve (charged to failures)"),
-        ("seed / repetitions", f"{meta['seed']} / {meta['repetitions']}"),
+        ("time budget", f"{meta['time_budget_s']} s per solve (given to every solver that "
+                        "takes a deadline; solves not verified within it are charged it)"),
+        ("seed / repetitions", f"{meta['seed']} / {meta['repetitions']}"
+                               + (" (new targets each)" if meta.get("resample") else
+                                  " (the same targets)")),
+        ("timing modes", ", ".join(meta.get("timing_modes", ["blocked"]))),
+        ("executor", meta.get("executor", "serial")),
+        ("status", f"{meta.get('status', 'complete')}, {len(meta.get('shards', {}))} of "
+                   f"{len(meta.get('planned_shards', [])) or '?'} shards"),
         ("wall time", f"{meta['wall_seconds']} s"), ("baseline", baseline or "–"),
     ]
+    if meta.get("modes_not_supported"):
+        header.append(("modes not run", ", ".join(meta["modes_not_supported"])
+                       + " (the task kind has no interleaved mode)"))
     lines = [f"# {meta['experiment']}", "", meta.get("description", ""), "",
              "| | |", "|---|---|"] + [f"| {k} | {v} |" for k, v in header]
     lines += ["", f"**Timing rule.** {meta['timing_rule']}", "",
@@ -155,14 +179,16 @@ def write_report(run_dir: Path, baseline: str | None = None) -> Path:
               "joint limits), never taken from the solver. Times are µs; `sgm_us` is the "
               "shifted geometric mean (shift 10 µs) with failures charged the time budget; "
               "`ratio_vs_baseline` divides it by the baseline's. Margins are in rad.", ""]
-    for kind, cols, title in (("random_poses", RANDOM_COLS, "Random reachable poses"),
-                              ("trajectory", TRAJ_COLS, "Trajectories"),
-                              ("self_motion", SELF_COLS, "Self-motion (null-space sweeps)")):
+    shown: list[str] = []
+    for kind, plugin in task_kinds().items():
         part = summary[summary["kind"] == kind]
         if part.empty:
             continue
-        lines += [f"## {title}", ""]
-        rows = part[[c for c in cols if c in part.columns]]
+        lines += [f"## {plugin.title}", ""]
+        cols = [c for c in plugin.summary_columns if c in part.columns
+                and not (c == "timing_mode" and part[c].nunique() < 2)]
+        shown += [c for c in cols if c not in shown]
+        rows = part[cols]
         if "note" in part:
             done = part["note"].isna()
             lines.append(_markdown_table(rows[done.to_numpy()]))
@@ -183,12 +209,17 @@ def write_report(run_dir: Path, baseline: str | None = None) -> Path:
               "- Times are wall-clock on a shared machine; compare ratios within one run.",
               "- Python call overhead is part of every solver's time (all solvers are called "
               "through the same Python interface).",
-              "- Solves of a block run back to back, so caches and branch predictors stay warm; "
-              "in an application that does other work between calls, a microsecond solver "
-              "takes longer (arm_angle: 7.5 µs median with the harness's verification "
-              "interleaved against 4.6 µs back to back, measured once here).", ""]
+              "- In the blocked mode a variant's solves run back to back, so caches and branch "
+              "predictors stay warm; the interleaved mode (variants taking turns per target) "
+              "shows the latency of a solver called among other work, which is higher for "
+              "microsecond solvers. Compare both where the run has both.",
+              "- A false success is a claim the harness did not verify; the cause split counts a "
+              "claim beyond a joint limit under limits, any other under pose.", ""]
+    lines += _glossary(shown)
+    lines += ["## Resolved configuration (every default the run used)", "", "```json",
+              json.dumps(meta.get("config_resolved", {}), indent=1), "```", ""]
     path = run_dir / "summary.md"
-    path.write_text("\n".join(lines))
+    atomic_write_text(path, "\n".join(lines))
     return path
 
 

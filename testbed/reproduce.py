@@ -138,7 +138,7 @@ def reproduce_hu2020(out: Path | None = None, progress: bool = True) -> Path:
 
     config, text, digest = load_config(find_config("hu2020_arc.toml"))
     out = Path(out) if out else Path("results") / "hu2020"
-    run_experiment(config, out, text, digest, progress=progress)
+    run_experiment(config, out, text, digest, progress=progress, force=True)
     write_report(out)
     frame = pd.read_parquet(out / "trials.parquet")
     robot = load_robot("hu2020")

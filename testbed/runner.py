@@ -1,362 +1,542 @@
 """The experiment runner: every (robot, solver variant, task) of a config, timed and verified.
 
-Timing rule: the harness times each ``solve`` call alone with ``perf_counter_ns``; each solver
-variant runs its solves of a task as one consecutive block after an untimed warm-up solve, and
-the order of the blocks rotates between repetitions. Within a block the solves run back to
-back with Python's garbage collector paused (as ``timeit`` does), and every answer is verified
-after the block, so the harness's own work neither runs inside a timed call nor evicts the
-solver from the caches between calls. Construction and compilation (JIT) are timed separately
-(``setup_seconds`` in the metadata). BLAS and OpenMP run single-threaded.
+Timing rule: the harness times each ``solve`` call alone with ``perf_counter_ns``. In the
+``blocked`` mode each solver variant runs its solves of a shard as one consecutive block after
+an untimed warm-up solve (the order of the variants rotates between repetitions); in the
+``interleaved`` mode the variants take turns target by target, so each solve starts with caches
+holding the other solvers' data. Solves run with Python's garbage collector paused (as
+``timeit`` does), and every answer is verified after the block, so the harness's own work never
+runs inside a timed call. The config's ``time_budget`` is passed to every solver that accepts
+it. Construction and compilation (JIT) are timed separately (``setup_seconds`` in the
+metadata). BLAS and OpenMP run single-threaded.
 
-Every metric comes from the returned q and the robot model (:func:`testbed.verify.verify`,
+Units of work (*shards*): (robot, task, timing mode, repetition, chunk of targets, variant) —
+an interleaved shard holds every variant. Each finished shard is one atomic part of
+``DIR/trials.parquet`` (:mod:`testbed.shards`), so a run interrupted at any point (SIGINT,
+SIGKILL, power loss) keeps every finished shard, and ``resume`` runs only the others: the rows
+equal an uninterrupted run's except the time columns (:data:`testbed.results.TIME_COLUMNS`)
+for deterministic solvers. Shards run in this process or as Dask tasks (``workers`` starts a
+``LocalCluster`` of single-threaded worker processes, ``scheduler`` joins an existing cluster).
+
+Every metric comes from the returned q and the robot model (:mod:`testbed.tasks.common`,
 :mod:`testbed.metrics`), never from the solver's claim.
 """
 
 from __future__ import annotations
 
-import gc
+import functools
+import hashlib
 import json
+import signal
+import socket
 import time
 import traceback
-from contextlib import contextmanager
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
-from numpy.typing import NDArray
+import pyarrow as pa
 from threadpoolctl import threadpool_info, threadpool_limits
 
 import solvers
-from testbed.config import ExperimentConfig, RandomPosesTask, SelfMotionTask, TrajectoryTask
+from testbed.config import ExperimentConfig
 from testbed.errors import TestbedError
 from testbed.metadata import system_metadata
-from testbed.metrics import elbow_steps, joint_steps, limit_margin
-from testbed.paths import (
-    arc_path,
-    circle_path,
-    joint_space_path,
-    line_path,
-    random_waypoints,
-)
-from testbed.poses import wrap_angle
+from testbed.results import SCHEMA, Results, make_table
 from testbed.robots import Robot, load_robot
-from testbed.targets import random_reachable_targets
-from testbed.verify import TOLERANCES, Tolerance, verify
+from testbed.shards import (
+    RunDirectoryError,
+    clear_run_dir,
+    finished_shards,
+    is_empty_run_dir,
+    read_metadata,
+    run_lock,
+    safe_id,
+    write_metadata,
+    write_shard,
+)
+from testbed.tasks import RunContext, TaskInstance, task_kind
+from testbed.tasks.common import verify_columns
+from testbed.verify import TOLERANCES
+
+TIMING_RULE = __doc__.split("Timing rule: ")[1].split("\n\n")[0].replace("\n", " ")
 
 
-@dataclass
-class TaskInstance:
-    """A task made concrete for one robot: targets and seeds (or the start of a path)."""
-
-    name: str
-    kind: str
-    targets: NDArray[np.float64]
-    seeds: NDArray[np.float64] | None = None  # random poses: one per target
-    start: NDArray[np.float64] | None = None  # trajectories: the first seed
-    psis: NDArray[np.float64] | None = None  # self-motion sweep
-    reference: NDArray[np.float64] | None = None  # trajectories: the generating joint path
-    jump_threshold: float = 0.1
-    extra: dict[str, Any] = field(default_factory=dict)
+class RunInterrupted(TestbedError):
+    """The run was interrupted (SIGINT); finished shards are saved (exit code 130)."""
 
 
-def _task_seed(base: int, robot: str, task: str) -> int:
-    return int(np.random.SeedSequence([base, *map(ord, robot + "/" + task)]).generate_state(1)[0])
+def task_seed(base: int, robot: str, task: str, repetition: int = 0) -> int:
+    """Seed of a task's targets for one robot (and, with ``resample``, one repetition)."""
+    words = [base, *map(ord, robot + "/" + task)] + ([repetition] if repetition else [])
+    return int(np.random.SeedSequence(words).generate_state(1)[0])
 
 
-def _arm_angle_helper(robot: Robot):
-    """A geometric arm-angle evaluator for S-R-S robots (None otherwise)."""
-    try:
-        return solvers.make("arm_angle", robot)
-    except TestbedError:
-        return None
+@dataclass(frozen=True)
+class Shard:
+    """One unit of work (module docstring)."""
+
+    id: str
+    robot: str
+    """The robot as the config names it (built-in name or URDF path)."""
+    task: int
+    """Index of the task in ``config.tasks``."""
+    mode: str
+    repetition: int
+    start: int
+    stop: int
+    variants: tuple[str, ...]
+    solves: int
+    """Solves in the shard (for progress and ETA)."""
 
 
-def build_task(robot: Robot, task: Any, base_seed: int) -> TaskInstance:
-    """Make a configured task concrete for ``robot`` (deterministic from ``base_seed``)."""
-    seed = _task_seed(base_seed, robot.name, task.name)
-    rng = np.random.default_rng([seed, 1])  # a stream independent of the targets' generator
-    if isinstance(task, RandomPosesTask):
-        targets, qs = random_reachable_targets(robot, task.n, seed)
-        if task.seed_policy == "neutral":
-            seeds = np.tile(robot.neutral, (task.n, 1))
-        elif task.seed_policy == "random":
-            seeds = robot.random_q(rng, task.n)
+def _robot_label(name: str) -> str:
+    return Path(name).stem if name.endswith(".urdf") else name
+
+
+def _shard_id(robot: str, task: str, mode: str, rep: int, start: int, stop: int,
+              variant: str | None) -> str:
+    chunk = f"{start:07d}-{stop:07d}" if stop >= 0 else "path"
+    text = f"{_robot_label(robot)}__{task}__{mode}__r{rep}__{chunk}"
+    if variant is not None:
+        text += f"__{variant}"
+    sid = safe_id(text)
+    if len(sid) > 180:  # file names stay short: a long variant name is hashed
+        sid = sid[:140] + "__" + hashlib.sha256(sid.encode()).hexdigest()[:16]
+    return sid
+
+
+def selected(config: ExperimentConfig, robots: Iterable[str] | None = None,
+             variants: Iterable[str] | None = None, tasks: Iterable[str] | None = None
+             ) -> tuple[list[str], list[str], list[str]]:
+    """The robots, variants and task names of ``config`` a run is limited to (all by default;
+    TestbedError naming an unknown one)."""
+    names = {"robot": config.robots, "solver": [v for v, _, _ in config.variants()],
+             "task": list(dict.fromkeys(t.name for t in config.tasks))}
+    chosen = {}
+    for key, given in (("robot", robots), ("solver", variants), ("task", tasks)):
+        if not given:
+            chosen[key] = names[key]
+            continue
+        given = list(given)
+        if key == "solver":  # a solver name selects all its variants
+            solver_of = {v: s for v, s, _ in config.variants()}
+            picked = [v for v in names[key] if v in given or solver_of[v] in given]
+            unknown = [g for g in given if g not in names[key] and g not in solver_of.values()]
         else:
-            seeds = np.clip(qs + rng.normal(0.0, task.sigma, qs.shape), robot.lower, robot.upper)
-        return TaskInstance(task.name, task.kind, targets, seeds=seeds)
-    if isinstance(task, SelfMotionTask):
-        targets, _ = random_reachable_targets(robot, task.n, seed)
-        psis = np.linspace(-np.pi, np.pi, task.n_psi)
-        return TaskInstance(task.name, task.kind, targets, psis=psis)
-    assert isinstance(task, TrajectoryTask)
-    if task.path in ("joints", "random_joints"):
-        return _joint_path_task(robot, task, rng)
-    start_q = robot.check_q(task.start_q, "start_q") if task.start_q is not None else \
-        robot.random_q(rng) * 0.5 + robot.neutral * 0.5
-    start_pose = robot.fk(start_q)
-    if task.path == "circle":
-        targets = circle_path(start_pose, task.radius, task.plane, task.n)
-    elif task.path == "line":
-        targets = line_path(start_pose, np.asarray(task.displacement), task.n,
-                            task.acceleration_fraction)
-    else:
-        r0 = np.asarray(task.start_rotation) if task.start_rotation else start_pose[:3, :3]
-        r1 = np.asarray(task.end_rotation) if task.end_rotation else r0
-        targets = arc_path(np.asarray(task.points), r0, r1, task.n, task.acceleration_fraction)
-    start = start_q
-    if task.initial_psi is not None:
-        helper = _arm_angle_helper(robot)
-        if helper is None:
-            raise TestbedError(f"task {task.name}: initial_psi needs an S-R-S robot")
-        branch = tuple(task.initial_branch) if task.initial_branch else helper.branch_of(start_q)
-        start = dict(helper.branches(targets[0], task.initial_psi, labels=True))[branch]
-    return TaskInstance(task.name, task.kind, targets, start=start,
-                        jump_threshold=task.jump_threshold)
+            picked = [n for n in names[key] if n in given]
+            unknown = [g for g in given if g not in names[key]]
+        if unknown:
+            raise TestbedError(f"--{key} {unknown[0]!r}: not in the config; its {key}s: "
+                               f"{', '.join(names[key])}")
+        chosen[key] = picked
+    return chosen["robot"], chosen["solver"], chosen["task"]
 
 
-def _joint_path_task(robot: Robot, task: TrajectoryTask, rng: np.random.Generator
-                     ) -> TaskInstance:
-    """Targets = FK of a joint path sampled at ``max_step`` (a continuous in-limits solution
-    exists by construction): through ``waypoints``, or ``waypoint_count`` random in-limit
-    configurations (limits shrunk by ``margin``). The first waypoint is the start."""
-    if task.path == "joints":
-        points = np.asarray(task.waypoints, dtype=np.float64)
-    else:
-        points = random_waypoints(robot.lower, robot.upper, task.waypoint_count, task.margin,
-                                  rng)
-    reference = joint_space_path(points, task.max_step)
-    targets = np.stack([robot.fk(q) for q in reference[1:]])
-    return TaskInstance(task.name, task.kind, targets, start=reference[0],
-                        reference=reference[1:], jump_threshold=task.jump_threshold)
+def plan_shards(config: ExperimentConfig, robots: list[str] | None = None,
+                variants: list[str] | None = None, tasks: list[str] | None = None
+                ) -> list[Shard]:
+    """Every shard of ``config`` (limited to the given robots, variants, task names), in the
+    serial run's order: robot, repetition, task, timing mode, chunk, variant (rotated by the
+    repetition). Chunk boundaries come from the task's sizes, so planning needs no model."""
+    robots, variants, tasks = selected(config, robots, variants, tasks)
+    shards = []
+    for robot in robots:
+        for rep in range(config.repetitions):
+            order = variants[rep % len(variants):] + variants[:rep % len(variants)] \
+                if variants else []
+            for t, spec in enumerate(config.tasks):
+                if spec.name not in tasks or (spec.robots and robot not in spec.robots):
+                    continue
+                plugin = task_kind(spec.kind)
+                for span in _spans(plugin, spec, config.chunk_size):
+                    per = _solves(spec, span)
+                    for mode in config.timing:
+                        if mode == "interleaved" and plugin.interleavable:
+                            shards.append(Shard(_shard_id(robot, spec.name, mode, rep, *span,
+                                                          None), robot, t, mode, rep, *span,
+                                                tuple(order), per * len(order)))
+                            continue
+                        if mode == "interleaved":
+                            continue  # the kind has only the blocked mode (noted in metadata)
+                        for v in order:
+                            shards.append(Shard(_shard_id(robot, spec.name, mode, rep, *span, v),
+                                                robot, t, mode, rep, *span, (v,), per))
+    return shards
 
 
-def _row(robot: Robot, variant: str, solver_name: str, inst: TaskInstance, rep: int, index: int,
-         target: NDArray, result, elapsed_ns: int, tol: Tolerance, error: str = "") -> dict:
-    q = None if result is None else result.q
-    verdict = verify(robot, target, q, tol)
-    margin, fraction = limit_margin(robot, q) if verdict.limit_violation < np.inf and \
-        q is not None else (np.nan, np.nan)
-    return {
-        "robot": robot.name, "variant": variant, "solver": solver_name, "task": inst.name,
-        "task_kind": inst.kind, "repetition": rep, "index": index,
-        "status": "error" if result is None else result.status.value,
-        "claimed_success": bool(result is not None and result.success),
-        "verified": verdict.success, "position_error": verdict.position_error,
-        "rotation_error": verdict.rotation_error, "limit_violation": verdict.limit_violation,
-        "time_ns": elapsed_ns, "iterations": 0 if result is None else result.iterations,
-        "margin": margin, "margin_fraction": fraction,
-        "q": None if q is None else [float(v) for v in q],
-        "message": error or ("" if result is None else result.message),
-    }
+def _spans(plugin: Any, spec: Any, chunk_size: int) -> list[tuple[int, int]]:
+    """Chunks of a task without building it (a stand-in instance of the task's size)."""
+    n = getattr(spec, "n", 1)
+    if spec.kind == "trajectory":
+        return [(0, -1)]  # one shard per path; its length is known once built
+    dummy = TaskInstance(spec.name, spec.kind, np.empty((n, 0)), 0,
+                         extra={"psis": np.empty(getattr(spec, "n_psi", 1))})
+    return plugin.chunks(dummy, chunk_size)
 
 
-def _timed_solve(solver, target, seed):
-    start = time.perf_counter_ns()
-    try:
-        result = solver.solve(target, seed)
-        error = ""
-    except Exception as exc:  # a solver that raises is recorded, the run goes on
-        result, error = None, f"{type(exc).__name__}: {exc}"
-    return result, time.perf_counter_ns() - start, error
+def _solves(spec: Any, span: tuple[int, int]) -> int:
+    if span[1] < 0:
+        return getattr(spec, "n", 200)
+    return (span[1] - span[0]) * getattr(spec, "n_psi", 1)
 
 
-def _warm(solver, target, seed) -> None:
-    """One untimed solve before a block; an exception here is left to the timed solves."""
-    try:
-        solver.solve(target, seed)
-    except Exception:
-        pass
+# ------------------------------------------------------------------ one shard (any process)
+@functools.lru_cache(maxsize=8)
+def _robot(name: str) -> Robot:
+    return load_robot(name)
 
 
-@contextmanager
-def _gc_paused():
-    """Pause Python's garbage collector for a block of timed solves (as ``timeit`` does)."""
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if enabled:
-            gc.enable()
+_INSTANCES: dict[tuple, TaskInstance] = {}
+_SOLVERS: dict[tuple, tuple[Any, float | str]] = {}
 
 
-def _verified_rows(solver, variant, inst, rep, tol, tick, timed) -> list[dict]:
-    """One row per timed solve ``(result, elapsed, error)``, verified after the block."""
-    rows = []
-    for i, (target, (result, elapsed, error)) in enumerate(zip(inst.targets, timed)):
-        rows.append(_row(solver.robot, variant, solver.name, inst, rep, i, target, result,
-                         elapsed, tol, error))
-        tick()
-    return rows
+def _instance(config: ExperimentConfig, robot: Robot, task: int, rep: int) -> TaskInstance:
+    spec = config.tasks[task]
+    key = (robot.name, spec.model_dump_json(), config.seed, rep if config.resample else 0)
+    if key not in _INSTANCES:
+        if len(_INSTANCES) > 8:
+            _INSTANCES.clear()
+        seed = task_seed(config.seed, robot.name, spec.name, key[3])
+        _INSTANCES[key] = task_kind(spec.kind).build(robot, spec, seed)
+    return _INSTANCES[key]
 
 
-def _run_random(solver, variant, inst, rep, tol, tick) -> list[dict]:
-    """Random poses: every solve timed alone, back to back, verified after the block."""
-    _warm(solver, inst.targets[0], inst.seeds[0])
-    with _gc_paused():
-        timed = [_timed_solve(solver, target, seed)
-                 for target, seed in zip(inst.targets, inst.seeds)]
-    return _verified_rows(solver, variant, inst, rep, tol, tick, timed)
-
-
-def _run_trajectory(solver, variant, inst, rep, tol, tick, helper) -> list[dict]:
-    """A trajectory solved by ``solver.solve_trajectory`` (each solver's own tracking: the
-    base class warm-starts every target from the previous answer; arm_angle applies its
-    ``continuity`` mode), timed as one call: each row's time is the call's time / n."""
-    robot = solver.robot
-    count = len(inst.targets)
-    try:
-        solver.solve_trajectory(inst.targets[:2], inst.start)  # warm-up, untimed
-    except Exception:
-        pass
-    with _gc_paused():
-        start = time.perf_counter_ns()
+def _solver(config: ExperimentConfig, robot: Robot, variant: str) -> tuple[Any, float | str]:
+    """(solver or refusal text, set-up seconds); one solver per (robot, variant) per process."""
+    name, options = next((s, o) for v, s, o in config.variants() if v == variant)
+    key = (robot.name, variant, name, json.dumps(options, sort_keys=True, default=str))
+    if key not in _SOLVERS:
+        start = time.perf_counter()
         try:
-            results, error = solver.solve_trajectory(inst.targets, inst.start), ""
-        except Exception as exc:  # a solver that raises is recorded, the run goes on
-            results, error = [None] * count, f"{type(exc).__name__}: {exc}"
-        elapsed = time.perf_counter_ns() - start
-    timed = [(r, elapsed // count, error) for r in results]
-    rows = _verified_rows(solver, variant, inst, rep, tol, tick, timed)
-    path = np.asarray([np.full(robot.nq, np.nan) if r is None or r.q is None else r.q
-                       for r in results])
-    jumps = np.concatenate([[np.nan], joint_steps(robot, path)])
-    elbow = np.concatenate([[np.nan], elbow_steps(robot, path)])
-    if inst.reference is not None:
-        reference = np.concatenate([[np.nan], joint_steps(robot, inst.reference)])
-    else:
-        reference = np.full(count, np.nan)
-    if helper is not None:
-        psi = np.array([helper.arm_angle(q) if np.all(np.isfinite(q)) else np.nan for q in path])
-        dpsi = np.concatenate([[np.nan], wrap_angle(np.diff(psi))])
-    else:
-        psi = dpsi = np.full(count, np.nan)
-    for row, result, jump, el, p, d, ref in zip(rows, results, jumps, elbow, psi, dpsi,
-                                                reference):
-        info = {} if result is None else result.info
-        row.update(step_jump=jump, elbow_step=el, psi=p, psi_step=d, reference_step=ref,
-                   jump_exceeds=bool(jump > inst.jump_threshold),
-                   claimed_discontinuity=bool(info.get("discontinuity", False)),
-                   min_step=float(info.get("min_step", np.nan)))
-    return rows
+            solver = solvers.make(name, robot, **options)
+        except TestbedError as exc:
+            _SOLVERS[key] = (str(exc), f"refused: {exc}")
+            return _SOLVERS[key]
+        try:
+            solver.warmup()
+        except Exception as exc:
+            solver.warmup_error = repr(exc)
+        _SOLVERS[key] = (solver, time.perf_counter() - start)
+    return _SOLVERS[key]
 
 
-def _run_self_motion(solver, variant, inst, rep, tol, tick) -> list[dict]:
-    robot = solver.robot
-    rows = []
-    if not hasattr(solver, "self_motion"):
-        for i in range(len(inst.targets)):
-            rows.append({"robot": robot.name, "variant": variant, "solver": solver.name,
-                         "task": inst.name, "task_kind": inst.kind, "repetition": rep,
-                         "index": i, "status": "not_supported", "claimed_success": False,
-                         "verified": False, "message": "solver has no self_motion"})
-            tick()
-        return rows
-    solver.self_motion(inst.targets[0], inst.psis[:2])  # warm-up
-    for i, target in enumerate(inst.targets):
-        start = time.perf_counter_ns()
-        path = solver.self_motion(target, inst.psis)
-        elapsed = time.perf_counter_ns() - start
-        jumps = np.concatenate([[np.nan], joint_steps(robot, path)])
-        for k, (psi, q) in enumerate(zip(inst.psis, path)):
-            feasible = bool(np.all(np.isfinite(q)))
-            verdict = verify(robot, target, q if feasible else None, tol)
-            rows.append({"robot": robot.name, "variant": variant, "solver": solver.name,
-                         "task": inst.name, "task_kind": inst.kind, "repetition": rep,
-                         "index": i, "psi": float(psi),
-                         "status": "solved" if feasible else "infeasible_psi",
-                         "claimed_success": feasible, "verified": verdict.success,
-                         "position_error": verdict.position_error,
-                         "rotation_error": verdict.rotation_error,
-                         "limit_violation": verdict.limit_violation,
-                         "time_ns": elapsed // len(inst.psis), "step_jump": jumps[k],
-                         "q": [float(v) for v in q] if feasible else None, "message": ""})
-        tick()
-    return rows
+def _refusal(robot: Robot, variant: str, name: str, spec: Any, shard: Shard, reason: str
+             ) -> dict[str, Any]:
+    return {"robot": [robot.name], "variant": [variant], "solver": [name], "task": [spec.name],
+            "task_kind": [spec.kind], "timing_mode": [shard.mode],
+            "repetition": [shard.repetition], "index": [-1], "status": ["refused"],
+            "claimed_success": [False], "verified": [False], "message": [reason[:2000]]}
 
 
-def _refused_rows(robot, variant, solver_name, inst, rep, reason) -> list[dict]:
-    return [{"robot": robot.name, "variant": variant, "solver": solver_name, "task": inst.name,
-             "task_kind": inst.kind, "repetition": rep, "index": -1, "status": "refused",
-             "claimed_success": False, "verified": False, "message": reason}]
+def _finish(cols: dict[str, Any], robot: Robot, inst: TaskInstance, span: tuple[int, int],
+            variant: str, solver_name: str, spec: Any, shard: Shard, ctx: RunContext
+            ) -> pa.Table:
+    """Verify a task's columns and add the identifying columns: one shard's table."""
+    lo, hi = span
+    rows = cols.pop("_targets", None)
+    index = np.arange(lo, hi) if rows is None else np.asarray(rows)
+    targets = inst.targets[index]
+    n = len(index)
+    cols.update(verify_columns(robot, targets, cols["q"], ctx.tolerance))
+    cols.setdefault("index", index)
+    if "time_ns" in cols:
+        cols["within_budget"] = np.asarray(cols["time_ns"], dtype=np.int64) <= \
+            ctx.time_budget * 1e9
+    cols.update(robot=robot.name, variant=variant, solver=solver_name, task=spec.name,
+                task_kind=spec.kind, timing_mode=shard.mode, repetition=shard.repetition,
+                shard=shard.id, target_seed=inst.target_seed, host=socket.gethostname())
+    return make_table(cols, n)
+
+
+def run_shard(config: ExperimentConfig, shard: Shard) -> tuple[pa.Table, dict[str, Any]]:
+    """Run one shard in this process: (its trial table, its info: host, seconds, set-up)."""
+    started = time.perf_counter()
+    with threadpool_limits(1):
+        robot = _robot(shard.robot)
+        spec = config.tasks[shard.task]
+        plugin = task_kind(spec.kind)
+        inst = _instance(config, robot, shard.task, shard.repetition)
+        span = (shard.start, len(inst.targets) if shard.stop < 0 else shard.stop)
+        ctx = RunContext(TOLERANCES[config.tolerance], config.time_budget)
+        setup: dict[str, float | str] = {}
+        made, tables = [], []
+        solver_names = {v: s for v, s, _ in config.variants()}
+        for variant in shard.variants:
+            solver, cost = _solver(config, robot, variant)
+            setup[variant] = cost
+            if isinstance(solver, str):
+                if shard.start == 0:
+                    tables.append(make_table(_refusal(robot, variant, solver_names[variant],
+                                                      spec, shard, solver), 1))
+                continue
+            made.append((variant, solver))
+        try:
+            if shard.mode == "interleaved" and len(made) > 0:
+                per = plugin.run_interleaved(made, inst, span, ctx)
+                for variant, solver in made:
+                    tables.append(_finish(per[variant], robot, inst, span, variant,
+                                          solver.name, spec, shard, ctx))
+            else:
+                for variant, solver in made:
+                    cols = plugin.run(solver, inst, span, ctx)
+                    tables.append(_finish(cols, robot, inst, span, variant, solver.name,
+                                          spec, shard, ctx))
+        except Exception as exc:  # a crash outside solve(): recorded as a refusal, run goes on
+            reason = f"error: {exc!r} {traceback.format_exc(-1)}"
+            tables = [make_table(_refusal(robot, v, solver_names[v], spec, shard, reason), 1)
+                      for v, _ in made]
+    table = pa.concat_tables(tables) if tables else SCHEMA.empty_table()
+    info = {"rows": table.num_rows, "seconds": round(time.perf_counter() - started, 3),
+            "host": socket.gethostname(), "setup_seconds": setup}
+    return table, info
+
+
+def _run_shard_remote(config_json: str, shard: dict[str, Any]) -> tuple[bytes, dict]:
+    """A Dask task: one shard, its table as Arrow IPC bytes (nothing written on the worker)."""
+    config = ExperimentConfig.model_validate_json(config_json)
+    shard_obj = Shard(**{**shard, "variants": tuple(shard["variants"])})
+    table, info = run_shard(config, shard_obj)
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, table.schema) as writer:
+        writer.write_table(table)
+    return sink.getvalue().to_pybytes(), info
+
+
+# ------------------------------------------------------------------ the whole run
+class _Eta:
+    """Remaining time from each variant's own measured seconds per solve (variants not yet
+    seen are estimated by the slowest seen)."""
+
+    def __init__(self) -> None:
+        self.rate: dict[str, list[float]] = {}
+
+    def add(self, shard: Shard, seconds: float) -> None:
+        per = seconds / max(shard.solves, 1)
+        for v in shard.variants:
+            self.rate.setdefault(v, []).append(per)
+
+    def remaining(self, shards: Iterable[Shard], workers: int) -> float | None:
+        if not self.rate:
+            return None
+        rates = {v: float(np.mean(r)) for v, r in self.rate.items()}
+        slowest = max(rates.values())
+        total = sum(s.solves * np.mean([rates.get(v, slowest) for v in s.variants])
+                    for s in shards)
+        return total / max(workers, 1)
+
+
+def _fmt_seconds(s: float) -> str:
+    return f"{s:.0f} s" if s < 120 else f"{s / 60:.0f} min" if s < 7200 else f"{s / 3600:.1f} h"
 
 
 def run_experiment(config: ExperimentConfig, out_dir: Path, config_text: str, config_hash: str,
-                   progress: bool = True) -> Path:
-    """Run every (robot, variant, task); write ``trials.parquet`` and ``metadata.json``."""
+                   progress: bool = True, *, resume: bool = False, force: bool = False,
+                   workers: int = 0, scheduler: str | None = None,
+                   robots: list[str] | None = None, variants: list[str] | None = None,
+                   tasks: list[str] | None = None,
+                   on_shard: Callable[[Shard], None] | None = None) -> Path:
+    """Run the config's shards into ``out_dir`` (module docstring) and return it.
+
+    An existing non-empty ``out_dir`` is refused (:class:`RunDirectoryError`) unless
+    ``resume`` (skip its finished shards; it must hold a run of the same config text) or
+    ``force`` (remove its run files first). ``workers`` > 0 runs shards on a Dask
+    ``LocalCluster`` of that many single-threaded processes; ``scheduler`` uses an existing
+    Dask cluster. SIGINT stops after the shards in flight and raises :class:`RunInterrupted`.
+    ``on_shard`` is called after each shard is saved (tests use it).
+    """
+    out_dir = Path(out_dir)
+    if resume and force:
+        raise RunDirectoryError("--resume and --force exclude each other")
+    if not is_empty_run_dir(out_dir) and not (resume or force):
+        raise RunDirectoryError(f"{out_dir} already holds files; use --resume to continue "
+                                "the run there, --force to replace it, or another --out")
+    plan = plan_shards(config, robots, variants, tasks)
+    with run_lock(out_dir):
+        old = read_metadata(out_dir) if resume else {}
+        if resume and old and old.get("config_sha256") != config_hash:
+            raise RunDirectoryError(f"{out_dir} holds a run of another config (sha256 "
+                                    f"{str(old.get('config_sha256'))[:16]}); --resume needs "
+                                    "the same config file")
+        if resume and not old and not is_empty_run_dir(out_dir):
+            raise RunDirectoryError(f"{out_dir}: no metadata.json of a run to resume")
+        if force:
+            clear_run_dir(out_dir)
+        done = finished_shards(out_dir) if resume else set()
+        todo = [s for s in plan if s.id not in done]
+        meta = old or system_metadata()
+        skipped_modes = sorted({f"{t.name}: interleaved" for t in config.tasks
+                                if "interleaved" in config.timing
+                                and not task_kind(t.kind).interleavable})
+        meta.update({
+            "experiment": config.name, "description": config.description,
+            "config": config_text, "config_sha256": config_hash, "seed": config.seed,
+            "tolerance": TOLERANCES[config.tolerance].__dict__,
+            "time_budget_s": config.time_budget, "repetitions": config.repetitions,
+            "resample": config.resample, "timing_modes": config.timing,
+            "chunk_size": config.chunk_size, "baseline": config.baseline,
+            "config_resolved": json.loads(config.model_dump_json()),
+            "selection": {"robots": robots, "variants": variants, "tasks": tasks},
+            "modes_not_supported": skipped_modes, "timing_rule": TIMING_RULE,
+            "threadpools": threadpool_info(), "status": "running",
+            "planned_shards": [s.id for s in plan],
+            "shards": {k: v for k, v in meta.get("shards", {}).items() if k in done},
+        })
+        meta.setdefault("setup_seconds", {})
+        meta.setdefault("wall_seconds_previous", 0.0)
+        if resume and old:
+            meta["wall_seconds_previous"] = old.get("wall_seconds", 0.0)
+            meta["resumed"] = meta.get("resumed", 0) + 1
+        meta["executor"] = (f"dask scheduler {scheduler}" if scheduler else
+                            f"dask LocalCluster, {workers} single-threaded workers" if workers
+                            else "serial (this process)")
+        write_metadata(out_dir, meta)
+        started = time.time()
+
+        def saved(shard: Shard, table: pa.Table, info: dict[str, Any]) -> None:
+            write_shard(out_dir, shard.id, table)
+            meta["shards"][shard.id] = info
+            robot_setup = meta["setup_seconds"].setdefault(_robot_label(shard.robot), {})
+            for variant, cost in info["setup_seconds"].items():
+                robot_setup.setdefault(variant, cost)
+            meta["wall_seconds"] = round(meta["wall_seconds_previous"] + time.time() - started,
+                                         1)
+            write_metadata(out_dir, meta)
+            if on_shard is not None:
+                on_shard(shard)
+
+        interrupted = _execute(config, todo, saved, progress, workers, scheduler)
+        meta["wall_seconds"] = round(meta["wall_seconds_previous"] + time.time() - started, 1)
+        meta["status"] = "interrupted" if interrupted else "complete"
+        write_metadata(out_dir, meta)
+    if interrupted:
+        left = len(todo) - sum(1 for s in todo if s.id in meta["shards"])
+        raise RunInterrupted(f"interrupted: {len(plan) - left} of {len(plan)} shards saved in "
+                             f"{out_dir}; continue with: ik-testbed run CONFIG --out {out_dir} "
+                             "--resume")
+    return out_dir
+
+
+class _Stop:
+    """SIGINT → a flag checked between shards (the shard in flight is finished and saved)."""
+
+    def __init__(self) -> None:
+        self.flag = False
+        self.previous: Any = None
+
+    def __enter__(self) -> _Stop:
+        try:
+            self.previous = signal.signal(signal.SIGINT, self._handle)
+        except ValueError:  # not the main thread: no handler, Ctrl-C raises as usual
+            self.previous = None
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.flag:  # a second Ctrl-C: stop at once
+            raise KeyboardInterrupt
+        self.flag = True
+
+    def __exit__(self, *exc: object) -> None:
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+
+
+def _execute(config: ExperimentConfig, todo: list[Shard], saved: Callable, progress: bool,
+             workers: int, scheduler: str | None) -> bool:
+    """Run ``todo`` serially or on Dask, calling ``saved`` per finished shard; True if
+    interrupted."""
     from tqdm import tqdm
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    tol = TOLERANCES[config.tolerance]
-    rows: list[dict] = []
-    setup: dict[str, dict[str, float | str]] = {}
-    metadata = system_metadata()  # the code and machine as the run starts
-    started = time.time()
-    with threadpool_limits(1):
-        threads = threadpool_info()
-        plans = []
-        for robot_name in config.robots:
-            robot = load_robot(robot_name)
-            insts = [build_task(robot, task, config.seed) for task in config.tasks
-                     if getattr(task, "robots", None) in (None, []) or robot_name in task.robots]
-            made: dict[str, Any] = {}
-            setup[robot.name] = {}
-            for variant, name, options in config.variants():
-                start = time.perf_counter()
-                try:
-                    solver = solvers.make(name, robot, **options)
-                except TestbedError as exc:
-                    made[variant] = str(exc)
-                    setup[robot.name][variant] = f"refused: {exc}"
-                    continue
-                try:
-                    solver.warmup()
-                except Exception as exc:
-                    setup[robot.name][f"{variant} warm-up error"] = repr(exc)
-                made[variant] = solver
-                setup[robot.name][variant] = time.perf_counter() - start
-            plans.append((robot, insts, made))
-        total = sum(len(i.targets) for _, insts, _ in plans for i in insts) * \
-            len(config.variants()) * config.repetitions
-        bar = tqdm(total=total, disable=not progress, unit="solve", smoothing=0.05)
-        for robot, insts, made in plans:
-            helper = _arm_angle_helper(robot)
-            variants = config.variants()
-            for rep in range(config.repetitions):
-                order = variants[rep % len(variants):] + variants[:rep % len(variants)]
-                for inst in insts:
-                    for variant, name, _ in order:
-                        bar.set_description(f"{robot.name} {inst.name} {variant}")
-                        solver = made[variant]
-                        if isinstance(solver, str):
-                            rows += _refused_rows(robot, variant, name, inst, rep, solver)
-                            bar.update(len(inst.targets))
-                            continue
-                        tick = lambda: bar.update(1)  # noqa: E731
-                        try:
-                            if inst.kind == "random_poses":
-                                rows += _run_random(solver, variant, inst, rep, tol, tick)
-                            elif inst.kind == "trajectory":
-                                rows += _run_trajectory(solver, variant, inst, rep, tol, tick,
-                                                        helper)
-                            else:
-                                rows += _run_self_motion(solver, variant, inst, rep, tol, tick)
-                        except Exception as exc:  # a crash outside solve(): record and go on
-                            rows += _refused_rows(robot, variant, name, inst, rep,
-                                                  f"error: {exc!r} {traceback.format_exc(-1)}")
-        bar.close()
-    frame = pd.DataFrame(rows)
-    frame.to_parquet(out_dir / "trials.parquet", index=False)
-    metadata.update({
-        "experiment": config.name, "description": config.description,
-        "config": config_text, "config_sha256": config_hash, "seed": config.seed,
-        "tolerance": TOLERANCES[config.tolerance].__dict__, "time_budget_s": config.time_budget,
-        "repetitions": config.repetitions, "baseline": config.baseline,
-        "setup_seconds": setup, "threadpools": threads,
-        "wall_seconds": round(time.time() - started, 1),
-        "timing_rule": __doc__.split("Timing rule: ")[1].split("\n\n")[0].replace("\n", " "),
-    })
-    (out_dir / "metadata.json").write_text(json.dumps(metadata, indent=2, default=str))
-    return out_dir
+    total = sum(s.solves for s in todo)
+    bar = tqdm(total=total, disable=not progress, unit="solve",
+               bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]")
+    eta = _Eta()
+    pending = list(todo)
+
+    def done(shard: Shard, table: pa.Table, info: dict[str, Any]) -> None:
+        saved(shard, table, info)
+        eta.add(shard, info["seconds"])
+        pending.remove(shard)
+        bar.update(shard.solves)
+        left = eta.remaining(pending, max(workers, 1))
+        bar.set_postfix_str(f"eta {_fmt_seconds(left)}" if left is not None else "eta ?")
+
+    with _Stop() as stop:
+        try:
+            if workers or scheduler:
+                _execute_dask(config, todo, done, bar, stop, workers, scheduler)
+            else:
+                for shard in todo:
+                    if stop.flag:
+                        break
+                    bar.set_description(f"{_robot_label(shard.robot)} "
+                                        f"{config.tasks[shard.task].name} "
+                                        f"{'+'.join(shard.variants)[:40]}")
+                    table, info = run_shard(config, shard)
+                    done(shard, table, info)
+        finally:
+            bar.close()
+        return stop.flag
+
+
+def _execute_dask(config: ExperimentConfig, todo: list[Shard], done: Callable, bar: Any,
+                  stop: _Stop, workers: int, scheduler: str | None) -> None:
+    """Shards as Dask tasks; the tables come back to this process, which writes them."""
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError as exc:  # pragma: no cover - a dependency
+        raise TestbedError(f"--workers/--scheduler need dask.distributed ({exc})") from None
+    import logging
+
+    cluster = None
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout=30)
+        except OSError as exc:
+            raise TestbedError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+    else:
+        logging.getLogger("distributed").setLevel(logging.WARNING)
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.WARNING,
+                               env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                                    "MKL_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"})
+        client = Client(cluster)
+    try:
+        config_json = config.model_dump_json(exclude_unset=True)
+        by_key = {}
+        futures = []
+        for shard in todo:
+            future = client.submit(_run_shard_remote, config_json, asdict(shard), pure=False,
+                                   key=f"shard-{shard.id}")
+            by_key[future.key] = shard
+            futures.append(future)
+        queue = as_completed(futures)
+        for future in queue:
+            shard = by_key[future.key]
+            data, info = future.result()
+            with pa.ipc.open_stream(data) as reader:
+                table = reader.read_all()
+            done(shard, table, info)
+            if stop.flag:
+                for other in futures:
+                    if not other.done():
+                        other.cancel()
+                break
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def load_results(run_dir: str | Path) -> Results:
+    """The trials and metadata of a run directory as :class:`~testbed.results.Results`."""
+    return Results.read(run_dir)
+
+
+def build_task(robot: Robot, spec: Any, base_seed: int, repetition: int = 0) -> TaskInstance:
+    """Make a configured task concrete for ``robot`` as the runner does (deterministic from
+    ``base_seed``; ``repetition`` > 0 only for configs that ``resample``)."""
+    return task_kind(spec.kind).build(robot, spec, task_seed(base_seed, robot.name, spec.name,
+                                                             repetition))

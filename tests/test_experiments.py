@@ -192,12 +192,12 @@ def test_bad_solver_and_option_names(tmp_path, capsys, doubles):
 @pytest.mark.parametrize("policy", ["random", "near"])
 def test_seed_policies_do_not_reuse_the_generating_configuration(nero, policy):
     from testbed.config import RandomPosesTask
-    from testbed.runner import _task_seed, build_task
+    from testbed.runner import build_task, task_seed
     from testbed.targets import random_reachable_targets
 
     task = RandomPosesTask(kind="random_poses", n=20, seed_policy=policy, sigma=0.05)
     inst = build_task(nero, task, base_seed=3)
-    _, generating = random_reachable_targets(nero, 20, _task_seed(3, "nero", task.name))
+    _, generating = random_reachable_targets(nero, 20, task_seed(3, "nero", task.name))
     assert inst.seeds.shape == (20, 7) and nero.within_limits(inst.seeds[0])
     distance = np.abs(inst.seeds - generating).max(axis=1)
     assert np.all(distance > 1e-6)  # never the answer itself

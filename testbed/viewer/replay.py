@@ -141,7 +141,7 @@ def load_tracks(run_dir: str | Path, robot: Robot) -> list[ReplayTrack]:
     """
     run_dir = Path(run_dir)
     path = run_dir / "trials.parquet"
-    if not path.is_file():
+    if not path.exists():
         raise TestbedError(f"--results {run_dir}: no trials.parquet (run `ik-testbed run "
                            "experiments/trajectory_circle.toml` or self_motion.toml first)")
     try:

@@ -1,0 +1,313 @@
+"""The trial schema: one typed table of every solve of a run, and :class:`Results` over it.
+
+Every row is one solve (a random pose, one sample of a trajectory, one ψ of a self-motion
+sweep) of one (robot, solver variant, task, timing mode, repetition). :data:`COLUMNS` is the
+single place where the columns, their dtypes, units and meaning are written; the runner writes
+it, and report, bench, reproduce, compare and verify read it. Columns a task kind does not use
+hold nulls (NaN, ``<NA>``), so every shard of a run has the same Arrow schema.
+
+Conventions: lengths in metres, angles in radians, times in nanoseconds (``time_ns``), the
+target ``transform_tip_to_base`` stored as position (m) and unit quaternion (w, x, y, z, w ≥ 0),
+joint vectors as lists in ``robot.joint_names`` order.
+
+Storage: ``DIR/trials.parquet`` is a Parquet file or a Parquet dataset directory (one part per
+shard, :mod:`testbed.shards`); both read with :func:`pandas.read_parquet` and with
+:meth:`Results.read`. A ``.csv`` path writes/reads CSV (joint vectors as JSON lists).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+from numpy.typing import ArrayLike, NDArray
+
+from testbed.errors import RunDataError
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of the trial table: its Arrow type, unit and meaning."""
+
+    name: str
+    type: pa.DataType
+    unit: str
+    doc: str
+
+
+_VEC = pa.list_(pa.float64())
+
+COLUMNS: tuple[Column, ...] = (
+    Column("robot", pa.string(), "", "robot name (built-in name or URDF file stem)"),
+    Column("variant", pa.string(), "", "solver variant: label or name, with its grid options"),
+    Column("solver", pa.string(), "", "registered solver name"),
+    Column("task", pa.string(), "", "task name in the config"),
+    Column("task_kind", pa.string(), "", "task kind (random_poses, trajectory, self_motion, ...)"),
+    Column("timing_mode", pa.string(), "", "blocked: a variant's solves back to back; "
+           "interleaved: the variants take turns per target"),
+    Column("repetition", pa.int32(), "", "repetition number, from 0"),
+    Column("shard", pa.string(), "", "the shard (unit of work) that produced the row"),
+    Column("index", pa.int64(), "", "target index within the task (-1: a refusal row)"),
+    Column("sample", pa.int32(), "", "self-motion: ψ sample index within the sweep"),
+    Column("target_seed", pa.int64(), "", "seed of the task's target generator (per robot, "
+           "task and, with resample, repetition)"),
+    Column("px", pa.float64(), "m", "target position x in the base frame"),
+    Column("py", pa.float64(), "m", "target position y"),
+    Column("pz", pa.float64(), "m", "target position z"),
+    Column("qw", pa.float64(), "", "target orientation, unit quaternion w (w ≥ 0)"),
+    Column("qx", pa.float64(), "", "target orientation, quaternion x"),
+    Column("qy", pa.float64(), "", "target orientation, quaternion y"),
+    Column("qz", pa.float64(), "", "target orientation, quaternion z"),
+    Column("seed_q", _VEC, "rad", "initial guess given to the solver (trajectories: the start, "
+           "on the first row only)"),
+    Column("status", pa.string(), "", "status the solver claimed (refused, error, "
+           "not_supported: the harness's)"),
+    Column("claimed_success", pa.bool_(), "", "the solver claimed success"),
+    Column("verified", pa.bool_(), "", "the harness verified the answer: Pinocchio FK within "
+           "the tolerance profile and the joint limits"),
+    Column("position_error", pa.float64(), "m", "‖p(q) − p*‖ of the returned q (inf: none)"),
+    Column("rotation_error", pa.float64(), "rad", "angle of R*ᵀR(q) (inf: none)"),
+    Column("limit_violation", pa.float64(), "rad", "largest excursion beyond a joint limit"),
+    Column("time_ns", pa.int64(), "ns", "wall time of the solve call (trajectories: the whole "
+           "solve_trajectory call / n; self-motion: the sweep / n_psi)"),
+    Column("within_budget", pa.bool_(), "", "time_ns ≤ the config's time budget"),
+    Column("iterations", pa.int64(), "", "iterations the solver reported (0 if none)"),
+    Column("margin", pa.float64(), "rad", "joint-limit margin: min over limited joints of the "
+           "distance to the nearer limit"),
+    Column("margin_fraction", pa.float64(), "", "the margin as a fraction of that joint's range"),
+    Column("q", _VEC, "rad", "returned joint vector (null: none)"),
+    Column("step_jump", pa.float64(), "rad", "trajectory/self-motion: L∞ joint step from the "
+           "previous row (testbed.metrics.joint_steps)"),
+    Column("elbow_step", pa.float64(), "m", "trajectory: elbow (joint 4 origin) displacement "
+           "from the previous sample"),
+    Column("psi", pa.float64(), "rad", "arm angle of q (S-R-S robots), or the swept ψ"),
+    Column("psi_step", pa.float64(), "rad", "trajectory: arm-angle change, wrapped to (−π, π]"),
+    Column("reference_step", pa.float64(), "rad", "trajectory in joint space: L∞ step of the "
+           "generating joint path"),
+    Column("jump_exceeds", pa.bool_(), "", "step_jump above the task's jump_threshold"),
+    Column("claimed_discontinuity", pa.bool_(), "", "the solver reported the step as an "
+           "unavoidable jump"),
+    Column("min_step", pa.float64(), "rad", "arm_angle greedy: the smallest possible step"),
+    Column("host", pa.string(), "", "host name of the process that ran the shard"),
+    Column("message", pa.string(), "", "the solver's message or the harness's reason"),
+)
+"""Every column of the trial table, in order."""
+
+SCHEMA = pa.schema([pa.field(c.name, c.type) for c in COLUMNS])
+"""The Arrow schema of a trial table (every shard has exactly this schema)."""
+BY_NAME: dict[str, Column] = {c.name: c for c in COLUMNS}
+KEY = ("robot", "variant", "task", "timing_mode", "repetition", "index", "sample")
+"""Columns that identify a row (a run holds each key once)."""
+TIME_COLUMNS = ("time_ns", "within_budget", "host", "shard")
+"""Columns that differ between two runs of one config (all others are reproducible for
+deterministic solvers)."""
+
+
+def glossary_markdown(names: Iterable[str] | None = None) -> str:
+    """A Markdown table of the columns ``names`` (default: all) with units and meaning."""
+    rows = ["| column | unit | meaning |", "|---|---|---|"]
+    for name in names or BY_NAME:
+        col = BY_NAME[name]
+        rows.append(f"| `{col.name}` | {col.unit or '–'} | {col.doc} |")
+    return "\n".join(rows)
+
+
+def quaternions(rotations: ArrayLike) -> NDArray[np.float64]:
+    """Unit quaternions (w, x, y, z), w ≥ 0, of rotation matrices (n, 3, 3) (Shepperd's
+    method: the largest of the four squared components is taken first)."""
+    r = np.asarray(rotations, dtype=np.float64).reshape(-1, 3, 3)
+    tr = np.trace(r, axis1=1, axis2=2)
+    cand = np.stack([1 + tr, 1 + 2 * r[:, 0, 0] - tr, 1 + 2 * r[:, 1, 1] - tr,
+                     1 + 2 * r[:, 2, 2] - tr], axis=1)
+    k = np.argmax(cand, axis=1)
+    s = np.sqrt(np.maximum(cand[np.arange(len(r)), k], 1e-300)) * 2.0  # = 4 |that component|
+    a = r[:, 2, 1] - r[:, 1, 2]
+    b = r[:, 0, 2] - r[:, 2, 0]
+    c = r[:, 1, 0] - r[:, 0, 1]
+    xy, xz, yz = r[:, 0, 1] + r[:, 1, 0], r[:, 0, 2] + r[:, 2, 0], r[:, 1, 2] + r[:, 2, 1]
+    q4 = s / 4
+    table = np.stack([
+        np.stack([q4, a / s, b / s, c / s], axis=1),
+        np.stack([a / s, q4, xy / s, xz / s], axis=1),
+        np.stack([b / s, xy / s, q4, yz / s], axis=1),
+        np.stack([c / s, xz / s, yz / s, q4], axis=1)], axis=1)
+    out = table[np.arange(len(r)), k]
+    out *= np.where(out[:, :1] < 0, -1.0, 1.0)
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def rotations(quats: ArrayLike) -> NDArray[np.float64]:
+    """Rotation matrices (n, 3, 3) of quaternions (n, 4) in (w, x, y, z) order."""
+    q = np.asarray(quats, dtype=np.float64).reshape(-1, 4)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], axis=1)
+
+
+def target_columns(targets: ArrayLike) -> dict[str, NDArray[np.float64]]:
+    """The target columns (px, py, pz, qw, qx, qy, qz) of poses (n, 4, 4)."""
+    t = np.asarray(targets, dtype=np.float64).reshape(-1, 4, 4)
+    quat = quaternions(t[:, :3, :3])
+    return {"px": t[:, 0, 3], "py": t[:, 1, 3], "pz": t[:, 2, 3], "qw": quat[:, 0],
+            "qx": quat[:, 1], "qy": quat[:, 2], "qz": quat[:, 3]}
+
+
+def targets_of(frame: pd.DataFrame) -> NDArray[np.float64]:
+    """The stored targets (n, 4, 4) of a trial frame's rows (NaN where none is stored)."""
+    out = np.tile(np.eye(4), (len(frame), 1, 1))
+    quat = frame[["qw", "qx", "qy", "qz"]].to_numpy(dtype=np.float64)
+    ok = np.all(np.isfinite(quat), axis=1)
+    out[~ok] = np.nan
+    if ok.any():
+        out[ok, :3, :3] = rotations(quat[ok])
+    out[:, :3, 3] = frame[["px", "py", "pz"]].to_numpy(dtype=np.float64)
+    return out
+
+
+def _arrow_column(col: Column, values: Any, n: int) -> pa.Array:
+    """``values`` (None, a scalar, a list or an array of length n) as an Arrow array."""
+    if values is None:
+        return pa.nulls(n, col.type)
+    if col.type == _VEC:
+        if isinstance(values, np.ndarray) and values.ndim == 2:
+            flat = pa.array(values.reshape(-1), pa.float64())
+            offsets = pa.array(np.arange(n + 1, dtype=np.int32) * values.shape[1])
+            arr = pa.ListArray.from_arrays(offsets, flat)
+            rows_nan = ~np.all(np.isfinite(values), axis=1) if values.size else np.zeros(n, bool)
+            if rows_nan.any():  # a row with no answer (NaN) is stored as null
+                mask = pa.array(rows_nan)
+                arr = pa.ListArray.from_arrays(offsets, flat, mask=mask)
+            return arr
+        return pa.array([None if v is None else [float(x) for x in v] for v in values], col.type)
+    if np.isscalar(values) or isinstance(values, (str, bool)):
+        values = [values] * n
+    if isinstance(values, np.ndarray) and values.dtype.kind == "f" and pa.types.is_floating(
+            col.type):
+        return pa.array(values, col.type)
+    return pa.array(list(values) if not isinstance(values, np.ndarray) else values, col.type,
+                    from_pandas=True)
+
+
+def make_table(columns: Mapping[str, Any], n: int) -> pa.Table:
+    """An Arrow table with exactly :data:`SCHEMA` from column values (missing = null).
+
+    Raises :class:`RunDataError` for an unknown column or a value of the wrong type."""
+    unknown = set(columns) - set(BY_NAME)
+    if unknown:
+        raise RunDataError(f"unknown trial columns {sorted(unknown)}")
+    arrays = []
+    for col in COLUMNS:
+        try:
+            arrays.append(_arrow_column(col, columns.get(col.name), n))
+        except (pa.ArrowInvalid, pa.ArrowTypeError, TypeError, ValueError) as exc:
+            raise RunDataError(f"trial column {col.name!r}: {exc}") from None
+    return pa.Table.from_arrays(arrays, schema=SCHEMA)
+
+
+def _to_frame(table: pa.Table) -> pd.DataFrame:
+    frame = table.to_pandas()
+    for name in ("q", "seed_q"):
+        if name in frame:  # numpy arrays, not lists of Python floats
+            frame[name] = [None if v is None else np.asarray(v, dtype=np.float64)
+                           for v in frame[name]]
+    return frame
+
+
+class Results:
+    """The trials of a run: a pandas DataFrame with the columns of :data:`COLUMNS`.
+
+    ``Results(frame)`` checks that every schema column is present with a compatible dtype;
+    :meth:`read` / :meth:`write` go through Parquet (file or dataset directory) or CSV by
+    suffix. ``results.frame`` is the DataFrame; ``results.meta`` the run's metadata when read
+    from a run directory.
+    """
+
+    def __init__(self, frame: pd.DataFrame, meta: dict[str, Any] | None = None) -> None:
+        missing = [c.name for c in COLUMNS if c.name not in frame.columns]
+        if missing:
+            raise RunDataError(f"trial table lacks columns {missing} (not a trial table of "
+                               "this version; rerun the experiment)")
+        for col in COLUMNS:
+            kind = frame[col.name].dtype.kind
+            if pa.types.is_floating(col.type) and kind not in "fiO":
+                raise RunDataError(f"trial column {col.name!r}: dtype {frame[col.name].dtype}, "
+                                   "expected float")
+            if pa.types.is_boolean(col.type) and kind not in "bO":
+                raise RunDataError(f"trial column {col.name!r}: dtype {frame[col.name].dtype}, "
+                                   "expected bool")
+        self.frame = frame
+        self.meta = meta or {}
+
+    def __len__(self) -> int:
+        return len(self.frame)
+
+    def __repr__(self) -> str:
+        groups = self.frame.groupby(["robot", "variant", "task"]).ngroups if len(self) else 0
+        return f"Results({len(self)} rows, {groups} (robot, variant, task) groups)"
+
+    @classmethod
+    def from_tables(cls, tables: Iterable[pa.Table], meta: dict | None = None) -> Results:
+        tables = list(tables)
+        table = pa.concat_tables(tables) if tables else SCHEMA.empty_table()
+        return cls(_to_frame(table), meta)
+
+    @classmethod
+    def read(cls, path: str | Path) -> Results:
+        """Read a run directory (``DIR/trials.parquet`` + ``metadata.json``), a Parquet file or
+        dataset directory, or a CSV file."""
+        path = Path(path)
+        meta: dict[str, Any] = {}
+        if path.is_dir() and (path / "trials.parquet").exists():
+            meta_path = path / "metadata.json"
+            if meta_path.exists():
+                try:
+                    meta = json.loads(meta_path.read_text())
+                except (OSError, ValueError) as exc:
+                    raise RunDataError(f"{meta_path}: unreadable ({exc})") from None
+            path = path / "trials.parquet"
+        if path.suffix == ".csv":
+            frame = pd.read_csv(path)
+            for name in ("q", "seed_q"):
+                frame[name] = [None if not isinstance(v, str) else np.asarray(json.loads(v))
+                               for v in frame[name]]
+            return cls(frame, meta)
+        try:
+            import pyarrow.dataset as ds
+
+            table = ds.dataset(path, format="parquet", schema=SCHEMA).to_table() \
+                if path.is_dir() else pa.parquet.read_table(path)
+        except (OSError, pa.ArrowInvalid, FileNotFoundError) as exc:
+            raise RunDataError(f"{path}: not a readable trial table ({exc})") from None
+        return cls(_to_frame(table), meta)
+
+    def write(self, path: str | Path) -> Path:
+        """Write to a Parquet file or, for a ``.csv`` suffix, CSV (atomically)."""
+        from testbed.shards import atomic_write_bytes
+
+        path = Path(path)
+        if path.suffix == ".csv":
+            frame = self.frame.copy()
+            for name in ("q", "seed_q"):
+                frame[name] = [None if v is None else json.dumps([float(x) for x in v])
+                               for v in frame[name]]
+            atomic_write_bytes(path, frame.to_csv(index=False).encode())
+            return path
+        import io
+
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pandas(self.frame, schema=SCHEMA, preserve_index=False)
+        buffer = io.BytesIO()
+        pq.write_table(table, buffer)
+        atomic_write_bytes(path, buffer.getvalue())
+        return path

@@ -1,0 +1,79 @@
+"""Task kinds (plugins): ``random_poses``, ``trajectory``, ``self_motion``, and any registered
+through the ``ik_testbed.tasks`` entry-point group (each entry point names a
+:class:`~testbed.tasks.base.TaskKind` subclass; its ``kind`` is the config's ``kind``).
+
+:func:`task_kinds` maps each kind to its plugin instance; :func:`task_kind` looks one up.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+
+from testbed.errors import ConfigError
+from testbed.tasks.base import RunContext, TaskInstance, TaskKind, TaskSpec
+from testbed.tasks.random_poses import RandomPoses, RandomPosesSpec
+from testbed.tasks.self_motion import SelfMotion, SelfMotionSpec
+from testbed.tasks.trajectory import Trajectory, TrajectorySpec
+
+BUILT_IN: tuple[type[TaskKind], ...] = (RandomPoses, Trajectory, SelfMotion)
+
+
+@functools.lru_cache(maxsize=1)
+def plugin_problems() -> dict[str, str]:
+    """Entry points of ``ik_testbed.tasks`` that could not be loaded, with the reason."""
+    task_kinds()
+    return dict(_PROBLEMS)
+
+
+_PROBLEMS: dict[str, str] = {}
+
+
+@functools.lru_cache(maxsize=1)
+def task_kinds() -> dict[str, TaskKind]:
+    """Every task kind: the built-in ones, then the entry-point plugins (a plugin that fails to
+    load, is not a TaskKind subclass or reuses a built-in kind is left out with a warning)."""
+    kinds: dict[str, TaskKind] = {cls.kind: cls() for cls in BUILT_IN}
+    try:
+        from importlib.metadata import entry_points
+
+        points = entry_points(group="ik_testbed.tasks")
+    except Exception:  # pragma: no cover - broken metadata must not break the testbed
+        points = []
+    for point in points:
+        try:
+            cls = point.load()
+            if not (isinstance(cls, type) and issubclass(cls, TaskKind)):
+                raise TypeError(f"{point.value} is not a TaskKind subclass")
+            if cls.kind in kinds:
+                raise ValueError(f"task kind {cls.kind!r} is already registered")
+            kinds[cls.kind] = cls()
+        except Exception as exc:
+            _PROBLEMS[point.name] = f"{type(exc).__name__}: {exc}"
+            warnings.warn(f"ik_testbed.tasks plugin {point.name!r} not loaded: {exc}",
+                          stacklevel=2)
+    return kinds
+
+
+def task_kind(kind: str) -> TaskKind:
+    """The plugin of ``kind`` (ConfigError listing the known kinds otherwise)."""
+    kinds = task_kinds()
+    if kind not in kinds:
+        raise ConfigError(f"unknown task kind {kind!r}; known: {', '.join(kinds)}")
+    return kinds[kind]
+
+
+__all__ = [
+    "RandomPoses",
+    "RandomPosesSpec",
+    "RunContext",
+    "SelfMotion",
+    "SelfMotionSpec",
+    "TaskInstance",
+    "TaskKind",
+    "TaskSpec",
+    "Trajectory",
+    "TrajectorySpec",
+    "task_kind",
+    "task_kinds",
+]

@@ -1,0 +1,153 @@
+"""The task-kind plugin interface: one :class:`TaskKind` subclass per kind of experiment task.
+
+A task kind owns everything about its kind (qpbenchmark's ``TestSet`` is the model):
+
+* ``Spec``: its config schema, a pydantic model with a ``kind`` literal (validated strictly,
+  documented field by field: ``ik-testbed config --schema`` prints it);
+* :meth:`TaskKind.build`: the concrete targets for one robot, deterministic from a seed;
+* :meth:`TaskKind.chunks`: how its targets split into shards (units of work);
+* :meth:`TaskKind.run`: the timed run of one solver over one chunk, returning trial columns
+  (:mod:`testbed.results`; the harness verifies them afterwards);
+* :meth:`TaskKind.summarize`: the aggregates of one (robot, variant, task) group, and
+  ``summary_columns`` / ``title`` for the report.
+
+Adding a task kind is one module with one subclass, registered in :mod:`testbed.tasks` (or by
+an ``ik_testbed.tasks`` entry point).
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+from abc import ABC, abstractmethod
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Annotated, Any, ClassVar
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field
+
+from testbed.robots import Robot
+from testbed.verify import Tolerance
+
+MAX_TARGETS = 1_000_000
+"""Largest number of targets (poses) of one task, and of ψ samples × targets of a sweep."""
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$"
+"""Experiment, task and label names: safe as file names (they name result files)."""
+
+Name = Annotated[str, Field(pattern=NAME_PATTERN)]
+Vector3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Matrix3 = Annotated[list[Vector3], Field(min_length=3, max_length=3)]
+Count = Annotated[int, Field(ge=1, le=MAX_TARGETS)]
+
+
+class Strict(BaseModel):
+    """A strictly validated, frozen config model (unknown keys refused, floats finite)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+
+class TaskSpec(Strict):
+    """Fields every task has; a kind's ``Spec`` adds ``kind: Literal[...]`` and its own."""
+
+    name: Name
+    robots: list[str] | None = Field(None, min_length=1,
+                                     description="robots the task is for (default: all)")
+
+
+@dataclass
+class TaskInstance:
+    """A task made concrete for one robot: targets (n, 4, 4) and what the kind needs."""
+
+    name: str
+    kind: str
+    targets: NDArray[np.float64]
+    target_seed: int
+    seeds: NDArray[np.float64] | None = None  # one initial guess per target
+    start: NDArray[np.float64] | None = None  # trajectories: the first seed
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """What the runner gives a task's :meth:`TaskKind.run`."""
+
+    tolerance: Tolerance
+    time_budget: float
+    """s per solve (per target of a trajectory); passed to solvers that accept it."""
+
+
+def budget_kwargs(solver: Any, budget: float) -> dict[str, float]:
+    """``{"time_budget": budget}`` when ``solver.solve`` takes that keyword, else ``{}``."""
+    import inspect
+
+    try:
+        params = inspect.signature(solver.solve).parameters
+    except (TypeError, ValueError):
+        return {}
+    return {"time_budget": budget} if "time_budget" in params else {}
+
+
+@contextmanager
+def gc_paused():
+    """Pause Python's garbage collector for a block of timed solves (as ``timeit`` does)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def timed_call(call, *args, **kwargs) -> tuple[Any, int, str]:
+    """(result or None, elapsed ns, error text) of one call; an exception is recorded."""
+    start = time.perf_counter_ns()
+    try:
+        result, error = call(*args, **kwargs), ""
+    except Exception as exc:  # a solver that raises is recorded, the run goes on
+        result, error = None, f"{type(exc).__name__}: {exc}"
+    return result, time.perf_counter_ns() - start, error
+
+
+class TaskKind(ABC):
+    """One kind of task (module docstring)."""
+
+    kind: ClassVar[str]
+    Spec: ClassVar[type[TaskSpec]]
+    title: ClassVar[str]
+    """Heading of the kind's section in a report."""
+    summary_columns: ClassVar[list[str]]
+    """Columns of :meth:`summarize` shown in summary.md (the CSV has all)."""
+    interleavable: ClassVar[bool] = False
+    """Whether the kind runs in the ``interleaved`` timing mode (variants take turns)."""
+
+    @abstractmethod
+    def build(self, robot: Robot, spec: Any, seed: int) -> TaskInstance:
+        """The concrete task for ``robot``, deterministic from ``seed``."""
+
+    def validate_for_robot(self, robot: Robot, spec: Any, key: str, config_seed: int) -> None:
+        """Check ``spec`` against ``robot`` (ConfigError naming ``key``); default: nothing."""
+
+    def chunks(self, inst: TaskInstance, chunk_size: int) -> list[tuple[int, int]]:
+        """``[start, stop)`` index ranges of the shards of ``inst`` (default: ``chunk_size``
+        targets each)."""
+        n = len(inst.targets)
+        return [(i, min(i + chunk_size, n)) for i in range(0, n, chunk_size)]
+
+    @abstractmethod
+    def run(self, solver: Any, inst: TaskInstance, span: tuple[int, int], ctx: RunContext
+            ) -> dict[str, Any]:
+        """Time ``solver`` on targets ``span`` of ``inst``; trial columns (numpy arrays or
+        lists of equal length; keys of :data:`testbed.results.COLUMNS`)."""
+
+    def run_interleaved(self, solvers: list[tuple[str, Any]], inst: TaskInstance,
+                        span: tuple[int, int], ctx: RunContext) -> dict[str, dict[str, Any]]:
+        """Interleaved timing (only where ``interleavable``): per variant, trial columns."""
+        raise NotImplementedError(f"task kind {self.kind!r} has no interleaved mode")
+
+    @abstractmethod
+    def summarize(self, group: pd.DataFrame, budget: float) -> dict[str, Any]:
+        """Aggregates of one (robot, variant, task, timing mode) group."""

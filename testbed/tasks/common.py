@@ -1,0 +1,117 @@
+"""Trial columns shared by the task kinds: a solver's results and the harness's verdicts."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from testbed.results import target_columns
+from testbed.robots import Robot
+from testbed.verify import Tolerance
+
+
+def result_columns(nq: int, results: Sequence[Any], errors: Sequence[str],
+                   times_ns: Sequence[int]) -> dict[str, Any]:
+    """Columns of the solver's own answers: q (n, nq; NaN rows: none), status,
+    claimed_success, iterations, time_ns, message."""
+    n = len(results)
+    q = np.full((n, nq), np.nan)
+    status, claimed, iterations, message = [], np.zeros(n, bool), np.zeros(n, np.int64), []
+    for i, (result, error) in enumerate(zip(results, errors)):
+        if result is None:
+            status.append("error")
+            message.append(error)
+            continue
+        if result.q is not None:
+            q[i] = result.q
+        status.append(result.status.value)
+        claimed[i] = result.success
+        iterations[i] = result.iterations
+        message.append(result.message)
+    return {"q": q, "status": status, "claimed_success": claimed, "iterations": iterations,
+            "time_ns": np.asarray(times_ns, dtype=np.int64), "message": message}
+
+
+def limit_margins(robot: Robot, qs: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+    """Per row (rad, fraction of range) the joint-limit margin of :func:`testbed.metrics.
+    limit_margin`, vectorised; NaN for rows with no (finite) answer."""
+    qs = np.asarray(qs, dtype=np.float64)
+    limited = ~np.asarray(robot.continuous, dtype=bool)
+    n = len(qs)
+    if not limited.any():
+        return np.full(n, np.inf), np.full(n, np.inf)
+    lower, upper = robot.lower[limited], robot.upper[limited]
+    distance = np.minimum(qs[:, limited] - lower, upper - qs[:, limited])
+    margin = distance.min(axis=1) if n else np.empty(0)
+    fraction = (distance / (upper - lower)).min(axis=1) if n else np.empty(0)
+    bad = ~np.all(np.isfinite(qs), axis=1)
+    margin[bad] = np.nan
+    fraction[bad] = np.nan
+    return margin, fraction
+
+
+def verify_columns(robot: Robot, targets: NDArray[np.float64], qs: NDArray[np.float64],
+                   tol: Tolerance) -> dict[str, Any]:
+    """The harness's verdict columns of answers ``qs`` (n, nq; NaN rows: no answer) to
+    ``targets`` (n, 4, 4): verified, position_error, rotation_error, limit_violation, margin,
+    margin_fraction, and the target columns. Batched (:mod:`testbed.verify_batch`) where
+    available; each row means exactly what :func:`testbed.verify.verify` says."""
+    try:
+        from testbed.verify_batch import verify_rows
+    except ImportError:  # pragma: no cover - the per-row reference
+        verify_rows = None
+    if verify_rows is not None:
+        cols = dict(verify_rows(robot, targets, qs, tol))
+        cols = {k: cols[k] for k in ("verified", "position_error", "rotation_error",
+                                     "limit_violation")}
+    else:
+        from testbed.verify import verify
+
+        verdicts = [verify(robot, t, q if np.all(np.isfinite(q)) else None, tol)
+                    for t, q in zip(targets, qs)]
+        cols = {"verified": np.array([v.success for v in verdicts], bool),
+                "position_error": np.array([v.position_error for v in verdicts]),
+                "rotation_error": np.array([v.rotation_error for v in verdicts]),
+                "limit_violation": np.array([v.limit_violation for v in verdicts])}
+    margin, fraction = limit_margins(robot, qs)
+    ok = np.isfinite(cols["limit_violation"])
+    cols["margin"] = np.where(ok, margin, np.nan)
+    cols["margin_fraction"] = np.where(ok, fraction, np.nan)
+    cols.update(target_columns(targets))
+    return cols
+
+
+def time_stats(group: Any, budget: float) -> dict[str, float]:
+    """Median / p95 / p99 of a group's solve times (µs) and the shifted geometric mean (shift
+    10 µs) with every solve that is not verified within the budget charged the budget
+    (qpbenchmark's rule)."""
+    from testbed.metrics import shifted_geometric_mean
+
+    t = group["time_ns"].to_numpy(dtype=float) / 1e9
+    ok = group["verified"].to_numpy(dtype=bool) & (t <= budget)
+    charged = np.where(ok, t, max(budget, 0.0))
+    return {"median_us": float(np.median(t) * 1e6), "p95_us": float(np.percentile(t, 95) * 1e6),
+            "p99_us": float(np.percentile(t, 99) * 1e6),
+            "sgm_us": shifted_geometric_mean(charged, 1e-5) * 1e6}
+
+
+def success_stats(group: Any, budget: float) -> dict[str, Any]:
+    """Claimed vs verified success side by side (qpbenchmark's success rate vs correct rate),
+    over-budget successes, and false successes by cause (position/rotation beyond the
+    tolerance, limits exceeded)."""
+    claimed = group["claimed_success"].to_numpy(dtype=bool)
+    verified = group["verified"].to_numpy(dtype=bool)
+    t = group["time_ns"].to_numpy(dtype=float) / 1e9
+    over = verified & (t > budget)
+    false = claimed & ~verified
+    limits = group["limit_violation"].to_numpy(dtype=float)
+    limit_cause = false & (limits > 0) & np.isfinite(limits)
+    return {"n": len(group), "claimed_pct": 100 * claimed.mean(),
+            "verified_pct": 100 * (verified & ~over).mean(),
+            "over_budget": int(over.sum()), "false_successes": int(false.sum()),
+            "false_pose": int((false & ~limit_cause).sum()),
+            "false_limits": int(limit_cause.sum()),
+            "errors": int((group["status"] == "error").sum())}

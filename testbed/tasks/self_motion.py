@@ -1,0 +1,101 @@
+"""Task kind ``self_motion``: null-space sweeps of the arm angle with the end effector fixed."""
+
+from __future__ import annotations
+
+import time
+from typing import Annotated, Any, ClassVar, Literal
+
+import numpy as np
+import pandas as pd
+from pydantic import Field, model_validator
+
+from testbed.metrics import joint_steps
+from testbed.robots import Robot
+from testbed.targets import random_reachable_targets
+from testbed.tasks.base import (
+    MAX_TARGETS,
+    Count,
+    Name,
+    RunContext,
+    TaskInstance,
+    TaskKind,
+    TaskSpec,
+)
+
+
+class SelfMotionSpec(TaskSpec):
+    """For ``n`` random reachable targets, a sweep of ``n_psi`` arm angles over [−π, π]
+    (solvers with a ``self_motion(target, psis)`` method; others get ``not_supported``)."""
+
+    kind: Literal["self_motion"]
+    name: Name = "self_motion"
+    n: Count = Field(5, description="targets swept")
+    n_psi: Annotated[int, Field(ge=2, le=MAX_TARGETS)] = Field(
+        721, description="arm angles per sweep, evenly spaced over [−π, π]")
+
+    @model_validator(mode="after")
+    def _bounded(self) -> SelfMotionSpec:
+        if self.n * self.n_psi > MAX_TARGETS:
+            raise ValueError(f"n × n_psi = {self.n * self.n_psi} exceeds {MAX_TARGETS} sweep "
+                             "points")
+        return self
+
+
+class SelfMotion(TaskKind):
+    """Self-motion: every ψ of a sweep is one row (its q verified against the fixed target)."""
+
+    kind = "self_motion"
+    Spec = SelfMotionSpec
+    title = "Self-motion (null-space sweeps)"
+    summary_columns: ClassVar[list[str]] = [
+        "robot", "variant", "task", "n", "feasible_pct", "verified_pct", "drift_max_m",
+        "drift_rot_max_rad", "max_step_rad", "sweep_us"]
+
+    def build(self, robot: Robot, spec: Any, seed: int) -> TaskInstance:
+        targets, _ = random_reachable_targets(robot, spec.n, seed)
+        return TaskInstance(spec.name, self.kind, targets, seed,
+                            extra={"psis": np.linspace(-np.pi, np.pi, spec.n_psi)})
+
+    def chunks(self, inst: TaskInstance, chunk_size: int) -> list[tuple[int, int]]:
+        per = max(1, chunk_size // len(inst.extra["psis"]))
+        n = len(inst.targets)
+        return [(i, min(i + per, n)) for i in range(0, n, per)]
+
+    def run(self, solver: Any, inst: TaskInstance, span: tuple[int, int], ctx: RunContext
+            ) -> dict[str, Any]:
+        psis = inst.extra["psis"]
+        lo, hi = span
+        m = len(psis)
+        index = np.repeat(np.arange(lo, hi), m)
+        if not hasattr(solver, "self_motion"):
+            n = len(index)
+            return {"index": index, "sample": np.tile(np.arange(m), hi - lo),
+                    "psi": np.tile(psis, hi - lo), "status": ["not_supported"] * n,
+                    "claimed_success": np.zeros(n, bool), "q": np.full((n, solver.robot.nq),
+                                                                       np.nan),
+                    "message": ["solver has no self_motion"] * n, "_targets": index}
+        solver.self_motion(inst.targets[lo], psis[:2])  # warm-up
+        paths, times = [], []
+        for i in range(lo, hi):
+            start = time.perf_counter_ns()
+            paths.append(np.asarray(solver.self_motion(inst.targets[i], psis), dtype=float))
+            times.append(time.perf_counter_ns() - start)
+        q = np.concatenate(paths)
+        feasible = np.all(np.isfinite(q), axis=1)
+        steps = np.concatenate([np.concatenate([[np.nan], joint_steps(solver.robot, p)])
+                                for p in paths])
+        return {"index": index, "sample": np.tile(np.arange(m), hi - lo),
+                "psi": np.tile(psis, hi - lo), "q": q,
+                "status": np.where(feasible, "solved", "infeasible_psi").tolist(),
+                "claimed_success": feasible, "time_ns": np.repeat(np.asarray(times) // m, m),
+                "step_jump": steps, "message": [""] * len(q), "_targets": index}
+
+    def summarize(self, group: pd.DataFrame, budget: float) -> dict[str, Any]:
+        feasible = (group["status"] == "solved").to_numpy()
+        verified = group["verified"].to_numpy(dtype=bool)
+        return {"n": int(group["index"].nunique()), "feasible_pct": 100 * feasible.mean(),
+                "verified_pct": 100 * verified[feasible].mean() if feasible.any() else np.nan,
+                "drift_max_m": group.loc[feasible, "position_error"].max(),
+                "drift_rot_max_rad": group.loc[feasible, "rotation_error"].max(),
+                "max_step_rad": group["step_jump"].max(),
+                "sweep_us": group.groupby("index")["time_ns"].sum().median() / 1e3}

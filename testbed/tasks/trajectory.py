@@ -1,0 +1,325 @@
+"""Task kind ``trajectory``: a path of poses solved in order, each from the previous answer."""
+
+from __future__ import annotations
+
+import functools
+import time
+from typing import Annotated, Any, ClassVar, Literal
+
+import numpy as np
+import pandas as pd
+from pydantic import Field, field_validator, model_validator
+
+from testbed.errors import ConfigError, TestbedError
+from testbed.metrics import elbow_steps, joint_steps
+from testbed.paths import arc_path, circle_path, joint_space_path, line_path, random_waypoints
+from testbed.poses import wrap_angle
+from testbed.robots import Robot
+from testbed.tasks.base import (
+    MAX_TARGETS,
+    Matrix3,
+    Name,
+    RunContext,
+    TaskInstance,
+    TaskKind,
+    TaskSpec,
+    Vector3,
+    budget_kwargs,
+    gc_paused,
+    timed_call,
+)
+from testbed.tasks.common import result_columns, success_stats, time_stats
+
+_POSE_PATHS = ("circle", "line", "arc")
+PATH_KEYS: dict[str, tuple[str, ...]] = {
+    "radius": ("circle",), "plane": ("circle",), "displacement": ("line",),
+    "points": ("arc",), "start_rotation": ("arc",), "end_rotation": ("arc",),
+    "acceleration_fraction": ("line", "arc"), "n": _POSE_PATHS, "start_q": _POSE_PATHS,
+    "initial_psi": _POSE_PATHS, "initial_branch": _POSE_PATHS,
+    "waypoints": ("joints",), "waypoint_count": ("random_joints",),
+    "margin": ("random_joints",), "max_step": ("joints", "random_joints")}
+"""The paths that use each key of a trajectory task that not every path uses (a key given
+to another path is refused, not silently ignored)."""
+
+
+class TrajectorySpec(TaskSpec):
+    """A path of ``n`` poses solved in order, each from the previous answer.
+
+    ``circle``: centre = tip position at ``start_q`` (or a seeded random q), orientation held,
+    radius ``radius`` in the plane ``plane`` of the base frame. ``line``: from the start pose
+    by ``displacement`` (m), orientation held. ``arc``: through ``points`` (three positions, m),
+    orientation interpolated from ``start_rotation`` to ``end_rotation`` (row-major 3×3, or the
+    start pose's), position and orientation on one trapezoidal velocity profile.
+    ``initial_psi`` (S-R-S robots): the first seed is the closed-form solution at the first
+    target with that arm angle, on ``initial_branch`` (s2, s4, s6) or the branch of ``start_q``.
+    ``joints``: the FK of the piecewise-linear joint path through ``waypoints`` sampled at
+    ``max_step`` (a continuous solution exists by construction; ``n`` is not used).
+    ``random_joints``: the same through ``waypoint_count`` random in-limit configurations.
+    ``robots`` limits the task to some of the config's robots (joint values are per robot).
+    """
+
+    kind: Literal["trajectory"]
+    name: Name = "trajectory"
+    path: Literal["circle", "line", "arc", "joints", "random_joints"] = Field(
+        description="shape of the path")
+    n: Annotated[int, Field(ge=2, le=MAX_TARGETS)] = Field(200, description="poses on the path")
+    start_q: list[float] | None = Field(None, min_length=1, max_length=64,
+                                        description="rad; start configuration (default: a "
+                                        "seeded random q halfway to mid-range)")
+    radius: float = Field(0.05, gt=0.0, le=100.0, description="m; circle radius")
+    plane: Literal["xy", "yz", "xz"] = Field("yz", description="circle plane (base frame)")
+    displacement: Vector3 = Field(default_factory=lambda: [0.0, 0.1, 0.0],
+                                  description="m; line displacement (base frame)")
+    points: Annotated[list[Vector3], Field(min_length=3, max_length=3)] | None = Field(
+        None, description="m; arc: start, middle and end positions")
+    start_rotation: Matrix3 | None = Field(None, description="arc: start orientation")
+    end_rotation: Matrix3 | None = Field(None, description="arc: end orientation")
+    acceleration_fraction: float = Field(0.25, gt=0.0, le=0.5, description="fraction of the "
+                                         "path spent accelerating (and decelerating)")
+    initial_psi: float | None = Field(None, description="rad; arm angle of the first seed")
+    initial_branch: Annotated[list[Literal[-1, 1]], Field(min_length=3, max_length=3)] | None \
+        = Field(None, description="branch signs (s2, s4, s6) of the first seed")
+    jump_threshold: float = Field(0.1, gt=0.0, description="rad; larger steps are counted")
+    waypoints: list[Annotated[list[float], Field(min_length=1, max_length=64)]] | None = Field(
+        None, max_length=10_000, description="path 'joints': configurations (rad) the joint "
+        "path goes through; the first is the start")
+    waypoint_count: int = Field(3, ge=2, le=1000, description="path 'random_joints': random "
+                                "in-limit configurations the joint path goes through")
+    margin: float = Field(0.05, ge=0.0, le=10.0,
+                          description="path 'random_joints': rad kept from limits")
+    max_step: float = Field(0.002, gt=0.0, le=1.0, description="paths 'joints' and "
+                            "'random_joints': largest joint move (rad) between samples")
+
+    @field_validator("start_rotation", "end_rotation")
+    @classmethod
+    def _is_rotation(cls, rows: list[list[float]] | None) -> list[list[float]] | None:
+        if rows is not None:
+            from testbed.poses import check_pose, make_pose
+
+            try:
+                check_pose(make_pose(rows), "rotation")
+            except TestbedError as exc:
+                raise ValueError(str(exc).removeprefix("rotation: rotation block is ")
+                                 .removeprefix("rotation: ")) from None
+        return rows
+
+    @model_validator(mode="after")
+    def _path_keys(self) -> TrajectorySpec:
+        if self.path == "arc":
+            if self.points is None:
+                raise ValueError("path 'arc' needs points = three [x, y, z] positions")
+            p0, pm, p1 = (np.asarray(p) for p in self.points)
+            normal = np.cross(pm - p0, p1 - p0)
+            if not np.linalg.norm(normal) > 1e-9 * max(1.0, np.abs(self.points).max()) ** 2:
+                raise ValueError("points: the three arc points are on one line (or equal)")
+        if self.path == "joints" and (self.waypoints is None or len(self.waypoints) < 2):
+            raise ValueError("path 'joints' needs waypoints = at least two configurations")
+        unused = sorted(k for k in self.model_fields_set
+                        if self.path not in PATH_KEYS.get(k, (self.path,)))
+        if unused:
+            users = " / ".join(sorted(PATH_KEYS[unused[0]]))
+            raise ValueError(f"{', '.join(unused)}: not used by path '{self.path}' (only by "
+                             f"{users})")
+        if self.path == "joints":
+            length = sum(max(abs(a - b) for a, b in zip(p, q))
+                         for p, q in zip(self.waypoints, self.waypoints[1:])
+                         if len(p) == len(q))
+            if length / self.max_step > MAX_TARGETS:
+                raise ValueError(f"waypoints and max_step give {length / self.max_step:.3g} "
+                                 f"samples, more than {MAX_TARGETS}")
+        return self
+
+
+@functools.lru_cache(maxsize=16)
+def _helper_for(robot: Robot):
+    """A geometric arm-angle evaluator for S-R-S robots (None otherwise)."""
+    import solvers
+
+    try:
+        return solvers.make("arm_angle", robot)
+    except TestbedError:
+        return None
+
+
+def check_joints_for(q: Any, robot: Robot, key: str, within_limits: bool = True) -> None:
+    """A configuration of ``robot`` given in a config: its joint count, at most 1e6 rad, and
+    (``within_limits``) within its limits (a continuous joint takes any angle); ConfigError
+    naming ``key`` otherwise."""
+    from testbed.poses import MAX_JOINT_ABS
+
+    arr = np.asarray(q, dtype=np.float64)
+    if arr.shape != (robot.nq,):
+        raise ConfigError(f"{key}': robot {robot.name} has {robot.nq} joints, got {arr.size} "
+                          "values")
+    huge = np.flatnonzero(np.abs(arr) > MAX_JOINT_ABS)
+    if huge.size:
+        raise ConfigError(f"{key}[{int(huge[0])}]': {arr[huge[0]]:g} is beyond ±"
+                          f"{MAX_JOINT_ABS:g} rad")
+    if not within_limits:
+        return
+    limited = ~np.asarray(robot.continuous, dtype=bool)
+    outside = np.flatnonzero(limited & ((arr < robot.lower) | (arr > robot.upper)))
+    if outside.size:
+        j = int(outside[0])
+        raise ConfigError(f"{key}[{j}]': {arr[j]:g} is beyond joint {j + 1}'s limits "
+                          f"[{robot.lower[j]:.4g}, {robot.upper[j]:.4g}] of {robot.name}")
+
+
+class Trajectory(TaskKind):
+    """Trajectories: one shard per path, solved by ``solver.solve_trajectory`` (each solver's
+    own tracking: the base class warm-starts every target from the previous answer; arm_angle
+    applies its ``continuity`` mode), timed as one call: each row's time is the call's / n."""
+
+    kind = "trajectory"
+    Spec = TrajectorySpec
+    title = "Trajectories"
+    summary_columns: ClassVar[list[str]] = [
+        "robot", "variant", "task", "n", "verified_pct", "failures", "false_successes",
+        "median_us", "jump_max", "reference_jump_max", "jump_ratio", "jumps_over",
+        "jumps_reported", "elbow_step_max_mm", "psi_step_max", "margin_min"]
+
+    def build(self, robot: Robot, spec: Any, seed: int) -> TaskInstance:
+        rng = np.random.default_rng([seed, 1])
+        if spec.path in ("joints", "random_joints"):
+            if spec.path == "joints":
+                points = np.asarray(spec.waypoints, dtype=np.float64)
+            else:
+                points = random_waypoints(robot.lower, robot.upper, spec.waypoint_count,
+                                          spec.margin, rng)
+            reference = joint_space_path(points, spec.max_step)
+            targets = np.stack([robot.fk(q) for q in reference[1:]])
+            return TaskInstance(spec.name, self.kind, targets, seed, start=reference[0],
+                                extra={"reference": reference[1:],
+                                       "jump_threshold": spec.jump_threshold})
+        start_q = robot.check_q(spec.start_q, "start_q") if spec.start_q is not None else \
+            robot.random_q(rng) * 0.5 + robot.neutral * 0.5
+        start_pose = robot.fk(start_q)
+        if spec.path == "circle":
+            targets = circle_path(start_pose, spec.radius, spec.plane, spec.n)
+        elif spec.path == "line":
+            targets = line_path(start_pose, np.asarray(spec.displacement), spec.n,
+                                spec.acceleration_fraction)
+        else:
+            r0 = np.asarray(spec.start_rotation) if spec.start_rotation else start_pose[:3, :3]
+            r1 = np.asarray(spec.end_rotation) if spec.end_rotation else r0
+            targets = arc_path(np.asarray(spec.points), r0, r1, spec.n,
+                               spec.acceleration_fraction)
+        start = start_q
+        if spec.initial_psi is not None:
+            helper = _helper_for(robot)
+            if helper is None:
+                raise TestbedError(f"task {spec.name}: initial_psi needs an S-R-S robot")
+            branch = tuple(spec.initial_branch) if spec.initial_branch else \
+                helper.branch_of(start_q)
+            start = dict(helper.branches(targets[0], spec.initial_psi, labels=True))[branch]
+        return TaskInstance(spec.name, self.kind, targets, seed, start=start,
+                            extra={"jump_threshold": spec.jump_threshold})
+
+    def chunks(self, inst: TaskInstance, chunk_size: int) -> list[tuple[int, int]]:
+        return [(0, len(inst.targets))]  # a path is solved in order: one shard
+
+    def validate_for_robot(self, robot: Robot, spec: Any, key: str, config_seed: int) -> None:
+        if spec.path == "joints":
+            for w, point in enumerate(spec.waypoints or []):  # may leave the limits
+                check_joints_for(point, robot, f"{key}.waypoints[{w}]", within_limits=False)
+            return  # reachable by construction (the FK of in-limit configurations)
+        if spec.path == "random_joints":
+            span = float(np.max(robot.upper - robot.lower))
+            samples = (spec.waypoint_count - 1) * span / spec.max_step
+            if samples > MAX_TARGETS:
+                raise ConfigError(f"{key}.max_step': up to {samples:.3g} samples on "
+                                  f"{robot.name}, more than {MAX_TARGETS}")
+            if not np.all(robot.upper - robot.lower > 2 * spec.margin):
+                raise ConfigError(f"{key}.margin': {spec.margin:g} rad leaves no range of "
+                                  f"some joint of {robot.name}")
+            return
+        if spec.start_q is not None:
+            check_joints_for(spec.start_q, robot, f"{key}.start_q")
+        helper = _helper_for(robot)
+        if helper is None:
+            if spec.initial_psi is not None:
+                import solvers
+
+                try:
+                    solvers.make("arm_angle", robot)
+                except TestbedError as exc:
+                    raise ConfigError(f"{key}.initial_psi': needs an S-R-S robot; {exc}") \
+                        from None
+            return
+        from testbed.runner import task_seed
+
+        try:
+            probe = spec.model_copy(update={"n": 2, "initial_psi": None})
+            inst = self.build(robot, probe, task_seed(config_seed, robot.name, spec.name, 0))
+        except TestbedError as exc:
+            raise ConfigError(f"{key}': {exc}") from None
+        start, first = inst.start, inst.targets[0]
+        feasible = helper.feasible_intervals(first)
+        if not any(feasible.values()):
+            why = "out of reach" if not feasible else "beyond the joint limits on every branch"
+            raise ConfigError(f"{key}': the first point of trajectory '{spec.name}' is {why} "
+                              f"of {robot.name} (position {np.round(first[:3, 3], 4).tolist()}"
+                              " m)")
+        if spec.initial_psi is not None:
+            branch = tuple(spec.initial_branch) if spec.initial_branch else \
+                helper.branch_of(start)
+            if not dict(helper.branches(first, spec.initial_psi, labels=True)).get(branch) \
+                    is not None:
+                raise ConfigError(f"{key}.initial_psi': no closed-form solution of the first "
+                                  f"point on branch {branch} at ψ = {spec.initial_psi:g}")
+
+    def run(self, solver: Any, inst: TaskInstance, span: tuple[int, int], ctx: RunContext
+            ) -> dict[str, Any]:
+        robot = solver.robot
+        count = len(inst.targets)
+        kwargs = budget_kwargs(solver, ctx.time_budget)
+        timed_call(solver.solve_trajectory, inst.targets[:2], inst.start, **kwargs)  # warm-up
+        with gc_paused():
+            start = time.perf_counter_ns()
+            results, _, error = timed_call(solver.solve_trajectory, inst.targets, inst.start,
+                                           **kwargs)
+            elapsed = time.perf_counter_ns() - start
+        if results is None:
+            results = [None] * count
+        cols = result_columns(robot.nq, results, [error] * count, [elapsed // count] * count)
+        seed_q = [None] * count
+        seed_q[0] = inst.start
+        cols["seed_q"] = seed_q
+        path = cols["q"]
+        cols["step_jump"] = np.concatenate([[np.nan], joint_steps(robot, path)])
+        cols["elbow_step"] = np.concatenate([[np.nan], elbow_steps(robot, path)])
+        reference = inst.extra.get("reference")
+        cols["reference_step"] = np.concatenate([[np.nan], joint_steps(robot, reference)]) \
+            if reference is not None else np.full(count, np.nan)
+        helper = _helper_for(robot)
+        if helper is not None:
+            psi = np.array([helper.arm_angle(q) if np.all(np.isfinite(q)) else np.nan
+                            for q in path])
+            cols["psi"] = psi
+            cols["psi_step"] = np.concatenate([[np.nan], wrap_angle(np.diff(psi))])
+        threshold = inst.extra["jump_threshold"]
+        cols["jump_exceeds"] = np.nan_to_num(cols["step_jump"], nan=0.0) > threshold
+        infos = [{} if r is None else r.info for r in results]
+        cols["claimed_discontinuity"] = np.array([bool(i.get("discontinuity", False))
+                                                  for i in infos])
+        cols["min_step"] = np.array([float(i.get("min_step", np.nan)) for i in infos])
+        return cols
+
+    def summarize(self, group: pd.DataFrame, budget: float) -> dict[str, Any]:
+        row = success_stats(group, budget)
+        row.update(time_stats(group, budget))
+        verified = group["verified"].to_numpy(dtype=bool)
+        margins = group.loc[verified, "margin"]
+        row.update(margin_median=margins.median(), margin_min=margins.min(),
+                   jump_max=group["step_jump"].max(), jump_median=group["step_jump"].median(),
+                   jumps_over=int(group["jump_exceeds"].fillna(False).astype(bool).sum()),
+                   elbow_step_max_mm=1e3 * group["elbow_step"].max(),
+                   psi_step_max=group["psi_step"].abs().max(),
+                   failures=int((~verified).sum()),
+                   jumps_reported=int(group["claimed_discontinuity"].fillna(False)
+                                      .astype(bool).sum()))
+        if group["reference_step"].notna().any():
+            reference = group["reference_step"].max()
+            row.update(reference_jump_max=reference,
+                       jump_ratio=row["jump_max"] / reference if reference > 0 else np.nan)
+        return row
