@@ -14,10 +14,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from testbed.config import ExperimentConfig
-from testbed.report import write_report
+from testbed.report import summarize, write_report
+from testbed.results import Results
 from testbed.runner import run_experiment
 
 BENCH_SOLVERS = ("arm_angle", "pinocchio_dls", "mink")
@@ -36,8 +36,9 @@ def run_bench(robot: str, n: int, batch: int, out: str | Path, overhead: bool = 
     from testbed import load_robot, random_reachable_targets
 
     config = ExperimentConfig.model_validate({
-        "name": "bench", "description": f"ik-testbed bench: {n} random {robot} targets",
-        "robots": [robot], "baseline": "arm_angle",
+        "name": "bench", "description": f"ik-testbed bench: {n} random {robot} targets, "
+        "blocked and interleaved timing", "robots": [robot], "baseline": "arm_angle",
+        "timing": ["blocked", "interleaved"], "chunk_size": max(n, 1),
         "solvers": [{"name": s} for s in BENCH_SOLVERS if s in solvers.available()],
         "tasks": [{"kind": "random_poses", "name": "random_poses", "n": n}],
     })
@@ -45,21 +46,25 @@ def run_bench(robot: str, n: int, batch: int, out: str | Path, overhead: bool = 
     run_experiment(config, out, json.dumps(config.model_dump()), "bench", progress=True,
                    force=True)
     write_report(out)
-    frame = pd.read_parquet(out / "trials.parquet")
-    meta = json.loads((out / "metadata.json").read_text())
-    rows = {}
-    for variant, g in frame.groupby("variant", sort=False):
-        t = g["time_ns"].to_numpy(dtype=float) / 1e3
-        rows[variant] = {"median_us": float(np.median(t)), "p95_us": float(np.percentile(t, 95)),
-                         "verified_pct": 100 * float(g["verified"].mean())}
-    ref = rows["arm_angle"]
+    results = Results.read(out)
+    meta = results.meta
+    summary = summarize(results.frame, meta["time_budget_s"], None)
+    rows: dict[str, dict] = {}
     print(f"\n{n} random reachable {robot} targets, seed = mid-range q, single thread "
-          f"({meta['cpu_model']}, {meta['cpu_count']} cores)")
-    print(f"{'solver':<16}{'verified':>10}{'median µs':>12}{'p95 µs':>12}"
+          f"({meta['cpu_model']}, {meta['cpu_count']} cores); blocked: a solver's solves back "
+          "to back; interleaved: the solvers take turns per target")
+    print(f"{'solver':<16}{'mode':<13}{'verified':>10}{'median µs':>12}{'p95 µs':>12}"
           f"{'median ×':>11}{'p95 ×':>9}")
-    for variant, r in rows.items():
-        print(f"{variant:<16}{r['verified_pct']:>9.2f}%{r['median_us']:>12.1f}{r['p95_us']:>12.1f}"
-              f"{r['median_us'] / ref['median_us']:>11.1f}{r['p95_us'] / ref['p95_us']:>9.1f}")
+    for mode, part in summary.groupby("timing_mode", sort=False):
+        by = part.set_index("variant")
+        ref = by.loc["arm_angle"]
+        for variant, r in by.iterrows():
+            rows.setdefault(variant, {})[mode] = {
+                "median_us": float(r.median_us), "p95_us": float(r.p95_us),
+                "verified_pct": float(r.verified_pct)}
+            print(f"{variant:<16}{mode:<13}{r.verified_pct:>9.2f}%{r.median_us:>12.1f}"
+                  f"{r.p95_us:>12.1f}{r.median_us / ref.median_us:>11.1f}"
+                  f"{r.p95_us / ref.p95_us:>9.1f}")
     setup = meta["setup_seconds"][robot]
     print("set-up incl. compile/cache load (s): " + ", ".join(
         f"{k} {v:.3g}" for k, v in setup.items() if isinstance(v, float)))

@@ -172,13 +172,21 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    """A few targets with every available solver, through the runner's own timed loop and
+    verification (:meth:`testbed.tasks.RandomPoses.run`, :func:`testbed.tasks.common.
+    verify_columns`)."""
     import solvers
-    from testbed import random_reachable_targets, verify
+    from testbed.tasks import RandomPoses, RandomPosesSpec, RunContext
+    from testbed.tasks.common import verify_columns
+    from testbed.verify import TOLERANCES
 
     robot = _load_robot(args.robot)
-    targets, _ = random_reachable_targets(robot, args.n, seed=args.seed)
+    task = RandomPoses()
+    inst = task.build(robot, RandomPosesSpec(kind="random_poses", n=args.n), args.seed)
+    ctx = RunContext(TOLERANCES["default"], time_budget=0.05)
     print(f"{args.n} random reachable {robot.name} targets, seed = mid-range configuration; "
-          "success verified by Pinocchio FK (1e-5 m, 1e-4 rad) and joint limits")
+          "success verified by Pinocchio FK (1e-5 m, 1e-4 rad) and joint limits; time budget "
+          f"{ctx.time_budget} s per solve")
     print(f"{'solver':<16}{'verified':>10}{'median time':>14}{'errors':>8}")
     for name in solvers.available():
         try:
@@ -187,15 +195,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             print(f"{name:<16}{'refused':>10}  {exc}")
             continue
         solver.warmup()
-        times, results = [], []
-        for target in targets:  # timed back to back; verified after (the runner's rule)
-            start = time.perf_counter_ns()
-            results.append(solver.solve(target))
-            times.append(time.perf_counter_ns() - start)
-        ok = sum(verify(robot, t, r.q).success for t, r in zip(targets, results))
-        errors = [r for r in results if r.status is solvers.Status.ERROR]
-        print(f"{name:<16}{ok:>6}/{args.n:<3}{np.median(times) / 1e3:>11.1f} µs{len(errors):>8}"
-              + (f"  first error: {errors[0].message[:100]}" if errors else ""))
+        cols = task.run(solver, inst, (0, args.n), ctx)
+        verdict = verify_columns(robot, inst.targets, cols["q"], ctx.tolerance)
+        ok = int(np.sum(verdict["verified"]))
+        errors = [m for st, m in zip(cols["status"], cols["message"]) if st == "error"]
+        print(f"{name:<16}{ok:>6}/{args.n:<3}{np.median(cols['time_ns']) / 1e3:>11.1f} µs"
+              f"{len(errors):>8}" + (f"  first error: {errors[0][:100]}" if errors else ""))
     return 0
 
 
@@ -445,7 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("run_dir", help="run directory (trials.parquet, metadata.json)")
     report.add_argument("--baseline", help="variant for the speed ratios (default: config's)")
     bench = command("bench", "speed of arm_angle beside the baselines, and batch", _cmd_bench)
-    bench.add_argument("--robot", default="nero")
+    bench.add_argument("--robot", default="nero", help="built-in robot name or URDF path")
     bench.add_argument("-n", type=_int_in(1, MAX_COUNT), default=10_000,
                        help="random targets per solver")
     bench.add_argument("--batch", type=_int_in(1, 10_000_000), default=100_000,
@@ -455,36 +460,38 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--tracking", action="store_true",
                        help="trajectory tracking: arm_angle's continuity modes vs baselines")
     repro = command("reproduce", "reproduce a paper's comparison (hu2020)", _cmd_reproduce)
-    repro.add_argument("paper", choices=["hu2020"])
+    repro.add_argument("paper", choices=["hu2020"], help="the paper whose comparison to rerun")
     repro.add_argument("--out", help="output directory (default results/<paper>)")
-    repro.add_argument("--no-progress", action="store_true")
+    repro.add_argument("--no-progress", action="store_true", help="no progress bar")
     sim = command("simulate", "replay a run's trajectory or a null-space sweep (GIF)",
                   _cmd_simulate)
     sim.add_argument("run_dir", nargs="?", help="run directory with trials.parquet")
     sim.add_argument("--self-motion", action="store_true", help="sweep ψ for a random target")
-    sim.add_argument("--robot", default="nero")
-    sim.add_argument("--seed", type=_SEED, default=0)
-    sim.add_argument("--variant")
-    sim.add_argument("--task")
-    sim.add_argument("--out", default="results/simulate")
-    sim.add_argument("--renderer", choices=["auto", "mujoco", "matplotlib"], default="auto")
+    sim.add_argument("--robot", default="nero", help="robot of --self-motion (name or URDF)")
+    sim.add_argument("--seed", type=_SEED, default=0, help="seed of the --self-motion target")
+    sim.add_argument("--variant", help="solver variant of the run to replay (default: first)")
+    sim.add_argument("--task", help="trajectory task of the run to replay (default: first)")
+    sim.add_argument("--out", default="results/simulate", help="output directory of the GIF")
+    sim.add_argument("--renderer", choices=["auto", "mujoco", "matplotlib"], default="auto",
+                     help="auto: MuJoCo when it can render here, else matplotlib")
     bag = command("export-bag", "a run's joint path as a ROS 2 bag (MCAP)", _cmd_export_bag)
-    bag.add_argument("run_dir")
+    bag.add_argument("run_dir", help="run directory (trials.parquet, metadata.json)")
     bag.add_argument("out", help="OUT.mcap: writes the rosbag2 folder OUT/ with OUT.mcap")
-    bag.add_argument("--variant")
-    bag.add_argument("--task")
+    bag.add_argument("--variant", help="solver variant to export (default: first)")
+    bag.add_argument("--task", help="trajectory task to export (default: first)")
     bag.add_argument("--period", type=_float_in(0.0, 3600.0), default=1e-3,
                      help="s between messages")
     ros = command("ros-node", "ROS 2 IK node (target_pose, arm_angle → joint_states)",
                   _cmd_ros_node)
-    ros.add_argument("--robot", default="nero")
-    ros.add_argument("--solver", default="arm_angle")
+    ros.add_argument("--robot", default="nero", help="built-in robot name or URDF path")
+    ros.add_argument("--solver", default="arm_angle", help="registered solver name")
     ros.add_argument("--option", action="append", help="solver option KEY=VALUE (repeatable)")
     feas = command("feasible-psi", "joints against ψ with the feasible set (figure)",
                    _cmd_feasible)
-    feas.add_argument("--robot", default="nero")
-    feas.add_argument("--seed", type=_SEED, default=11)
-    feas.add_argument("--out", default="results/feasible_psi/nero_feasible_psi.png")
+    feas.add_argument("--robot", default="nero", help="S-R-S robot (name or URDF)")
+    feas.add_argument("--seed", type=_SEED, default=11, help="seed of the random target")
+    feas.add_argument("--out", default="results/feasible_psi/nero_feasible_psi.png",
+                      help="PNG file to write")
     view = command("viewer", "interactive arm-angle viewer in the browser (viser)",
                    _cmd_viewer)
     view.add_argument("--robot", default="nero", help="built-in name or URDF path")

@@ -28,7 +28,7 @@ GROUP = ["robot", "variant", "task", "timing_mode"]
 
 def _per_repetition(frame: pd.DataFrame) -> pd.DataFrame:
     rows = frame[frame["index"] >= 0]
-    stats = rows.groupby(GROUP + ["repetition"], dropna=False).agg(
+    stats = rows.groupby([*GROUP, "repetition"], dropna=False).agg(
         verified=("verified", "mean"), n=("verified", "size"),
         median_us=("time_ns", lambda t: float(np.median(t)) / 1e3),
         jump_max=("step_jump", "max"))

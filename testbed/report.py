@@ -130,7 +130,7 @@ def _glossary(columns: list[str]) -> list[str]:
         if c in SUMMARY_GLOSSARY:
             unit, doc = SUMMARY_GLOSSARY[c]
             lines.append(f"| `{c}` | {unit or '–'} | {doc} |")
-    return lines + [""]
+    return [*lines, ""]
 
 
 def write_report(run_dir: Path, baseline: str | None = None) -> Path:

@@ -434,8 +434,8 @@ class _Stop:
         return self
 
     def _handle(self, signum: int, frame: Any) -> None:
-        if self.flag:  # a second Ctrl-C: stop at once
-            raise KeyboardInterrupt
+        if self.flag:  # a second Ctrl-C: stop at once (KeyboardInterrupt)
+            signal.default_int_handler(signum, frame)
         self.flag = True
 
     def __exit__(self, *exc: object) -> None:

@@ -107,7 +107,7 @@ def test_sigkill_mid_run_then_resume_equals_uninterrupted(tmp_path, reference):
     _, err = refused.communicate(timeout=300)
     assert refused.returncode == 2 and "--resume" in err  # a used directory is refused
     resumed = _cli("run", str(config), "--out", str(run_dir), "--no-progress", "--resume")
-    out, err = resumed.communicate(timeout=600)
+    _, err = resumed.communicate(timeout=600)
     assert resumed.returncode == 0, err
     frame = pd.read_parquet(run_dir / "trials.parquet")
     pd.testing.assert_frame_equal(_comparable(frame), _comparable(reference))
@@ -195,3 +195,34 @@ def test_verify_reproduces_every_stored_verdict(tmp_path, reference):
     Results(tampered).write(run_dir / "trials.parquet")
     mismatches, _ = reverify(run_dir)
     assert len(mismatches) == 1
+
+
+def test_compare_flags_nothing_between_two_runs_and_flags_a_regression(tmp_path, reference):
+    import testbed
+    from testbed.compare import compare_runs
+    from testbed.shards import write_metadata
+
+    second = testbed.run(_config(tmp_path), out=tmp_path / "b").frame
+    run_a = tmp_path / "a"
+    Results(reference).write(run_a / "trials.parquet")
+    write_metadata(run_a, {"config_sha256": "x"})
+    table = compare_runs(run_a, tmp_path / "b", time_tolerance=2.0)
+    assert len(table) == 3 and (table["flags"] == "").all(), table
+    slower = second.copy()  # an injected regression: dls 10× slower, arm_angle fails 20 %
+    slower.loc[slower["variant"] == "dls", "time_ns"] *= 10
+    fails = slower.index[(slower["variant"] == "arm_angle") & (slower["task"] == "random_poses")]
+    slower.loc[fails[: len(fails) // 5], "verified"] = False
+    Results(slower).write(tmp_path / "c" / "trials.parquet")
+    write_metadata(tmp_path / "c", {"config_sha256": "x"})
+    flags = compare_runs(run_a, tmp_path / "c", time_tolerance=2.0).set_index(
+        ["variant", "task"])["flags"]
+    assert "median time" in flags[("dls", "random_poses")]
+    assert "verified" in flags[("arm_angle", "random_poses")]
+    assert flags[("arm_angle", "sweep")] == ""
+
+
+def test_config_reference_is_current():
+    from testbed.config_docs import config_reference
+
+    assert (ROOT / "docs" / "configs.md").read_text() == config_reference(), \
+        "docs/configs.md is stale: python -m testbed config --schema > docs/configs.md"

@@ -44,9 +44,9 @@ def task_kinds() -> dict[str, TaskKind]:
         try:
             cls = point.load()
             if not (isinstance(cls, type) and issubclass(cls, TaskKind)):
-                raise TypeError(f"{point.value} is not a TaskKind subclass")
+                raise ConfigError(f"{point.value} is not a TaskKind subclass")
             if cls.kind in kinds:
-                raise ValueError(f"task kind {cls.kind!r} is already registered")
+                raise ConfigError(f"task kind {cls.kind!r} is already registered")
             kinds[cls.kind] = cls()
         except Exception as exc:
             _PROBLEMS[point.name] = f"{type(exc).__name__}: {exc}"

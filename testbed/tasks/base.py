@@ -146,7 +146,9 @@ class TaskKind(ABC):
     def run_interleaved(self, solvers: list[tuple[str, Any]], inst: TaskInstance,
                         span: tuple[int, int], ctx: RunContext) -> dict[str, dict[str, Any]]:
         """Interleaved timing (only where ``interleavable``): per variant, trial columns."""
-        raise NotImplementedError(f"task kind {self.kind!r} has no interleaved mode")
+        from testbed.errors import ConfigError
+
+        raise ConfigError(f"task kind {self.kind!r} has no interleaved mode")
 
     @abstractmethod
     def summarize(self, group: pd.DataFrame, budget: float) -> dict[str, Any]:
