@@ -25,6 +25,22 @@ The contract around ``_solve`` (kept by this base class, so a subclass needs non
   (:class:`CapturedOutput`) and put into ``result.info["stdout"]`` instead of the terminal.
 * Options: :func:`option` takes ``bounds=(lo, hi)`` (inclusive, None for open); every float
   option must also be finite. :meth:`Solver.parse_options` enforces both.
+* Time budget: ``solve``, ``solve_batch`` (per row) and ``solve_trajectory`` (per target) take
+  a keyword ``time_budget`` (seconds of wall-clock time, ``0 < time_budget ≤ 3600`` and finite,
+  else :class:`~testbed.errors.InvalidInputError` naming ``time_budget``; None: no budget). The
+  base class turns it into an absolute deadline on the :func:`time.perf_counter` clock just
+  before ``_solve`` runs: ``_solve`` reads it as ``self.deadline`` (None: no deadline; the
+  budget itself is ``self.time_budget``) or through :meth:`Solver._time_left` and
+  :meth:`Solver._past_deadline`, so no subclass's ``_solve`` signature changes. A solver's own
+  clock option (``option_time_budget``, e.g. ``time_budget`` of ``pinocchio_dls``) starts at the
+  same moment; the effective deadline is the earlier of the two. Solvers that iterate or restart
+  (``honours_deadline = True``) stop at the deadline between iterations, restarts or library
+  calls and return their best configuration so far with ``Status.NOT_CONVERGED``, a message
+  naming the time budget and ``info["deadline_hit"] = True``; a closed form may ignore it (it
+  ends in microseconds). Whenever a deadline was in force the answer's ``info`` also carries
+  ``elapsed_s`` (seconds from just before ``_solve`` until it returned, on the same clock) and
+  ``deadline_hit``. A solve that stops on a clock is not reproducible:
+  :meth:`Solver.is_deterministic` says whether a given budget makes it so.
 """
 
 from __future__ import annotations
@@ -38,6 +54,7 @@ import math
 import os
 import sys
 import tempfile
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -48,7 +65,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from testbed.errors import SolverError, TestbedError
+from testbed.errors import InvalidInputError, SolverError, TestbedError
 from testbed.poses import check_joints, check_pose, check_poses, valid_joint_rows, valid_pose_rows
 from testbed.robots import Robot
 
@@ -143,6 +160,31 @@ def missing_package(pip_name: str, error: str | None) -> str | None:
     return f"package {pip_name} not installed (pip install 'ik-testbed[peers]'): {error}"
 
 
+_clock = time.perf_counter
+"""The clock of every deadline (:func:`time.perf_counter`, seconds); tests may replace it."""
+
+MAX_TIME_BUDGET = 3600.0
+"""Largest ``time_budget`` (s) a solve accepts (the experiment configuration's bound)."""
+
+
+def check_time_budget(time_budget: Any) -> float | None:
+    """A solve's ``time_budget`` (s) as a float, or None for no budget.
+
+    Raises :class:`~testbed.errors.InvalidInputError` naming ``time_budget`` unless it is None
+    or a real number (not a bool) that is finite, > 0 and ≤ :data:`MAX_TIME_BUDGET`."""
+    if time_budget is None:
+        return None
+    if isinstance(time_budget, (bool, np.bool_)) or not isinstance(
+            time_budget, (int, float, np.integer, np.floating)):
+        raise InvalidInputError(f"time_budget must be a number of seconds or None, got "
+                                f"{type(time_budget).__name__} {time_budget!r}")
+    value = float(time_budget)
+    if not (math.isfinite(value) and 0.0 < value <= MAX_TIME_BUDGET):
+        raise InvalidInputError(f"time_budget must be finite, > 0 and ≤ {MAX_TIME_BUDGET:g} s, "
+                                f"got {time_budget!r}")
+    return value
+
+
 def check_target(target: ArrayLike) -> NDArray[np.float64]:
     """The target contract (:func:`testbed.poses.check_pose`) under the name ``target``."""
     return check_pose(target, "target")
@@ -228,8 +270,19 @@ class Solver(ABC):
     description: ClassVar[str]
     Options: ClassVar[type] = NoOptions
     deterministic: ClassVar[bool] = True
-    """Whether equal (target, seed) always give the same answer (False for time-limited
-    randomised searches such as TRAC-IK)."""
+    """Whether equal (target, seed, options) give the same answer when no clock limits the
+    solve (False for searches that always run on a clock, such as TRAC-IK, or draw from a
+    generator outside the solver's control). Whether a given solve is reproducible is
+    :meth:`is_deterministic`, which also counts the time budget."""
+    honours_deadline: ClassVar[bool] = False
+    """Whether ``_solve`` stops at the deadline of a ``time_budget`` (iterative solvers and
+    searches with restarts); a closed form leaves it False and ignores the budget."""
+    deadline: float | None = None
+    """Absolute deadline (:func:`time.perf_counter` seconds) of the solve in progress, set by
+    the base class around ``_solve``; None when no budget applies."""
+    time_budget: float | None = None
+    """The interface ``time_budget`` (s) of the solve in progress (None: none given)."""
+    _deadline_hit: bool = False
     tolerance: ClassVar[str] = "default"
     """The verification profile (:data:`testbed.TOLERANCES`) the solver's own acceptance test
     matches; the conformance suite holds its claims to it."""
@@ -282,28 +335,90 @@ class Solver(ABC):
                 raise SolverError(
                     f"solver {cls.name!r}: option {key}={value!r} is not one of {list(choices)}"
                 )
-            values[key] = _coerce(cls.name, key, value, default)
+            values[key] = _coerce(cls.name, key, value, default,
+                                  fields[key].metadata.get("bounds") is not None)
             _check_bounds(cls.name, key, values[key], fields[key].metadata.get("bounds"))
         return cls.Options(**values)
 
+    # -------------------------------------------------------------- time budget
+    def option_time_budget(self) -> float | None:
+        """The solver's own clock option (s) for one solve, None if it has none or it is unset
+        (default: none). It starts with the interface budget; the earlier deadline wins."""
+        return None
+
+    def clock_limited(self, time_budget: float | None = None) -> bool:
+        """Whether a solve given ``time_budget`` (s, or None) may stop on a clock: the
+        interface budget of a solver that honours it, or the solver's own clock option."""
+        return (time_budget is not None and self.honours_deadline) or \
+            self.option_time_budget() is not None
+
+    def is_deterministic(self, time_budget: float | None = None) -> bool:
+        """Whether equal (target, seed) give equal answers from this solver, as configured,
+        when solved with ``time_budget`` (s, or None): :attr:`deterministic` and no clock
+        (:meth:`clock_limited`). With no budget at all, iterative solvers stop on their
+        iteration caps only, so they are deterministic."""
+        return self.deterministic and not self.clock_limited(time_budget)
+
+    def _time_left(self) -> float:
+        """Seconds left before the current solve's deadline (may be negative; ``inf`` with no
+        deadline)."""
+        deadline = self.deadline
+        return math.inf if deadline is None else deadline - _clock()
+
+    def _past_deadline(self) -> bool:
+        """Whether the current solve's deadline has passed (False with no deadline); a True
+        answer is recorded, and the result's ``info["deadline_hit"]`` is then True."""
+        deadline = self.deadline
+        if deadline is None or _clock() <= deadline:
+            return False
+        self._deadline_hit = True
+        return True
+
     # -------------------------------------------------------------- solving
-    def solve(self, target: ArrayLike, seed: ArrayLike | None = None) -> IKResult:
+    def solve(self, target: ArrayLike, seed: ArrayLike | None = None, *,
+              time_budget: float | None = None) -> IKResult:
         """Solve IK for ``target`` (tip pose in the base frame) starting from ``seed``.
 
         ``seed`` defaults to the mid-range configuration. A target or seed that breaks the input
         contract (module docstring) raises :class:`~testbed.errors.InvalidPoseError` or
         :class:`~testbed.errors.InvalidJointsError`; an unreachable target is a normal result,
         and so is a failure inside the solver (``Status.ERROR`` with the exception's message).
+        ``time_budget`` (s, or None) sets the solve's deadline (module docstring); a bad value
+        raises :class:`~testbed.errors.InvalidInputError`.
         """
+        budget = check_time_budget(time_budget)
         target = check_pose(target, "target")
         seed_q = self.robot.neutral if seed is None else check_joints(seed, self.robot.nq, "seed")
-        return self._run(target, seed_q)
+        return self._run(target, seed_q, budget)
 
-    def _run(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
-        """``_solve`` on validated input, with foreign exceptions and stdout noise contained
-        and the answer's form checked (:func:`_checked_result`). numpy's floating-point
-        warnings (overflow on a target 1e300 m away) are not printed: the answer is verified by
-        the harness either way."""
+    def _run(self, target: NDArray[np.float64], seed: NDArray[np.float64],
+             time_budget: float | None = None) -> IKResult:
+        """``_solve`` on validated input (and a checked ``time_budget``), with foreign
+        exceptions and stdout noise contained and the answer's form checked
+        (:func:`_checked_result`). numpy's floating-point warnings (overflow on a target 1e300 m
+        away) are not printed: the answer is verified by the harness either way."""
+        own = self.option_time_budget()
+        if time_budget is None and own is None:
+            return self._run_unlimited(target, seed)
+        self.time_budget = time_budget
+        self._deadline_hit = False
+        start = _clock()
+        budget = own if time_budget is None else time_budget if own is None else \
+            min(own, time_budget)
+        self.deadline = start + budget
+        try:
+            result = self._run_unlimited(target, seed)
+        finally:
+            elapsed = _clock() - start
+            self.deadline = self.time_budget = None
+        hit = bool(result.info.get("deadline_hit", False)) or self._deadline_hit
+        self._deadline_hit = False
+        return IKResult(result.q, result.status, result.iterations, result.message,
+                        {**result.info, "elapsed_s": elapsed, "deadline_hit": hit})
+
+    def _run_unlimited(self, target: NDArray[np.float64], seed: NDArray[np.float64]
+                       ) -> IKResult:
+        """:meth:`_run` without the deadline bookkeeping (``self.deadline`` as it is)."""
         capture = None
         try:
             with np.errstate(all="ignore"):
@@ -330,7 +445,8 @@ class Solver(ABC):
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
         """Solve one validated target from one validated seed."""
 
-    def solve_batch(self, targets: ArrayLike, seeds: ArrayLike | None = None
+    def solve_batch(self, targets: ArrayLike, seeds: ArrayLike | None = None, *,
+                    time_budget: float | None = None
                     ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
         """Solve N targets ``(N, 4, 4)`` from N seeds ``(N, nq)`` (or one ``(nq,)`` seed for
         all; default the mid-range configuration), row by row exactly as :meth:`solve` would.
@@ -340,13 +456,15 @@ class Solver(ABC):
         6 error); a row is NaN where ``solve`` returns no configuration. A row whose target or
         seed breaks the input contract gets code 4 and leaves the other rows untouched; only a
         batch of the wrong shape or type as a whole raises :class:`~testbed.errors.
-        InvalidPoseError` / :class:`~testbed.errors.InvalidJointsError`.
+        InvalidPoseError` / :class:`~testbed.errors.InvalidJointsError`. ``time_budget`` (s, or
+        None) applies to each row separately, as in :meth:`solve`.
         """
+        budget = check_time_budget(time_budget)
         rows, seed_rows, ok = self._batch_input(targets, seeds)
         q = np.full((len(rows), self.robot.nq), np.nan)
         status = np.full(len(rows), BATCH_CODES[Status.INVALID_INPUT], dtype=np.int64)
         for i in np.flatnonzero(ok):
-            result = self._run(rows[i], seed_rows[i])
+            result = self._run(rows[i], seed_rows[i], budget)
             status[i] = BATCH_CODES[result.status]
             if result.q is not None:
                 q[i] = result.q
@@ -366,20 +484,23 @@ class Solver(ABC):
         return rows, seed_rows, ok
 
     def solve_trajectory(
-        self, targets: Sequence[ArrayLike] | NDArray[np.float64], seed: ArrayLike | None = None
+        self, targets: Sequence[ArrayLike] | NDArray[np.float64], seed: ArrayLike | None = None,
+        *, time_budget: float | None = None
     ) -> list[IKResult]:
         """Solve targets in order, warm-starting each from the previous answer.
 
         Every target is checked before the first is solved (:func:`testbed.poses.check_poses`:
         a bad one raises :class:`~testbed.errors.InvalidPoseError` naming its index). When an
         answer has no ``q``, the next target starts from the last returned ``q``.
+        ``time_budget`` (s, or None) applies to each target separately, as in :meth:`solve`.
         """
+        budget = check_time_budget(time_budget)
         poses = check_poses(targets, "targets")
         current = self.robot.neutral if seed is None else check_joints(seed, self.robot.nq,
                                                                        "seed")
         results = []
         for target in poses:
-            result = self._run(target, current)
+            result = self._run(target, current, budget)
             results.append(result)
             if result.q is not None:
                 current = result.q
@@ -460,8 +581,17 @@ def _span(key: str, bounds: tuple[float | None, float | None]) -> str:
     return f"{shown(bounds[0], '−∞')} ≤ {key} ≤ {shown(bounds[1], '∞')}"
 
 
-def _coerce(solver: str, key: str, value: Any, default: Any) -> Any:
-    """Coerce ``value`` to the type of ``default`` (int → float allowed), or raise."""
+def _coerce(solver: str, key: str, value: Any, default: Any, numeric: bool = False) -> Any:
+    """Coerce ``value`` to the type of ``default`` (int → float allowed), or raise. A
+    ``numeric`` option (one with bounds) whose default is None takes None or a number (as a
+    float)."""
+    if default is None and numeric:
+        if value is None:
+            return None
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        raise SolverError(f"solver {solver!r}: option {key} expects a number or None, got "
+                          f"{value!r}")
     if default is None or (isinstance(default, str) and isinstance(value, str)):
         return value
     if isinstance(default, bool):

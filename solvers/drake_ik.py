@@ -23,7 +23,17 @@ robot's limits: an excess up to the minor tolerance (SNOPT's stated accuracy on 
 rad per joint by default) is clipped into the limits and reported in ``info["clipped"]``; a
 larger one is ``Status.JOINT_LIMITS``. The iteration limits are SNOPT 7's defaults ("Major
 iterations limit" 1000, "Iterations limit" 10 000; identical answers to leaving them unset on
-200 targets), set explicitly so that they are bounded options. No time limit is set.
+200 targets), set explicitly so that they are bounded options. No time limit is set by
+default.
+
+Time budget: the interface ``time_budget`` (:meth:`solvers.base.Solver.solve`) is honoured
+through a callback on the program (``AddVisualizationCallback``, which SNOPT's user function
+calls at every evaluation of the constraints) that raises once the deadline has passed; Drake
+turns that into SNOPT's termination and a ``RuntimeError`` after it, and the solve ends as
+``not_converged`` at the last evaluated q with ``info["deadline_hit"]``. (SNOPT's own "Time
+limit" option had no effect with the SNOPT pydrake ships: on 20 far targets a 0.1 ms limit left
+the times unchanged, up to 17 ms; with the callback a 1 ms budget ended every solve within
+1.9 ms.) Without a budget no callback is added.
 """
 
 from __future__ import annotations
@@ -71,6 +81,7 @@ class DrakeSolver(Solver):
     description = "Drake InverseKinematics NLP (position, orientation, limits), SNOPT " \
                   "(extra: peers)"
     Options = DrakeOptions
+    honours_deadline = True
 
     @classmethod
     def skip(cls) -> str | None:
@@ -124,7 +135,27 @@ class DrakeSolver(Solver):
 
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
         prog, q = self.program(target, seed)
-        result = self._snopt.Solve(prog, seed, self._solver_options)
+        if self.deadline is not None:
+            if self._past_deadline():
+                return IKResult(seed.copy(), Status.NOT_CONVERGED, 0, "time budget reached "
+                                "before SNOPT started")
+            last = [seed]
+
+            def stop_at_deadline(x: NDArray[np.float64]) -> None:
+                last[0] = x
+                if self._past_deadline():
+                    raise _DeadlineReached("time budget reached")
+
+            prog.AddVisualizationCallback(stop_at_deadline, q)
+            try:
+                result = self._snopt.Solve(prog, seed, self._solver_options)
+            except RuntimeError:
+                if not self._deadline_hit:
+                    raise
+                return IKResult(np.array(last[0], dtype=np.float64), Status.NOT_CONVERGED, 0,
+                                "SNOPT stopped: time budget reached")
+        else:
+            result = self._snopt.Solve(prog, seed, self._solver_options)
         answer = result.GetSolution(q)
         status = result.get_solution_result()
         if not result.is_success():
@@ -138,3 +169,7 @@ class DrakeSolver(Solver):
                             {"clipped": excess})
         return IKResult(answer, Status.JOINT_LIMITS, 0, f"SNOPT called it feasible, but it is "
                         f"{excess:.3g} rad beyond a joint limit")
+
+
+class _DeadlineReached(Exception):
+    """Raised in SNOPT's user function to stop a solve at its deadline."""

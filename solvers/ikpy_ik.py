@@ -14,6 +14,13 @@ checked at set-up to be no wider than the robot's. IKPy returns a configuration 
 flag, so the claim is decided here: IKPy's own forward kinematics within the default tolerance
 profile (1e-5 m, 1e-4 rad) and the answer within the robot's limits (one FK and one limit test
 of the one answer), which the harness then verifies independently.
+
+Time budget: SciPy's ``least_squares`` has no time limit. With an interface ``time_budget``
+(:meth:`solvers.base.Solver.solve`) the chain's ``forward_kinematics``, which IKPy's objective
+calls once per function evaluation, is wrapped for that solve to raise once the deadline has
+passed; the solve then ends as ``not_converged`` at the last evaluated configuration (clipped
+into the limits) with ``info["deadline_hit"]``. ``iterations`` is the number of objective
+evaluations in that case (0 otherwise: IKPy does not report them).
 """
 
 from __future__ import annotations
@@ -58,6 +65,7 @@ class IKPySolver(Solver):
     description = "IKPy optimisation IK (SciPy least_squares, bounded) on the chain URDF " \
                   "(extra: peers)"
     Options = IKPyOptions
+    honours_deadline = True
 
     @classmethod
     def skip(cls) -> str | None:
@@ -84,6 +92,38 @@ class IKPySolver(Solver):
         budget = self.options.optimizer_budget
         self._budget = {"optimizer_budget": budget} if budget else {}
 
+    def _solve_until_deadline(self, target: NDArray[np.float64], start: NDArray[np.float64]
+                              ) -> IKResult | None:
+        """IKPy's solve with the deadline checked at every objective evaluation: the answer's
+        full joint vector in ``self._last_full`` (None returned), or the result of a solve
+        stopped by the deadline."""
+        chain = self.chain
+        fk = type(chain).forward_kinematics
+        evaluations = [0]
+
+        def checked_fk(joints: NDArray[np.float64], *args: object, **kwargs: object) -> object:
+            evaluations[0] += 1
+            if self._past_deadline():
+                raise _DeadlineReached
+            self._last_full = joints
+            return fk(chain, joints, *args, **kwargs)
+
+        self._last_full = start
+        chain.forward_kinematics = checked_fk  # type: ignore[method-assign]
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                self._last_full = chain.inverse_kinematics_frame(
+                    target, initial_position=start, orientation_mode="all", **self._budget)
+        except _DeadlineReached:
+            q = np.clip(np.asarray(self._last_full, dtype=np.float64)[self._active],
+                        self.robot.lower, self.robot.upper)
+            return IKResult(q, Status.NOT_CONVERGED, evaluations[0],
+                            "time budget reached during IKPy's optimisation")
+        finally:
+            del chain.forward_kinematics
+        return None
+
     def _fk(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         full = self._full.copy()
         full[self._active] = q
@@ -92,10 +132,16 @@ class IKPySolver(Solver):
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
         start = self._full.copy()
         start[self._active] = seed
-        with warnings.catch_warnings():  # a seed on a bound is nudged inside with a warning
-            warnings.simplefilter("ignore", UserWarning)
-            full = self.chain.inverse_kinematics_frame(target, initial_position=start,
-                                                       orientation_mode="all", **self._budget)
+        if self.deadline is not None:
+            stopped = self._solve_until_deadline(target, start)
+            if stopped is not None:
+                return stopped
+            full = self._last_full
+        else:
+            with warnings.catch_warnings():  # a seed on a bound is nudged inside with a warning
+                warnings.simplefilter("ignore", UserWarning)
+                full = self.chain.inverse_kinematics_frame(target, initial_position=start,
+                                                           orientation_mode="all", **self._budget)
         q = np.asarray(full, dtype=np.float64)[self._active]
         pose = self.chain.forward_kinematics(full)
         opt = self.options
@@ -107,3 +153,7 @@ class IKPySolver(Solver):
             return IKResult(q, Status.JOINT_LIMITS, 0, f"on the target (IKPy forward kinematics) "
                             f"but {excess:.3g} rad beyond a joint limit")
         return IKResult(q, Status.SOLVED, 0, "converged (IKPy forward kinematics)")
+
+
+class _DeadlineReached(Exception):
+    """Raised from IKPy's objective to stop a solve at its deadline."""

@@ -24,6 +24,11 @@ solutions are taken as exact, shifted by 2π into the joint range where needed, 
 the joint limits in one compiled pass (:func:`nearest_inside`; about 0.3 µs, where the same in
 numpy took ~5 µs, more than the library's own solve); the harness verifies every answer
 afterwards (:func:`testbed.verify`), so an inexact "exact" solution shows as a false success.
+
+Time budget: with ``lock = scan`` the deadline of the interface ``time_budget``
+(:meth:`solvers.base.Solver.solve`) is checked before every locked value after the first; a
+scan stopped there ends as ``not_converged`` ("time budget reached", ``info["deadline_hit"]``).
+With ``lock = seed`` a solve is one closed form (microseconds) and the budget is ignored.
 """
 
 from __future__ import annotations
@@ -66,6 +71,7 @@ class LockedJointSolver(Solver):
     """
 
     Options = LockedOptions
+    honours_deadline = True  # with lock = scan (see clock_limited)
     solutions_include_locked: bool = True
 
     def __init__(self, robot: Robot, options: LockedOptions | None = None) -> None:
@@ -93,6 +99,10 @@ class LockedJointSolver(Solver):
             if reason is not None:
                 raise SolverError(f"{self.name} cannot solve {robot.name} with joint "
                                   f"{opt.locked_joint} locked: {reason}")
+
+    def clock_limited(self, time_budget: float | None = None) -> bool:
+        """Only a scan stops at the deadline; ``lock = seed`` is one closed form."""
+        return time_budget is not None and self.options.lock == "scan"
 
     @classmethod
     def check_robot(cls, robot: Robot) -> None:
@@ -176,6 +186,10 @@ class LockedJointSolver(Solver):
         any_exact = False
         attempt = 0
         for attempt, value in enumerate(self._lock_values(start), start=1):
+            if attempt > 1 and self._past_deadline():
+                return IKResult(None, Status.NOT_CONVERGED, attempt - 1,
+                                f"time budget reached after {attempt - 1} locked value(s)" + note,
+                                {"lock_attempts": attempt - 1})
             qs = self._exact_solutions(self.library_for(value), value, target)
             if not len(qs):
                 continue

@@ -7,7 +7,10 @@ model is compiled from the robot's own chain URDF (see :mod:`testbed.robots.mujo
 continuous joints are unlimited there and wrapped into their range after each step
 (``Robot.into_limits``), so they may cross ±π.
 
-A solve stops at ``max_iterations`` or ``time_budget`` (both bounded, ``MinkOptions``). When the
+A solve stops at ``max_iterations`` (bounded, ``MinkOptions``), or earlier at the deadline of
+its time budget (the interface ``time_budget`` of :meth:`solvers.base.Solver.solve` and/or the
+option ``time_budget``; the earlier deadline wins), checked before every QP. With neither (the
+option's default is None) only the iteration cap stops a solve and it is deterministic. When the
 QP backend finds no solution (mink's ``NoSolutionFound``, e.g. for a target kilometres away)
 the solve ends as ``not_converged`` with the configuration reached so far and the backend's
 message; any other exception becomes ``Status.ERROR`` in :class:`~solvers.base.Solver`.
@@ -15,7 +18,6 @@ message; any other exception becomes ``Status.ERROR`` in :class:`~solvers.base.S
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,7 +51,9 @@ class MinkOptions:
     rotation_eps: float = option(1e-6, "convergence threshold on the rotation error (rad)",
                                  bounds=(1e-15, 1.0))
     max_iterations: int = option(200, "QP iterations per solve", bounds=(1, 100_000))
-    time_budget: float = option(0.05, "time budget for one solve (s)", bounds=(1e-6, 60.0))
+    time_budget: float | None = option(None, "time budget for one solve (s) (None: none; the "
+                                             "interface time_budget also applies, the earlier "
+                                             "deadline wins)", bounds=(1e-6, 60.0))
 
 
 class MinkSolver(Solver):
@@ -58,6 +62,10 @@ class MinkSolver(Solver):
     name = "mink"
     description = "mink differential-IK QP (FrameTask + ConfigurationLimit) iterated, MuJoCo FK"
     Options = MinkOptions
+    honours_deadline = True
+
+    def option_time_budget(self) -> float | None:
+        return self.options.time_budget
 
     @classmethod
     def skip(cls) -> str | None:
@@ -78,7 +86,6 @@ class MinkSolver(Solver):
 
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
         opt = self.options
-        deadline = time.perf_counter() + opt.time_budget
         conf, task = self._configuration, self._task
         task.set_target(mink.SE3.from_matrix(target))
         q = self.robot.into_limits(seed)
@@ -88,7 +95,7 @@ class MinkSolver(Solver):
             if np.linalg.norm(err[:3]) < opt.position_eps and \
                     np.linalg.norm(err[3:]) < opt.rotation_eps:
                 return IKResult(conf.q.copy(), Status.SOLVED, it, "converged")
-            if it == opt.max_iterations or time.perf_counter() > deadline:
+            if it == opt.max_iterations or self._past_deadline():
                 break
             try:
                 velocity = mink.solve_ik(conf, [task], opt.dt, opt.qp_solver, opt.damping,
@@ -99,4 +106,4 @@ class MinkSolver(Solver):
             # mink's ConfigurationLimit lets q overshoot a limit by ~1e-7 rad: clamp like DLS
             conf.update(self.robot.into_limits(conf.integrate(velocity, opt.dt)))
         return IKResult(conf.q.copy(), Status.NOT_CONVERGED, it,
-                        "iteration or time budget exhausted")
+                        "time budget reached" if self._deadline_hit else "iteration cap reached")

@@ -9,7 +9,8 @@ documentation: the QP backend via qpsolvers, ``daqp`` when installed (the one Pi
 pick first), else ``osqp``; Pink's default Levenberg-Marquardt damping 1e-12. The model is the
 robot's own Pinocchio model (Pink is built on Pinocchio), with its own ``Data``. Stops when the
 task error is below ``position_eps``/``rotation_eps`` or after ``max_iterations`` (an iteration
-cap, no clock: deterministic).
+cap, no clock: deterministic), or earlier at the deadline of the interface ``time_budget``
+(:meth:`solvers.base.Solver.solve`), checked before every QP.
 """
 
 from __future__ import annotations
@@ -61,6 +62,7 @@ class PinkSolver(Solver):
     description = "Pink differential-IK QP (FrameTask + ConfigurationLimit) iterated, " \
                   "Pinocchio (extra: peers)"
     Options = PinkOptions
+    honours_deadline = True
 
     @classmethod
     def skip(cls) -> str | None:
@@ -95,7 +97,7 @@ class PinkSolver(Solver):
             if np.linalg.norm(err[:3]) < opt.position_eps and \
                     np.linalg.norm(err[3:]) < opt.rotation_eps:
                 return IKResult(configuration.q.copy(), Status.SOLVED, it, "converged")
-            if it == opt.max_iterations:
+            if it == opt.max_iterations or self._past_deadline():
                 break
             try:
                 velocity = pink.solve_ik(configuration, [task], opt.dt, solver=opt.qp_solver,
@@ -107,4 +109,4 @@ class PinkSolver(Solver):
             configuration.update(np.clip(configuration.integrate(velocity, opt.dt),
                                          robot.lower, robot.upper))
         return IKResult(configuration.q.copy(), Status.NOT_CONVERGED, it,
-                        "iteration cap reached")
+                        "time budget reached" if self._deadline_hit else "iteration cap reached")

@@ -23,7 +23,9 @@ verifies 85 % / 78 % in ~80 µs, the limits then being kept by the clamping alon
 follows the null-space form, with 200 calls; the other is worth running as a variant.
 
 A solve ends within ``max_calls × iterations`` DLS iterations (at most 10⁶ within the options'
-bounds: 5 s here on an unreachable target). The tolerances are half the default profile's
+bounds: 5 s here on an unreachable target), or earlier at the deadline of the interface
+``time_budget`` (:meth:`solvers.base.Solver.solve`), checked between calls (one call of 20
+iterations takes ~25 µs here). The tolerances are half the default profile's
 because PyBullet's link frames agree with Pinocchio's only to ~3e-8 m; the harness verifies
 every answer with Pinocchio anyway.
 """
@@ -76,6 +78,7 @@ class PyBulletSolver(Solver):
     description = "PyBullet calculateInverseKinematics (DLS, null-space limits), iterated " \
                   "(extra: peers)"
     Options = PyBulletOptions
+    honours_deadline = True
     # Bullet's C++ code reports on stdout (b3Warning), as its URDF importer does at load: what
     # it prints while solving goes to info["stdout"]
     captures_stdout = True
@@ -146,8 +149,12 @@ class PyBulletSolver(Solver):
                     _angle_between(quaternion, orientation) <= opt.rotation_tolerance:
                 return IKResult(np.array(q), Status.SOLVED, call * opt.iterations,
                                 "converged (PyBullet forward kinematics)", {"calls": call})
+            if call < opt.max_calls and self._past_deadline():
+                return IKResult(np.array(q), Status.NOT_CONVERGED, call * opt.iterations,
+                                f"time budget reached after {call} calls", {"calls": call})
         return IKResult(np.array(q), Status.NOT_CONVERGED, opt.max_calls * opt.iterations,
-                        f"not within tolerance after {opt.max_calls} calls")
+                        f"not within tolerance after {opt.max_calls} calls",
+                        {"calls": opt.max_calls})
 
 
 def _angle_between(a: tuple, b: list) -> float:

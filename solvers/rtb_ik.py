@@ -22,6 +22,14 @@ Restarts draw from the C++ extension's random generator, whose state carries ove
 calls: equal (target, seed) can give different answers, so the solvers are marked
 non-deterministic. A solve ends within ``ilimit × slimit`` iterations (at most 10⁶ within the
 options' bounds: 3.5 s for ``ik_LM``, 14 s for ``ik_NR`` here on an unreachable target).
+
+Time budget: the toolbox has no time limit. With an interface ``time_budget``
+(:meth:`solvers.base.Solver.solve`) the searches are run one per call (``slimit = 1``: the
+first from the seed, the later ones from configurations drawn uniformly within the robot's
+limits by a generator of this solver, as the toolbox draws its own), and the deadline is checked
+between searches; ``iterations`` and ``info["searches"]`` count them all. A search of 30
+iterations takes ~0.1 ms here, so a solve ends within about one search of its deadline.
+Without a budget a solve is the toolbox's single call, unchanged.
 """
 
 from __future__ import annotations
@@ -71,6 +79,7 @@ class RTBSolver(Solver):
 
     Options = RTBOptions
     deterministic = False  # random restarts from the extension's global generator
+    honours_deadline = True
     method: ClassVar[str]
     extra: ClassVar[dict[str, Any]] = {}
 
@@ -87,8 +96,11 @@ class RTBSolver(Solver):
         check_library_model(self.name, robot, lambda q: self.ets.fkine(q).A)
         check_library_limits(self.name, robot, *self.ets.qlim)
         self._call = getattr(self.ets, self.method)
+        self._rng = np.random.default_rng()
 
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
+        if self.deadline is not None:
+            return self._solve_sliced(target, seed)
         opt = self.options
         sol = self._call(target, q0=seed, ilimit=opt.ilimit, slimit=opt.slimit, tol=opt.tol,
                          **self.extra)
@@ -97,6 +109,26 @@ class RTBSolver(Solver):
             return IKResult(sol.q, Status.SOLVED, sol.iterations, "converged", info)
         return IKResult(sol.q, Status.NOT_CONVERGED, sol.iterations,
                         f"no solution in {sol.searches} searches", info)
+
+    def _solve_sliced(self, target: NDArray[np.float64], seed: NDArray[np.float64]
+                      ) -> IKResult:
+        """The searches one call at a time, the deadline checked between them."""
+        opt = self.options
+        iterations = 0
+        start = seed
+        for search in range(1, opt.slimit + 1):
+            sol = self._call(target, q0=start, ilimit=opt.ilimit, slimit=1, tol=opt.tol,
+                             **self.extra)
+            iterations += sol.iterations
+            info = {"searches": search, "residual": sol.residual}
+            if sol.success:
+                return IKResult(sol.q, Status.SOLVED, iterations, "converged", info)
+            if search < opt.slimit and self._past_deadline():
+                return IKResult(sol.q, Status.NOT_CONVERGED, iterations,
+                                f"no solution in {search} searches: time budget reached", info)
+            start = self.robot.random_q(self._rng)
+        return IKResult(sol.q, Status.NOT_CONVERGED, iterations,
+                        f"no solution in {opt.slimit} searches", info)
 
 
 class RTBLevenbergMarquardt(RTBSolver):

@@ -19,6 +19,12 @@ limits given to TRAC-IK are therefore the float32 values nearest *inside* the ro
 with no clipping.
 A continuous joint is a revolute joint limited to ``±continuous_range`` in the chain URDF,
 so KDL keeps it in that range (it does not cross ±π); its seed is wrapped into that range.
+
+Time budget: TRAC-IK's own ``timeout`` is its clock. With an interface ``time_budget``
+(:meth:`solvers.base.Solver.solve`) the timeout of the solve is the smaller of the two; pytracik
+fixes the timeout when its solver is built, so one TRAC-IK solver per timeout value is built on
+first use and kept (a small cache). A failure when the budget was the smaller is reported with
+``info["deadline_hit"]``.
 """
 
 from __future__ import annotations
@@ -65,6 +71,7 @@ class TracIKSolver(Solver):
     description = "TRAC-IK (KDL Newton + SQP, pytracik) on the chain URDF (extra: peers)"
     Options = TracIKOptions
     deterministic = False  # random restarts until a wall-clock timeout
+    honours_deadline = True
     captures_stdout = True  # NLopt prints "NaNs from NLOpt!!" on stdout: kept in info["stdout"]
 
     @classmethod
@@ -77,22 +84,41 @@ class TracIKSolver(Solver):
         if not (opt.timeout > 0 and opt.eps > 0):
             raise SolverError(f"trac_ik: options timeout and eps must be > 0, got "
                               f"{opt.timeout} and {opt.eps}")
-        self._solver = pytracik.TRAC_IK(robot.base, robot.tip, robot.chain.urdf, opt.timeout,
-                                        opt.eps, getattr(pytracik.SolveType, opt.solve_type))
-        lo, hi = limits_inside_float32(robot.lower, robot.upper)
-        pytracik.set_joint_limits(self._solver, lo.tolist(), hi.tolist())
+        self._limits32 = limits_inside_float32(robot.lower, robot.upper)
+        self._solvers: dict[float, object] = {}
+        self._solver = self._solver_for(opt.timeout)
         self._lo32 = np.asarray(pytracik.get_joint_lower_bounds(self._solver))
         self._hi32 = np.asarray(pytracik.get_joint_upper_bounds(self._solver))
         self._wrap = bool(np.any(getattr(robot, "continuous", False)))
+
+    def _solver_for(self, timeout: float) -> object:
+        """The pytracik solver with ``timeout`` (s), built on first use (at most 64 kept)."""
+        solver = self._solvers.get(timeout)
+        if solver is None:
+            if len(self._solvers) >= 64:
+                self._solvers = {self.options.timeout: self._solver}
+            robot, opt = self.robot, self.options
+            solver = pytracik.TRAC_IK(robot.base, robot.tip, robot.chain.urdf, timeout,
+                                      opt.eps, getattr(pytracik.SolveType, opt.solve_type))
+            pytracik.set_joint_limits(solver, *(v.tolist() for v in self._limits32))
+            self._solvers[timeout] = solver
+        return solver
 
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
         x, y, z, w = _quaternion_xyzw(target)
         if self._wrap:  # a continuous joint's seed is wrapped into its range, not clipped
             seed = self.robot.into_limits(seed)
         start = np.clip(seed, self._lo32, self._hi32)
-        out = pytracik.ik(self._solver, start, target[0, 3], target[1, 3], target[2, 3],
+        solver, by_budget = self._solver, False
+        budget = self.time_budget
+        if budget is not None and budget < self.options.timeout:
+            solver, by_budget = self._solver_for(budget), True
+        out = pytracik.ik(solver, start, target[0, 3], target[1, 3], target[2, 3],
                           x, y, z, w)
         if out[0] < 0:
+            if by_budget:
+                return IKResult(None, Status.NOT_CONVERGED, 0, f"TRAC-IK returned "
+                                f"{int(out[0])}: time budget reached", {"deadline_hit": True})
             return IKResult(None, Status.NOT_CONVERGED, 0, f"TRAC-IK returned {int(out[0])}")
         return IKResult(out[1:], Status.SOLVED, 0, "TRAC-IK converged")
 

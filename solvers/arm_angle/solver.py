@@ -55,7 +55,7 @@ from solvers.arm_angle.geometry import (
     srs_geometry,
 )
 from solvers.arm_angle.trajectory import MODES as TRACKING_MODES
-from solvers.base import IKResult, Solver, Status, check_target, option
+from solvers.base import IKResult, Solver, Status, check_target, check_time_budget, option
 from testbed.errors import InvalidInputError, InvalidPoseError, SolverError
 from testbed.poses import check_joints, check_pose, joint_rows, pose_batch, wrap_angle
 from testbed.robots import Robot
@@ -218,15 +218,21 @@ class ArmAngleSolver(Solver):
         self.compile_seconds = time.perf_counter() - start
 
     # ------------------------------------------------------------------ solving
-    def solve(self, target: ArrayLike, seed: ArrayLike | None = None) -> IKResult:
+    def solve(self, target: ArrayLike, seed: ArrayLike | None = None, *,
+              time_budget: float | None = None) -> IKResult:
         """Solve for ``target`` from ``seed`` (its branch and arm angle act as the previous
         configuration, Hu 2020 Sec. 3); see :meth:`Solver.solve` for the input contract.
+        ``time_budget`` is checked (:func:`solvers.base.check_time_budget`) and otherwise
+        ignored: the closed form (and the compiled grid scan of ``arm_angle_grid``, bounded by
+        its step) ends in microseconds with no iteration to cut short.
 
         A C-contiguous, aligned, writeable float64 array goes straight to the compiled kernel,
         which applies the whole contract itself (``kernels.bad_input``, the same rules and
         arithmetic as ``testbed.poses``); anything else is checked and copied once by
         :func:`testbed.poses.check_pose` / :func:`~testbed.poses.check_joints`, so every memory
         layout runs the same compiled code."""
+        if time_budget is not None:
+            check_time_budget(time_budget)
         if type(target) is not _NDARRAY or target.dtype is not _F64 or target.ndim != 2 \
                 or not target.flags.carray:
             target = check_pose(target, "target")
@@ -250,7 +256,8 @@ class ArmAngleSolver(Solver):
     _solve = solve  # validated input takes the same path
     _mode = K.MODE_OPTIMAL  # what the compiled entry point computes (see kernels.entry)
 
-    def solve_batch(self, targets: ArrayLike, seeds: ArrayLike | None = None
+    def solve_batch(self, targets: ArrayLike, seeds: ArrayLike | None = None, *,
+                    time_budget: float | None = None
                     ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
         """Solve N targets ``(N, 4, 4)`` from N seeds ``(N, 7)`` (or one ``(7,)`` seed for
         all; default the mid-range configuration) in one compiled, parallel call, each row
@@ -260,7 +267,9 @@ class ArmAngleSolver(Solver):
         BATCH_STATUSES`: 0 solved, 1 unreachable, 2 joint limits, 3 singular, 4 invalid input
         (the row's target or seed breaks the input contract; the other rows are unaffected).
         Rows of unreachable targets and invalid input are NaN. Only a batch of the wrong shape
-        or type as a whole raises."""
+        or type as a whole raises. ``time_budget`` is checked and ignored (as in
+        :meth:`solve`)."""
+        check_time_budget(time_budget)
         targets = pose_batch(targets, "targets")
         count = targets.shape[0]
         if seeds is None:
@@ -275,7 +284,8 @@ class ArmAngleSolver(Solver):
         return q, status
 
     # ------------------------------------------------------------------ near-S-R-S arms
-    def _solve_near_srs(self, target: ArrayLike, seed: ArrayLike | None = None) -> IKResult:
+    def _solve_near_srs(self, target: ArrayLike, seed: ArrayLike | None = None, *,
+                        time_budget: float | None = None) -> IKResult:
         """:meth:`solve` of a near-S-R-S arm (``near_srs``; it replaces ``solve`` on such an
         instance, so an exact S-R-S arm runs exactly the code above).
 
@@ -289,7 +299,7 @@ class ArmAngleSolver(Solver):
         independently) and ``geometry``: ψ,
         the branch and the feasible arm angles are those of the idealised geometry. (Kept
         lean: it adds about 1 µs to the solve's Python part.)"""
-        result = type(self).solve(self, target, seed)
+        result = type(self).solve(self, target, seed, time_budget=time_budget)
         if result.q is None:
             return result
         steps, perr, rerr = self._buffer[self._refine_slot].tolist()
@@ -305,8 +315,8 @@ class ArmAngleSolver(Solver):
         return IKResult(result.q, result.status, steps, message, info)
 
     def _trajectory_near_srs(self, targets: Sequence[ArrayLike] | NDArray[np.float64],
-                             seed: ArrayLike | None = None, continuity: str | None = None
-                             ) -> list[IKResult]:
+                             seed: ArrayLike | None = None, continuity: str | None = None,
+                             *, time_budget: float | None = None) -> list[IKResult]:
         """:meth:`solve_trajectory` of a near-S-R-S arm (it replaces it on such an instance):
         the tracking runs on the idealised geometry, then every configuration it returns is
         refined on the true model within the limits (:mod:`solvers.arm_angle.refine`); a
@@ -314,7 +324,8 @@ class ArmAngleSolver(Solver):
         recomputed from the refined configurations; ``refine_steps`` and ``geometry`` are
         added. (The continuity guarantees hold for the idealised configurations; refinement
         moves each by about the model's deviation from S-R-S.)"""
-        results = type(self).solve_trajectory(self, targets, seed, continuity)
+        results = type(self).solve_trajectory(self, targets, seed, continuity,
+                                              time_budget=time_budget)
         arr = np.asarray([np.asarray(t, dtype=np.float64) for t in targets])
         previous = self._neutral if seed is None else self.robot.check_q(seed, "seed")
         continuous = np.asarray(self.robot.continuous)
@@ -359,19 +370,21 @@ class ArmAngleSolver(Solver):
         return ok
 
     def solve_trajectory(self, targets: Sequence[ArrayLike] | NDArray[np.float64],
-                         seed: ArrayLike | None = None, continuity: str | None = None
-                         ) -> list[IKResult]:
+                         seed: ArrayLike | None = None, continuity: str | None = None, *,
+                         time_budget: float | None = None) -> list[IKResult]:
         """Solve ``targets`` in order from ``seed`` (the configuration before the first
         target; default mid-range) with the continuity mode ``continuity`` (default: the
         ``continuity`` option): ``"greedy"``, ``"global"`` or ``"none"``; see
         :mod:`solvers.arm_angle.trajectory` for what each guarantees. Steps are L∞ joint
         distances (rad); ``info`` reports each step, and ``discontinuity`` where a jump larger
-        than ``jump_threshold`` could not be avoided."""
+        than ``jump_threshold`` could not be avoided. ``time_budget`` is checked and ignored
+        (as in :meth:`solve`)."""
+        check_time_budget(time_budget)
         mode = self.options.continuity if continuity is None else continuity
         if mode not in TRACKING_MODES:
             raise SolverError(f"continuity: expected one of {TRACKING_MODES}, got {mode!r}")
         if mode == "none" or self._mode != K.MODE_OPTIMAL:
-            return super().solve_trajectory(targets, seed)
+            return super().solve_trajectory(targets, seed, time_budget=time_budget)
         arr = tracking.as_targets(targets)
         start = self._neutral if seed is None else check_joints(seed, self.robot.nq, "seed")
         opt = self.options
