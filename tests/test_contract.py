@@ -385,14 +385,15 @@ def _bounded_options():
                          ids=lambda v: v if isinstance(v, str) else getattr(v, "name", ""))
 def test_option_bounds_are_enforced(name, cls, field):
     bounds = field.metadata.get("bounds")
-    if isinstance(field.default, float):
+    # a bounded option defaulting to None (unset, e.g. a clock) takes floats
+    cast = float if field.default is None else type(field.default)
+    if cast is float:
         for bad in (float("nan"), float("inf")):
             with pytest.raises(SolverError, match="finite"):
                 cls.parse_options(**{field.name: bad})
     if bounds is None:
         return
     lo, hi = bounds
-    cast = type(field.default)
     for ok in (lo, hi):
         if ok is not None:
             cls.parse_options(**{field.name: cast(ok)})

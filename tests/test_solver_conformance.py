@@ -46,18 +46,16 @@ def test_random_reachable_targets_are_solved_and_verified(solver_name, robot_nam
 
 
 def test_deterministic_for_a_given_seed(solver_name):
-    """Equal (target, seed) give equal answers; a solver that also stops on a clock is given a
-    budget it never reaches, so its iteration cap decides (a clock is not deterministic)."""
-    import dataclasses
-
-    fields = {f.name for f in dataclasses.fields(solvers.solver_class(solver_name).Options)}
-    options = {"time_budget": 60.0} if "time_budget" in fields else {}
-    solver = solvers.make(solver_name, load_robot("nero"), **options)
+    """Equal (target, seed) give equal answers. No time budget is given and no clock option
+    set, so iterative solvers stop on their iteration caps only (a clock is not
+    deterministic, and would make this fail on a loaded machine)."""
+    solver = solvers.make(solver_name, load_robot("nero"))
+    assert not solver.clock_limited(None)
     targets, _ = random_reachable_targets(solver.robot, 3, seed=5)
     for target in targets:
         a = solver.solve(target, solver.robot.neutral)
         b = solver.solve(target, solver.robot.neutral)
-        if not solver.deterministic:  # e.g. TRAC-IK: only the truth of its claims is required
+        if not solver.is_deterministic():  # TRAC-IK, rtb: only the truth of claims is required
             for r in (a, b):
                 assert not r.success or verify(solver.robot, target, r.q,
                                                solver.tolerance).success
