@@ -346,6 +346,11 @@ class Solver(ABC):
         (default: none). It starts with the interface budget; the earlier deadline wins."""
         return None
 
+    def prepare_time_budget(self, time_budget: float) -> None:
+        """Called before the clock of a solve with an interface ``time_budget`` (s) starts:
+        build what such a solve needs (e.g. a library solver with that timeout) out of the
+        timed span (default: nothing)."""
+
     def clock_limited(self, time_budget: float | None = None) -> bool:
         """Whether a solve given ``time_budget`` (s, or None) may stop on a clock: the
         interface budget of a solver that honours it, or the solver's own clock option."""
@@ -400,6 +405,8 @@ class Solver(ABC):
         own = self.option_time_budget()
         if time_budget is None and own is None:
             return self._run_unlimited(target, seed)
+        if time_budget is not None:
+            self.prepare_time_budget(time_budget)
         self.time_budget = time_budget
         self._deadline_hit = False
         start = _clock()

@@ -23,7 +23,8 @@ so KDL keeps it in that range (it does not cross ±π); its seed is wrapped into
 Time budget: TRAC-IK's own ``timeout`` is its clock. With an interface ``time_budget``
 (:meth:`solvers.base.Solver.solve`) the timeout of the solve is the smaller of the two; pytracik
 fixes the timeout when its solver is built, so one TRAC-IK solver per timeout value is built on
-first use and kept (a small cache). A failure when the budget was the smaller is reported with
+first use (before the solve's clock starts, :meth:`prepare_time_budget`) and kept (a small
+cache). A failure when the budget was the smaller is reported with
 ``info["deadline_hit"]``.
 """
 
@@ -90,6 +91,10 @@ class TracIKSolver(Solver):
         self._lo32 = np.asarray(pytracik.get_joint_lower_bounds(self._solver))
         self._hi32 = np.asarray(pytracik.get_joint_upper_bounds(self._solver))
         self._wrap = bool(np.any(getattr(robot, "continuous", False)))
+
+    def prepare_time_budget(self, time_budget: float) -> None:
+        if time_budget < self.options.timeout:
+            self._solver_for(time_budget)
 
     def _solver_for(self, timeout: float) -> object:
         """The pytracik solver with ``timeout`` (s), built on first use (at most 64 kept)."""

@@ -115,7 +115,6 @@ def test_one_ms_budget_returns_within_a_few_ms(solver):
     if not solver.clock_limited(BUDGET):
         pytest.skip(f"{solver.name} ends in one closed form: the budget does not apply")
     robot = solver.robot
-    solver.solve(FAR, robot.neutral, time_budget=BUDGET)  # TRAC-IK builds its 1 ms solver
     result = solver.solve(FAR, robot.neutral, time_budget=BUDGET)
     assert not result.success
     assert result.info["deadline_hit"] is True, result.message
