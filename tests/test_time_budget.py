@@ -138,11 +138,16 @@ def test_a_reachable_target_is_still_solved_within_a_generous_budget(solver, ner
 
 
 # ---------------------------------------------------------------- determinism
-def test_deterministic_without_a_budget_by_iteration_caps(solver):
+def test_deterministic_without_a_budget_by_iteration_caps(solver, monkeypatch):
     """With no budget (interface None, no clock option), every solver but the randomised ones
     (TRAC-IK's timeout, the toolbox's global generator) stops on iteration caps: equal
-    (target, seed) give equal answers, however loaded the machine."""
+    (target, seed) give equal answers, however loaded the machine; the deadline clock is not
+    even read."""
     assert not solver.clock_limited(None)
+    clock = FakeClock(1.0)
+    monkeypatch.setattr(base, "_clock", clock)
+    solver.solve(FAR, solver.robot.neutral)
+    assert clock.reads == 0
     assert solver.is_deterministic() == solver.deterministic
     if not solver.is_deterministic():
         assert solver.name in ("trac_ik", "rtb_lm", "rtb_nr", "rtb_gn")
