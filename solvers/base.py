@@ -406,7 +406,11 @@ class Solver(ABC):
         if time_budget is None and own is None:
             return self._run_unlimited(target, seed)
         if time_budget is not None:
-            self.prepare_time_budget(time_budget)
+            try:
+                self.prepare_time_budget(time_budget)
+            except Exception as exc:  # the solver's failure, as in _run_unlimited
+                return IKResult(None, Status.ERROR, 0, f"{type(exc).__name__}: {exc}",
+                                {"exception": type(exc).__name__})
         self.time_budget = time_budget
         self._deadline_hit = False
         start = _clock()
