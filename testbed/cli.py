@@ -282,6 +282,12 @@ def _cmd_config(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from testbed.bench import run_bench
 
+    if args.scaling:
+        from testbed.scale_bench import run_scaling
+
+        run_scaling(args.workers, args.sweep, args.robot, _writable_dir(
+            args.out if args.out != "results/bench" else "results/bench_scaling", "--out"))
+        return 0
     if args.tracking:
         from testbed.tracking_bench import run_tracking_bench
 
@@ -457,6 +463,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="targets in the batch test")
     bench.add_argument("--out", default="results/bench", help="run directory of the bench")
     bench.add_argument("--overhead", action="store_true", help="peers: wrapper vs bare library")
+    bench.add_argument("--scaling", action="store_true",
+                       help="serial vs --workers: the machine's ceiling, 10⁶ arm_angle solves "
+                       "and (--sweep) a config of every solver; wall time and peak RSS")
+    bench.add_argument("--workers", type=_int_in(1, 64), default=2,
+                       help="--scaling: Dask workers of the parallel runs")
+    bench.add_argument("--sweep", help="--scaling: also this config, limited to --robot")
     bench.add_argument("--tracking", action="store_true",
                        help="trajectory tracking: arm_angle's continuity modes vs baselines")
     repro = command("reproduce", "reproduce a paper's comparison (hu2020)", _cmd_reproduce)

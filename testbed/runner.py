@@ -139,12 +139,12 @@ def plan_shards(config: ExperimentConfig, robots: list[str] | None = None,
                 variants: list[str] | None = None, tasks: list[str] | None = None
                 ) -> list[Shard]:
     """Every shard of ``config`` (limited to the given robots, variants, task names), in the
-    serial run's order: robot, repetition, task, timing mode, chunk, variant (rotated by the
-    repetition). Chunk boundaries come from the task's sizes, so planning needs no model."""
+    serial run's order: repetition, robot, task, chunk, timing mode, variant (rotated by the
+    repetition), so an interrupted run holds whole repetitions of every robot first. Chunk boundaries come from the task's sizes, so planning needs no model."""
     robots, variants, tasks = selected(config, robots, variants, tasks)
     shards = []
-    for robot in robots:
-        for rep in range(config.repetitions):
+    for rep in range(config.repetitions):
+        for robot in robots:
             order = variants[rep % len(variants):] + variants[:rep % len(variants)] \
                 if variants else []
             for t, spec in enumerate(config.tasks):

@@ -1,0 +1,121 @@
+"""``ik-testbed bench --scaling``: serial against ``--workers 2``, wall time and peak memory.
+
+Three measurements, each in fresh processes:
+
+1. the machine's own ceiling: a trivial CPU-bound job (a pure-Python loop) in one process,
+   then in N processes at once — the speed-up N processes can get here at best;
+2. ``experiments/scale_arm_angle.toml`` (10⁶ arm_angle solves): serial and with N Dask
+   workers, and the bare ``solve`` loop over the same number of targets, so the harness's
+   cost is a ratio;
+3. a config of every solver (default ``experiments/random_poses.toml`` limited to one robot,
+   one repetition and the blocked mode): serial and with N workers.
+
+Peak RSS is the largest resident set of any process of the run (``ru_maxrss`` of the waited-for
+descendants), not a sum over processes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _spin(n: int) -> int:
+    total = 0
+    for i in range(n):
+        total += i * i % 7
+    return total
+
+
+def ceiling(processes: int, loops: int = 20_000_000) -> dict[str, float]:
+    """Seconds of a CPU-bound loop alone and in ``processes`` processes at once; speed-up."""
+    code = f"import testbed.scale_bench as s; s._spin({loops})"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)
+    one = time.perf_counter() - start
+    start = time.perf_counter()
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env) for _ in range(processes)]
+    for p in procs:
+        p.wait()
+    many = time.perf_counter() - start
+    return {"one_s": one, "many_s": many, "speedup": processes * one / many}
+
+
+def _timed_run(args: list[str]) -> dict[str, Any]:
+    """Wall time and peak RSS (MB) of ``ik-testbed ARGS`` in a child process."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    start = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "testbed", *args], env=env,
+                          capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    if proc.returncode != 0:
+        raise RuntimeError(f"ik-testbed {' '.join(args)} failed: {proc.stderr[-800:]}")
+    return {"wall_s": wall, "peak_rss_mb": max(peak, before) / 1024}
+
+
+def bare_arm_angle(n: int) -> float:
+    """Seconds of n bare ``solve`` calls of arm_angle on NERO (same target kind), no harness."""
+    code = f"""
+import time, numpy as np, solvers
+from testbed import load_robot, random_reachable_targets
+robot = load_robot("nero"); s = solvers.make("arm_angle", robot); s.warmup()
+targets, _ = random_reachable_targets(robot, 20000, 7)
+seed = robot.neutral
+reps = {n} // len(targets)
+start = time.perf_counter()
+for _ in range(reps):
+    for t in targets:
+        s.solve(t, seed)
+print((time.perf_counter() - start) * {n} / (reps * len(targets)))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def run_scaling(workers: int = 2, sweep_config: str | None = None, robot: str = "nero",
+                out: str | Path = "results/bench_scaling") -> dict[str, Any]:
+    """All three measurements (module docstring); prints them and writes ``scaling.json``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    figures: dict[str, Any] = {"workers": workers, "ceiling": ceiling(workers)}
+    print(f"ceiling: a CPU-bound loop {figures['ceiling']['one_s']:.2f} s alone, "
+          f"{figures['ceiling']['many_s']:.2f} s as {workers} processes at once: "
+          f"speed-up {figures['ceiling']['speedup']:.2f}×")
+    with tempfile.TemporaryDirectory() as tmp:
+        big = str(ROOT / "experiments" / "scale_arm_angle.toml")
+        serial = _timed_run(["run", big, "--out", f"{tmp}/s", "--no-progress"])
+        parallel = _timed_run(["run", big, "--out", f"{tmp}/p", "--no-progress",
+                               "--workers", str(workers)])
+        bare = bare_arm_angle(1_000_000)
+        figures["arm_angle_1e6"] = {"serial": serial, "workers": parallel, "bare_solve_s": bare,
+                                    "harness_ratio_serial": serial["wall_s"] / bare}
+        print(f"10⁶ arm_angle solves: bare solve loop {bare:.1f} s; run serial "
+              f"{serial['wall_s']:.1f} s ({serial['wall_s'] / bare:.1f}× bare, peak RSS "
+              f"{serial['peak_rss_mb']:.0f} MB); --workers {workers} {parallel['wall_s']:.1f} s "
+              f"(speed-up {serial['wall_s'] / parallel['wall_s']:.2f}×)")
+        if sweep_config:
+            args = ["run", sweep_config, "--robot", robot, "--no-progress"]
+            serial = _timed_run([*args, "--out", f"{tmp}/ss"])
+            parallel = _timed_run([*args, "--out", f"{tmp}/sp", "--workers", str(workers)])
+            figures["sweep"] = {"config": sweep_config, "robot": robot, "serial": serial,
+                                "workers": parallel}
+            print(f"sweep {sweep_config} on {robot}: serial {serial['wall_s']:.0f} s (peak RSS "
+                  f"{serial['peak_rss_mb']:.0f} MB), --workers {workers} "
+                  f"{parallel['wall_s']:.0f} s (speed-up "
+                  f"{serial['wall_s'] / parallel['wall_s']:.2f}×, ceiling "
+                  f"{figures['ceiling']['speedup']:.2f}×)")
+    (out / "scaling.json").write_text(json.dumps(figures, indent=2))
+    return figures
