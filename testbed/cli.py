@@ -275,7 +275,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _cmd_config(args: argparse.Namespace) -> int:
     from testbed.config_docs import config_reference
 
-    print(config_reference())
+    print(config_reference(), end="")
     return 0
 
 

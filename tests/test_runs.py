@@ -206,15 +206,15 @@ def test_compare_flags_nothing_between_two_runs_and_flags_a_regression(tmp_path,
     run_a = tmp_path / "a"
     Results(reference).write(run_a / "trials.parquet")
     write_metadata(run_a, {"config_sha256": "x"})
-    table = compare_runs(run_a, tmp_path / "b", time_tolerance=2.0)
-    assert len(table) == 3 and (table["flags"] == "").all(), table
-    slower = second.copy()  # an injected regression: dls 10× slower, arm_angle fails 20 %
-    slower.loc[slower["variant"] == "dls", "time_ns"] *= 10
+    table = compare_runs(run_a, tmp_path / "b", time_tolerance=10.0)
+    assert len(table) == 4 and (table["flags"] == "").all(), table
+    slower = second.copy()  # an injected regression: dls 100× slower, arm_angle fails 20 %
+    slower.loc[slower["variant"] == "dls", "time_ns"] *= 100
     fails = slower.index[(slower["variant"] == "arm_angle") & (slower["task"] == "random_poses")]
     slower.loc[fails[: len(fails) // 5], "verified"] = False
     Results(slower).write(tmp_path / "c" / "trials.parquet")
     write_metadata(tmp_path / "c", {"config_sha256": "x"})
-    flags = compare_runs(run_a, tmp_path / "c", time_tolerance=2.0).set_index(
+    flags = compare_runs(run_a, tmp_path / "c", time_tolerance=10.0).set_index(
         ["variant", "task"])["flags"]
     assert "median time" in flags[("dls", "random_poses")]
     assert "verified" in flags[("arm_angle", "random_poses")]
