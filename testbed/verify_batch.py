@@ -251,10 +251,11 @@ def _twist_max(poses, targets, rows, rerr, out):
             alpha = 1.0 - t2 / 12.0 - t2 * t2 / 720.0
             beta = 1.0 / 12.0 + t2 / 720.0
         else:
-            st, ct = math.sin(theta), math.cos(theta)
+            st = math.sin(theta)
+            half_cot = 0.5 * theta / math.tan(0.5 * theta)  # θ sinθ / (2(1 − cosθ)), stably
             k = theta / st
-            alpha = theta * st / (2.0 * (1.0 - ct))
-            beta = 1.0 / t2 - st / (2.0 * theta * (1.0 - ct))
+            alpha = half_cot
+            beta = (1.0 - half_cot) / t2
         wx, wy, wz = k * 0.5 * (m21 - m12), k * 0.5 * (m02 - m20), k * 0.5 * (m10 - m01)
         # p = R*ᵀ (p − p*): the translation of T*⁻¹ T
         dx, dy, dz = pose[0, 3] - t[0, 3], pose[1, 3] - t[1, 3], pose[2, 3] - t[2, 3]

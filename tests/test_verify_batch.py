@@ -211,3 +211,33 @@ def test_benchmark_entry_point(capsys):
     assert main(["ur5", "200"]) == 0
     out = capsys.readouterr().out
     assert "verify_rows" in out and "µs/row" in out
+
+
+def test_twist_kernel_matches_pinocchio_log6():
+    """max |log6(T*⁻¹T)| of the kernel against Pinocchio at rotation angles from 1e-9 to near π
+    (NaN, i.e. left to Pinocchio, from π − 1e-3)."""
+    from testbed.verify_batch import _twist_max
+
+    rng = np.random.default_rng(4)
+    angles = np.concatenate([10.0 ** rng.uniform(-9, 0, 60), rng.uniform(1.0, np.pi, 40),
+                             [0.0, np.pi - 2e-3, np.pi - 5e-4]])
+    poses, targets, expected = [], [], []
+    for angle in angles:
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        target = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3))
+        offset = rng.normal(size=3) * 10.0 ** rng.uniform(-8, 0)
+        pose = target * pin.SE3(pin.exp3(axis * angle), offset)
+        poses.append(pose.homogeneous[:3])
+        targets.append(target.homogeneous)
+        expected.append(np.abs(pin.log6(target.inverse() * pose).vector).max())
+    poses, targets = np.array(poses), np.array(targets)
+    rows = np.arange(len(angles), dtype=np.int64)
+    theta = np.array([np.linalg.norm(pin.log3(t[:3, :3].T @ p[:3, :3]))
+                      for t, p in zip(targets, poses)])
+    out = np.empty(len(angles))
+    _twist_max(poses, targets, rows, theta, out)
+    near_pi = theta >= np.pi - 1e-3
+    assert np.isnan(out[near_pi]).all() and near_pi.sum() == 1
+    np.testing.assert_allclose(out[~near_pi], np.array(expected)[~near_pi], rtol=1e-11,
+                               atol=1e-15)
