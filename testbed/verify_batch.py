@@ -30,7 +30,7 @@ import pinocchio as pin
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from testbed.errors import RobotModelError
+from testbed.errors import InvalidJointsError, RobotModelError
 from testbed.poses import pose_batch, pose_defect, position_error, rotation_error, valid_pose_rows
 from testbed.robots import Robot
 from testbed.verify import TOLERANCES, Tolerance
@@ -275,8 +275,8 @@ def fk_rows(robot: Robot, qs: ArrayLike) -> NDArray[np.float64]:
     shape ``(n, 4, 4)``, by the compiled kernel (agrees with ``robot.fk`` to a few ulps)."""
     qv = np.ascontiguousarray(qs, dtype=np.float64)
     if qv.ndim != 2 or qv.shape[1] != robot.nq:
-        raise RobotModelError(f"{robot.name}: qs must have shape (n, {robot.nq}), got "
-                              f"{qv.shape}")
+        raise InvalidJointsError(f"{robot.name}: qs must have shape (n, {robot.nq}), got "
+                                 f"{qv.shape}")
     poses = np.zeros((qv.shape[0], 4, 4))
     poses[:, 3, 3] = 1.0
     block = np.empty((qv.shape[0], 3, 4))
@@ -314,8 +314,8 @@ def verify_rows(robot: Robot, targets: ArrayLike, qs: ArrayLike,
     qv = np.asarray(qs, dtype=np.float64)
     n = tgt.shape[0]
     if qv.shape != (n, robot.nq):
-        raise RobotModelError(f"{robot.name}: qs must have shape ({n}, {robot.nq}), got "
-                              f"{qv.shape}")
+        raise InvalidJointsError(f"{robot.name}: qs must have shape ({n}, {robot.nq}), got "
+                                 f"{qv.shape}")
     qv = np.ascontiguousarray(qv)
     finite_q = np.isfinite(qv).all(axis=1)
     if answered is None:
@@ -462,4 +462,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(main())
