@@ -54,6 +54,9 @@ REASON_NAMES: dict[int, str] = {OK: "ok", TARGET_DEFECT: "target_defect",
                                 POSE_ERROR: "pose_error", LIMIT_EXCEEDED: "limit_exceeded"}
 """Short names of the reason codes (for a categorical column)."""
 
+CHUNK_ROWS = 65_536
+"""Rows whose tip poses are held at once (a 6 MB buffer, however long the batch)."""
+
 _AXIS_CODES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2,
                "JointModelRevoluteUnaligned": 3}
 
@@ -346,14 +349,18 @@ def verify_rows(robot: Robot, targets: ArrayLike, qs: ArrayLike,
     pose_ok = np.zeros(n, dtype=np.bool_)
     if rows.size:
         chain = chain_arrays(robot)
-        poses = np.empty((rows.size, 3, 4))
-        _fk_rows(chain.rot, chain.trans, chain.axis_code, chain.axis, chain.parent,
-                 chain.q_index, chain.tip_parent, chain.tip_rot, chain.tip_trans, qv, rows,
-                 np.empty((len(chain.rot), 12)), poses)
-        _pose_errors(poses, tgt, rows, perr, rerr)
-        if tol.twist is not None:
-            pose_ok[rows] = _twist_ok(poses, tgt, rows, rerr, tol.twist)
-        else:
+        work = np.empty((len(chain.rot), 12))
+        buffer = np.empty((min(rows.size, CHUNK_ROWS), 3, 4))  # bounded memory
+        for start in range(0, rows.size, CHUNK_ROWS):
+            chunk = rows[start:start + CHUNK_ROWS]
+            poses = buffer[:chunk.size]
+            _fk_rows(chain.rot, chain.trans, chain.axis_code, chain.axis, chain.parent,
+                     chain.q_index, chain.tip_parent, chain.tip_rot, chain.tip_trans, qv,
+                     chunk, work, poses)
+            _pose_errors(poses, tgt, chunk, perr, rerr)
+            if tol.twist is not None:
+                pose_ok[chunk] = _twist_ok(poses, tgt, chunk, rerr, tol.twist)
+        if tol.twist is None:
             pose_ok[rows] = (perr[rows] <= tol.position) & (rerr[rows] <= tol.rotation)
     limits_ok = violation <= tol.limits
 

@@ -241,3 +241,16 @@ def test_twist_kernel_matches_pinocchio_log6():
     assert np.isnan(out[near_pi]).all() and near_pi.sum() == 1
     np.testing.assert_allclose(out[~near_pi], np.array(expected)[~near_pi], rtol=1e-11,
                                atol=1e-15)
+
+
+@pytest.mark.parametrize("tol", ["default", "trac_ik"])
+def test_chunked_rows_give_the_same_columns(nero, monkeypatch, tol):
+    import testbed.verify_batch as vb
+
+    targets, qs, _ = _rows(nero, seed=5)
+    whole = verify_rows(nero, targets, qs, tol)
+    monkeypatch.setattr(vb, "CHUNK_ROWS", 7)
+    chunked = verify_rows(nero, targets, qs, tol)
+    for key, column in whole.items():
+        assert np.array_equal(column, chunked[key]), key
+    _check_equal(nero, targets, qs, tol)
