@@ -206,6 +206,23 @@ def _fk_rows(rot, trans, axis_code, axis, parent, q_index, tip_parent, tip_rot, 
 
 
 @_jit
+def _limit_violation(qs, rows, lower, upper, continuous, out):
+    """``out[i]`` = the largest excursion of ``qs[i]`` beyond its limits (≥ 0), for the rows
+    where ``rows[i]``; continuous joints never count (:meth:`Robot.limit_violation`)."""
+    for i in range(qs.shape[0]):
+        if not rows[i]:
+            continue
+        worst = 0.0
+        for j in range(qs.shape[1]):
+            if continuous[j]:
+                continue
+            excess = max(lower[j] - qs[i, j], qs[i, j] - upper[j])
+            if excess > worst:
+                worst = excess
+        out[i] = worst
+
+
+@_jit
 def _pose_errors(poses, targets, rows, perr, rerr):
     """Position error ‖p − p*‖ and rotation error angle(R*ᵀR) of ``poses[i]`` against
     ``targets[rows[i]]``, into ``perr[rows[i]]`` and ``rerr[rows[i]]`` (the arithmetic of
@@ -332,11 +349,9 @@ def verify_rows(robot: Robot, targets: ArrayLike, qs: ArrayLike,
     # limit violation: 0 without an answer, inf for a non-finite one (Robot.limit_violation)
     violation = np.zeros(n)
     violation[has_answer & ~finite_q] = np.inf
-    if good_q.any():
-        qg = qv[good_q]
-        excess = np.maximum(robot.lower - qg, qg - robot.upper)
-        excess = np.where(robot.continuous, 0.0, excess)
-        violation[good_q] = np.maximum(0.0, excess.max(axis=1))
+    _limit_violation(qv, good_q, np.ascontiguousarray(robot.lower),
+                     np.ascontiguousarray(robot.upper), np.ascontiguousarray(robot.continuous),
+                     violation)
 
     perr, rerr = np.full(n, np.inf), np.full(n, np.inf)
     rows = np.flatnonzero(good_q & target_ok).astype(np.int64)
