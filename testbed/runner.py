@@ -140,7 +140,8 @@ def plan_shards(config: ExperimentConfig, robots: list[str] | None = None,
                 ) -> list[Shard]:
     """Every shard of ``config`` (limited to the given robots, variants, task names), in the
     serial run's order: repetition, robot, task, chunk, timing mode, variant (rotated by the
-    repetition), so an interrupted run holds whole repetitions of every robot first. Chunk boundaries come from the task's sizes, so planning needs no model."""
+    repetition), so an interrupted run holds whole repetitions of every robot first. Chunk
+    boundaries come from the task's sizes, so planning needs no model."""
     robots, variants, tasks = selected(config, robots, variants, tasks)
     shards = []
     for rep in range(config.repetitions):

@@ -26,6 +26,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from testbed.errors import TestbedError
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -61,7 +63,7 @@ def _timed_run(args: list[str]) -> dict[str, Any]:
     wall = time.perf_counter() - start
     peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     if proc.returncode != 0:
-        raise RuntimeError(f"ik-testbed {' '.join(args)} failed: {proc.stderr[-800:]}")
+        raise TestbedError(f"ik-testbed {' '.join(args)} failed: {proc.stderr[-800:]}")
     return {"wall_s": wall, "peak_rss_mb": max(peak, before) / 1024}
 
 

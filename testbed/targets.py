@@ -21,5 +21,9 @@ def random_reachable_targets(
         raise InvalidInputError(f"n: expected a non-negative count, got {n}")
     rng = np.random.default_rng(seed)
     qs = robot.random_q(rng, n)
-    targets = np.stack([robot.fk(q) for q in qs]) if n else np.zeros((0, 4, 4))
+    if n == 0:
+        return np.zeros((0, 4, 4)), qs
+    from testbed.verify_batch import fk_rows
+
+    targets = fk_rows(robot, qs)  # batched FK, equal to robot.fk to 1e-14 (its tests)
     return targets, qs

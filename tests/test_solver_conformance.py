@@ -23,7 +23,11 @@ def solver_name(request):
 
 
 def _make(name, robot_name):
-    options = {"restarts": 20, "time_budget": 0.5} if name == "pinocchio_dls" else {}
+    """Solvers that stop on a clock get a generous one: the test checks what they find, not
+    how fast this shared, often loaded machine is (TRAC-IK's own 5 ms default found 26 of 30
+    at a load average above 4)."""
+    options = {"pinocchio_dls": {"restarts": 20, "time_budget": 0.5},
+               "trac_ik": {"timeout": 0.1}}.get(name, {})
     return solvers.make(name, load_robot(robot_name), **options)
 
 

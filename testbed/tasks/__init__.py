@@ -33,25 +33,21 @@ _PROBLEMS: dict[str, str] = {}
 def task_kinds() -> dict[str, TaskKind]:
     """Every task kind: the built-in ones, then the entry-point plugins (a plugin that fails to
     load, is not a TaskKind subclass or reuses a built-in kind is left out with a warning)."""
-    kinds: dict[str, TaskKind] = {cls.kind: cls() for cls in BUILT_IN}
-    try:
-        from importlib.metadata import entry_points
+    from testbed.plugins import TASK_GROUP, load_entry_points
 
-        points = entry_points(group="ik_testbed.tasks")
-    except Exception:  # pragma: no cover - broken metadata must not break the testbed
-        points = []
-    for point in points:
-        try:
-            cls = point.load()
-            if not (isinstance(cls, type) and issubclass(cls, TaskKind)):
-                raise ConfigError(f"{point.value} is not a TaskKind subclass")
-            if cls.kind in kinds:
-                raise ConfigError(f"task kind {cls.kind!r} is already registered")
+    kinds: dict[str, TaskKind] = {cls.kind: cls() for cls in BUILT_IN}
+    for name, cls in load_entry_points(TASK_GROUP).items():
+        if isinstance(cls, str):
+            reason = cls
+        elif not (isinstance(cls, type) and issubclass(cls, TaskKind)):
+            reason = f"{cls!r} is not a TaskKind subclass"
+        elif cls.kind in kinds:
+            reason = f"task kind {cls.kind!r} is already registered"
+        else:
             kinds[cls.kind] = cls()
-        except Exception as exc:
-            _PROBLEMS[point.name] = f"{type(exc).__name__}: {exc}"
-            warnings.warn(f"ik_testbed.tasks plugin {point.name!r} not loaded: {exc}",
-                          stacklevel=2)
+            continue
+        _PROBLEMS[name] = reason
+        warnings.warn(f"ik_testbed.tasks plugin {name!r} not loaded: {reason}", stacklevel=2)
     return kinds
 
 
