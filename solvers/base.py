@@ -172,6 +172,8 @@ def check_time_budget(time_budget: Any) -> float | None:
 
     Raises :class:`~testbed.errors.InvalidInputError` naming ``time_budget`` unless it is None
     or a real number (not a bool) that is finite, > 0 and ≤ :data:`MAX_TIME_BUDGET`."""
+    if type(time_budget) is float and 0.0 < time_budget <= MAX_TIME_BUDGET:
+        return time_budget  # the common case, fast (NaN and inf fail the comparison)
     if time_budget is None:
         return None
     if isinstance(time_budget, (bool, np.bool_)) or not isinstance(
