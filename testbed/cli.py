@@ -126,7 +126,7 @@ def _run_dir(path: str, argument: str = "RUN_DIR") -> Path:
         raise RunDataError(f"{argument} {path[:200]}: not a directory (a run directory made by "
                            "`ik-testbed run CONFIG`)")
     for name in ("trials.parquet", "metadata.json"):
-        if not (run_dir / name).is_file():
+        if not (run_dir / name).exists():
             raise RunDataError(f"{argument} {path[:200]}: no {name} (run `ik-testbed run "
                                "CONFIG` first)")
     return run_dir
@@ -146,9 +146,16 @@ def _cmd_list(args: argparse.Namespace) -> int:
     print("robots:")
     for entry in ENTRIES.values():
         print(f"  {entry.name:<16} {entry.description}")
+    if getattr(args, "solver", None):
+        if args.solver not in solvers.registered():
+            raise UsageError(f"--solver {args.solver[:60]!r}: not a registered solver; "
+                             f"registered: {', '.join(solvers.registered())}")
+        args.options = True
     print("solvers:")
     missing = solvers.unavailable()
     for name in solvers.registered():
+        if getattr(args, "solver", None) and name != args.solver:
+            continue
         if name in missing:
             print(f"  {name:<16} UNAVAILABLE: {missing[name]}")
             continue
@@ -165,13 +172,21 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    """A few targets with every available solver, through the runner's own timed loop and
+    verification (:meth:`testbed.tasks.RandomPoses.run`, :func:`testbed.tasks.common.
+    verify_columns`)."""
     import solvers
-    from testbed import random_reachable_targets, verify
+    from testbed.tasks import RandomPoses, RandomPosesSpec, RunContext
+    from testbed.tasks.common import verify_columns
+    from testbed.verify import TOLERANCES
 
     robot = _load_robot(args.robot)
-    targets, _ = random_reachable_targets(robot, args.n, seed=args.seed)
+    task = RandomPoses()
+    inst = task.build(robot, RandomPosesSpec(kind="random_poses", n=args.n), args.seed)
+    ctx = RunContext(TOLERANCES["default"], time_budget=0.05)
     print(f"{args.n} random reachable {robot.name} targets, seed = mid-range configuration; "
-          "success verified by Pinocchio FK (1e-5 m, 1e-4 rad) and joint limits")
+          "success verified by Pinocchio FK (1e-5 m, 1e-4 rad) and joint limits; time budget "
+          f"{ctx.time_budget} s per solve")
     print(f"{'solver':<16}{'verified':>10}{'median time':>14}{'errors':>8}")
     for name in solvers.available():
         try:
@@ -180,26 +195,33 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             print(f"{name:<16}{'refused':>10}  {exc}")
             continue
         solver.warmup()
-        times, results = [], []
-        for target in targets:  # timed back to back; verified after (the runner's rule)
-            start = time.perf_counter_ns()
-            results.append(solver.solve(target))
-            times.append(time.perf_counter_ns() - start)
-        ok = sum(verify(robot, t, r.q).success for t, r in zip(targets, results))
-        errors = [r for r in results if r.status is solvers.Status.ERROR]
-        print(f"{name:<16}{ok:>6}/{args.n:<3}{np.median(times) / 1e3:>11.1f} µs{len(errors):>8}"
-              + (f"  first error: {errors[0].message[:100]}" if errors else ""))
+        cols = task.run(solver, inst, (0, args.n), ctx)
+        verdict = verify_columns(robot, inst.targets, cols["q"], ctx.tolerance)
+        ok = int(np.sum(verdict["verified"]))
+        errors = [m for st, m in zip(cols["status"], cols["message"]) if st == "error"]
+        print(f"{name:<16}{ok:>6}/{args.n:<3}{np.median(cols['time_ns']) / 1e3:>11.1f} µs"
+              f"{len(errors):>8}" + (f"  first error: {errors[0][:100]}" if errors else ""))
     return 0
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from testbed.config import load_config
-    from testbed.runner import run_experiment
+    from testbed.runner import RunInterrupted, run_experiment
 
     config, text, digest = load_config(args.config)
     out = _writable_dir(args.out if args.out else Path("results") / config.name, "--out")
+    if args.workers and args.scheduler:
+        raise UsageError("--workers and --scheduler exclude each other (--workers starts a "
+                         "local cluster, --scheduler uses an existing one)")
     start = time.perf_counter()
-    run_experiment(config, out, text, digest, progress=not args.no_progress)
+    try:
+        run_experiment(config, out, text, digest, progress=not args.no_progress,
+                       resume=args.resume, force=args.force, workers=args.workers or 0,
+                       scheduler=args.scheduler, robots=args.robot, variants=args.solver,
+                       tasks=args.task)
+    except RunInterrupted as exc:
+        print(f"ik-testbed: {exc}", file=sys.stderr)
+        return 130
     print(f"wrote {out / 'trials.parquet'} and {out / 'metadata.json'} "
           f"in {time.perf_counter() - start:.0f} s; next: ik-testbed report {out}")
     return 0
@@ -228,9 +250,44 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from testbed.reverify import reverify
+
+    run_dir = _run_dir(args.run_dir)
+    mismatches, checked = reverify(run_dir)
+    if mismatches.empty:
+        print(f"{checked} rows re-verified from their stored targets and q with a fresh "
+              "model: every verdict reproduced")
+        return 0
+    print(mismatches.to_string(index=False))
+    print(f"{len(mismatches)} of {checked} verdicts differ")
+    return 1
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from testbed.compare import compare_runs, print_comparison
+
+    a, b = _run_dir(args.run_a, "DIR_A"), _run_dir(args.run_b, "DIR_B")
+    flagged = print_comparison(compare_runs(a, b, args.time_tolerance, args.step_tolerance))
+    return 1 if flagged else 0
+
+
+def _cmd_config(args: argparse.Namespace) -> int:
+    from testbed.config_docs import config_reference
+
+    print(config_reference(), end="")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from testbed.bench import run_bench
 
+    if args.scaling:
+        from testbed.scale_bench import run_scaling
+
+        run_scaling(args.workers, args.sweep, args.robot, _writable_dir(
+            args.out if args.out != "results/bench" else "results/bench_scaling", "--out"))
+        return 0
     if args.tracking:
         from testbed.tracking_bench import run_tracking_bench
 
@@ -356,58 +413,97 @@ def build_parser() -> argparse.ArgumentParser:
     listing.add_argument("--options", action="store_true",
                          help="also each solver's options: default, meaning and bounds")
     listing.add_argument("--robot", help="instead: whether this robot (name or URDF) is S-R-S")
+    listing.add_argument("--solver", help="only this solver, with its options")
     demo = command("demo", "solve a few NERO targets with every solver", _cmd_demo)
-    demo.add_argument("--robot", default="nero")
+    demo.add_argument("--robot", default="nero", help="built-in robot name or URDF path")
     demo.add_argument("-n", type=_int_in(1, 10_000), default=20, help="number of targets")
-    demo.add_argument("--seed", type=_SEED, default=0)
+    demo.add_argument("--seed", type=_SEED, default=0, help="seed of the random targets")
     run = command("run", "run an experiment config (TOML)", _cmd_run)
-    run.add_argument("config")
-    run.add_argument("--out", help="output directory (default results/<config name>)")
+    run.add_argument("config", help="experiment config (TOML; keys: docs/configs.md, "
+                     "`ik-testbed config --schema`)")
+    run.add_argument("--out", help="output directory (default results/<config name>); a "
+                     "non-empty one needs --resume or --force")
+    run.add_argument("--resume", action="store_true",
+                     help="continue an interrupted run in --out: finished shards are kept")
+    run.add_argument("--force", action="store_true",
+                     help="replace the run files already in --out")
+    run.add_argument("--workers", type=_int_in(1, 1024),
+                     help="run shards on a Dask LocalCluster of N single-threaded processes")
+    run.add_argument("--scheduler", help="run shards on an existing Dask cluster (address "
+                     "tcp://HOST:PORT or a scheduler file path)")
+    run.add_argument("--solver", action="append", help="run only this solver or variant "
+                     "(repeatable)")
+    run.add_argument("--robot", action="append", help="run only this robot of the config "
+                     "(repeatable)")
+    run.add_argument("--task", action="append", help="run only this task (repeatable)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    check = command("verify", "re-verify every stored row of a run with a fresh model",
+                    _cmd_verify)
+    check.add_argument("run_dir", help="run directory (trials.parquet, metadata.json)")
+    comp = command("compare", "differences between two runs, flagged beyond the spread "
+                   "(exit 1 when flagged)", _cmd_compare)
+    comp.add_argument("run_a", help="the reference run directory")
+    comp.add_argument("run_b", help="the run directory compared with it")
+    comp.add_argument("--time-tolerance", type=_float_in(0.0, 100.0), default=0.5,
+                      help="relative widening of A's repetition range of median times "
+                      "(default 0.5)")
+    comp.add_argument("--step-tolerance", type=_float_in(0.0, 100.0), default=0.05,
+                      help="relative growth of the largest trajectory step that is flagged")
+    conf = command("config", "document the experiment config format", _cmd_config)
+    conf.add_argument("--schema", action="store_true",
+                      help="every key with its type, default, unit and meaning (Markdown)")
     report = command("report", "summary tables and figures of a run directory", _cmd_report)
-    report.add_argument("run_dir")
+    report.add_argument("run_dir", help="run directory (trials.parquet, metadata.json)")
     report.add_argument("--baseline", help="variant for the speed ratios (default: config's)")
     bench = command("bench", "speed of arm_angle beside the baselines, and batch", _cmd_bench)
-    bench.add_argument("--robot", default="nero")
+    bench.add_argument("--robot", default="nero", help="built-in robot name or URDF path")
     bench.add_argument("-n", type=_int_in(1, MAX_COUNT), default=10_000,
                        help="random targets per solver")
     bench.add_argument("--batch", type=_int_in(1, 10_000_000), default=100_000,
                        help="targets in the batch test")
     bench.add_argument("--out", default="results/bench", help="run directory of the bench")
     bench.add_argument("--overhead", action="store_true", help="peers: wrapper vs bare library")
+    bench.add_argument("--scaling", action="store_true",
+                       help="serial vs --workers: the machine's ceiling, 10⁶ arm_angle solves "
+                       "and (--sweep) a config of every solver; wall time and peak RSS")
+    bench.add_argument("--workers", type=_int_in(1, 64), default=2,
+                       help="--scaling: Dask workers of the parallel runs")
+    bench.add_argument("--sweep", help="--scaling: also this config, limited to --robot")
     bench.add_argument("--tracking", action="store_true",
                        help="trajectory tracking: arm_angle's continuity modes vs baselines")
     repro = command("reproduce", "reproduce a paper's comparison (hu2020)", _cmd_reproduce)
-    repro.add_argument("paper", choices=["hu2020"])
+    repro.add_argument("paper", choices=["hu2020"], help="the paper whose comparison to rerun")
     repro.add_argument("--out", help="output directory (default results/<paper>)")
-    repro.add_argument("--no-progress", action="store_true")
+    repro.add_argument("--no-progress", action="store_true", help="no progress bar")
     sim = command("simulate", "replay a run's trajectory or a null-space sweep (GIF)",
                   _cmd_simulate)
     sim.add_argument("run_dir", nargs="?", help="run directory with trials.parquet")
     sim.add_argument("--self-motion", action="store_true", help="sweep ψ for a random target")
-    sim.add_argument("--robot", default="nero")
-    sim.add_argument("--seed", type=_SEED, default=0)
-    sim.add_argument("--variant")
-    sim.add_argument("--task")
-    sim.add_argument("--out", default="results/simulate")
-    sim.add_argument("--renderer", choices=["auto", "mujoco", "matplotlib"], default="auto")
+    sim.add_argument("--robot", default="nero", help="robot of --self-motion (name or URDF)")
+    sim.add_argument("--seed", type=_SEED, default=0, help="seed of the --self-motion target")
+    sim.add_argument("--variant", help="solver variant of the run to replay (default: first)")
+    sim.add_argument("--task", help="trajectory task of the run to replay (default: first)")
+    sim.add_argument("--out", default="results/simulate", help="output directory of the GIF")
+    sim.add_argument("--renderer", choices=["auto", "mujoco", "matplotlib"], default="auto",
+                     help="auto: MuJoCo when it can render here, else matplotlib")
     bag = command("export-bag", "a run's joint path as a ROS 2 bag (MCAP)", _cmd_export_bag)
-    bag.add_argument("run_dir")
+    bag.add_argument("run_dir", help="run directory (trials.parquet, metadata.json)")
     bag.add_argument("out", help="OUT.mcap: writes the rosbag2 folder OUT/ with OUT.mcap")
-    bag.add_argument("--variant")
-    bag.add_argument("--task")
+    bag.add_argument("--variant", help="solver variant to export (default: first)")
+    bag.add_argument("--task", help="trajectory task to export (default: first)")
     bag.add_argument("--period", type=_float_in(0.0, 3600.0), default=1e-3,
                      help="s between messages")
     ros = command("ros-node", "ROS 2 IK node (target_pose, arm_angle → joint_states)",
                   _cmd_ros_node)
-    ros.add_argument("--robot", default="nero")
-    ros.add_argument("--solver", default="arm_angle")
+    ros.add_argument("--robot", default="nero", help="built-in robot name or URDF path")
+    ros.add_argument("--solver", default="arm_angle", help="registered solver name")
     ros.add_argument("--option", action="append", help="solver option KEY=VALUE (repeatable)")
     feas = command("feasible-psi", "joints against ψ with the feasible set (figure)",
                    _cmd_feasible)
-    feas.add_argument("--robot", default="nero")
-    feas.add_argument("--seed", type=_SEED, default=11)
-    feas.add_argument("--out", default="results/feasible_psi/nero_feasible_psi.png")
+    feas.add_argument("--robot", default="nero", help="S-R-S robot (name or URDF)")
+    feas.add_argument("--seed", type=_SEED, default=11, help="seed of the random target")
+    feas.add_argument("--out", default="results/feasible_psi/nero_feasible_psi.png",
+                      help="PNG file to write")
     view = command("viewer", "interactive arm-angle viewer in the browser (viser)",
                    _cmd_viewer)
     view.add_argument("--robot", default="nero", help="built-in name or URDF path")

@@ -42,7 +42,8 @@ def synthetic_frame(n: int = 40, steps: int = 30, seed: int = 0) -> pd.DataFrame
                                  "position_error": 1e-12 if ok else 1e-2,
                                  "rotation_error": 1e-12 if ok else 1e-2,
                                  "limit_violation": 0.0,
-                                 "time_ns": float(speed[variant] * rng.lognormal(0, 0.4)),
+                                 "time_ns": float(round(speed[variant] *
+                                                        rng.lognormal(0, 0.4))),
                                  "iterations": 0.0 if solver == "arm_angle" else 12.0,
                                  "margin": float(rng.uniform(0.01, 1.0)),
                                  "margin_fraction": float(rng.uniform(0.0, 0.5)),
@@ -76,7 +77,7 @@ def synthetic_frame(n: int = 40, steps: int = 30, seed: int = 0) -> pd.DataFrame
             for k, psi in enumerate(np.linspace(-np.pi, np.pi, 25)):
                 feasible = abs(psi) > 0.5
                 rows.append({**_base(robot, "arm_angle", "arm_angle", "self_motion",
-                                     "self_motion", 0, target), "psi": float(psi),
+                                     "self_motion", 0, target), "psi": float(psi), "sample": k,
                              "status": "solved" if feasible else "infeasible_psi",
                              "claimed_success": feasible, "verified": feasible,
                              "position_error": float(abs(rng.normal(0, 1e-15))) if feasible
@@ -84,7 +85,15 @@ def synthetic_frame(n: int = 40, steps: int = 30, seed: int = 0) -> pd.DataFrame
                              "limit_violation": 0.0, "time_ns": 2e3,
                              "step_jump": np.nan if k == 0 else 0.05,
                              "q": [0.1] * NQ if feasible else None, "message": ""})
-    return pd.DataFrame(rows)
+    frame = pd.DataFrame(rows)
+    defaults = {"shard": "s0", "sample": 0, "target_seed": 0, "px": 0.3, "py": 0.0, "pz": 0.4,
+                "qw": 1.0, "qx": 0.0, "qy": 0.0, "qz": 0.0, "host": "test", "seed_q": None}
+    for name, value in defaults.items():
+        if name not in frame:
+            frame[name] = [value] * len(frame)
+    frame["sample"] = frame["sample"].fillna(0).astype(int)
+    frame["within_budget"] = frame["time_ns"].fillna(np.inf) <= 5e6
+    return frame
 
 
 CONFIG = {"name": "synthetic_run", "tasks": [
@@ -111,6 +120,11 @@ def synthetic_meta() -> dict:
 def write_synthetic_run(run_dir: Path) -> Path:
     """``trials.parquet`` + ``metadata.json`` of :func:`synthetic_frame` in ``run_dir``."""
     run_dir.mkdir(parents=True, exist_ok=True)
-    synthetic_frame().to_parquet(run_dir / "trials.parquet", index=False)
+    try:  # the typed trial table of testbed.results, where this version has it
+        from testbed.results import Results
+    except ImportError:
+        synthetic_frame().to_parquet(run_dir / "trials.parquet", index=False)
+    else:
+        Results(synthetic_frame()).write(run_dir / "trials.parquet")
     (run_dir / "metadata.json").write_text(json.dumps(synthetic_meta()))
     return run_dir

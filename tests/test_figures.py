@@ -266,3 +266,15 @@ def test_two_timing_modes_are_not_pooled(tmp_path):
                 f"budget_random_poses_{mode}", f"times_line_{mode}"} <= stems
     assert {"margins_random_poses", "trajectory_nero_line"} <= stems
     assert "times_random_poses" not in stems
+
+
+def test_figures_of_a_trial_table_read_back_through_its_schema(tmp_path):
+    """The dtypes a stored run has (numpy q vectors, nullable bools as objects, float times)."""
+    from testbed.results import Results
+    from tests.synthetic_trials import write_synthetic_run
+
+    frame = Results.read(write_synthetic_run(tmp_path / "run")).frame
+    frame = frame[frame["robot"] == "nero"]
+    pngs = make_figures(frame, tmp_path / "figures", synthetic_meta())
+    assert {"times_random_poses", "profile_random_poses", "trajectory_nero_line",
+            "self_motion_nero_self_motion_arm_angle"} <= {p.stem for p in pngs}
