@@ -170,17 +170,16 @@ def plan_shards(config: ExperimentConfig, robots: list[str] | None = None,
 
 def _spans(plugin: Any, spec: Any, chunk_size: int) -> list[tuple[int, int]]:
     """Chunks of a task without building it (a stand-in instance of the task's size)."""
-    n = getattr(spec, "n", 1)
-    if spec.kind == "trajectory":
-        return [(0, -1)]  # one shard per path; its length is known once built
-    dummy = TaskInstance(spec.name, spec.kind, np.empty((n, 0)), 0,
+    n = plugin.size(spec)
+    dummy = TaskInstance(spec.name, spec.kind, np.empty((max(n, 1), 0)), 0,
                          extra={"psis": np.empty(getattr(spec, "n_psi", 1))})
     return plugin.chunks(dummy, chunk_size)
 
 
 def _solves(spec: Any, span: tuple[int, int]) -> int:
+    """Solves of a shard (for progress; a path of unknown length counts its ``n``)."""
     if span[1] < 0:
-        return getattr(spec, "n", 200)
+        return int(getattr(spec, "n", 200))
     return (span[1] - span[0]) * getattr(spec, "n_psi", 1)
 
 

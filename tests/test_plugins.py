@@ -229,3 +229,36 @@ def test_duplicate_names_across_packages_are_refused(tmp_path, monkeypatch):
     loaded = plugins.load_entry_points("ik_testbed.test_group")
     assert isinstance(loaded["twin"], str)
     assert "first-pkg" in loaded["twin"] and "second-pkg" in loaded["twin"]
+
+
+def test_example_task_kind_plugin_runs_through_the_cli(tmp_path):
+    """examples/plugin_task (one module): its kind is accepted by the config, run, verified
+    and summarised like a built-in one."""
+    import shutil
+
+    site = tmp_path / "site"
+    site.mkdir()
+    shutil.copy(ROOT / "examples" / "plugin_task" / "grid_poses_task.py", site)
+    _dist_info(site, "grid-poses-task", {"grid_poses": "grid_poses_task:GridPoses"},
+               group=plugins.TASK_GROUP)
+    config = tmp_path / "grid.toml"
+    config.write_text(textwrap.dedent("""
+        name = "grid_check"
+        robots = ["nero"]
+        [[solvers]]
+        name = "arm_angle"
+        [[tasks]]
+        kind = "grid_poses"
+        steps = 3
+    """))
+    done = _cli(site, "run", str(config), "--out", str(tmp_path / "run"), "--no-progress",
+                cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    frame = pd.read_parquet(tmp_path / "run" / "trials.parquet")
+    assert len(frame) == 27 and set(frame["task_kind"]) == {"grid_poses"}
+    assert frame["verified"].any() and not (frame["claimed_success"] & ~frame["verified"]).any()
+    done = _cli(site, "report", str(tmp_path / "run"), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "Grid of positions (plugin task kind)" in (tmp_path / "run" / "summary.md").read_text()
+    schema = _cli(site, "config", "--schema", cwd=tmp_path)
+    assert 'kind = "grid_poses"' in schema.stdout

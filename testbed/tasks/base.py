@@ -131,6 +131,11 @@ class TaskKind(ABC):
     def validate_for_robot(self, robot: Robot, spec: Any, key: str, config_seed: int) -> None:
         """Check ``spec`` against ``robot`` (ConfigError naming ``key``); default: nothing."""
 
+    def size(self, spec: Any) -> int:
+        """Number of targets ``spec`` makes, known without building it (default ``spec.n``);
+        the runner plans shards with it."""
+        return int(spec.n)
+
     def chunks(self, inst: TaskInstance, chunk_size: int) -> list[tuple[int, int]]:
         """``[start, stop)`` index ranges of the shards of ``inst`` (default: ``chunk_size``
         targets each)."""
