@@ -554,7 +554,7 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
         right.set_ylabel("joint step, L∞ (rad)", fontsize=8)
         left.set_title(f"{variant}: {n_fail} failed, {n_over} step{'s' * (n_over != 1)} > "
                        f"{threshold:g} rad",
-                       fontsize=8, loc="left", color=colours.get(variant, "black"))
+                       fontsize=8, loc="left")
         for ax in (left, right):
             ax.tick_params(labelsize=7)
             ax.grid(lw=0.4, alpha=0.4)
