@@ -46,6 +46,8 @@ VECTOR_FORMAT = "svg"
 """The vector format written beside every PNG ("svg" or "pdf")."""
 WHISKERS = (1, 99)
 """Percentiles of the box plots' whiskers."""
+POINTS_UP_TO = 30
+"""Box plots of at most this many values also draw every value."""
 FLOOR_DRIFT = 1e-17
 """Drifts below this (exact zeros) are drawn at this value on the log axes."""
 
@@ -170,7 +172,7 @@ def _robot_blocks(frame: pd.DataFrame) -> list[tuple[str, list[str]]]:
 
 
 def _box_panels(plt, frame: pd.DataFrame, value, colours: dict[str, str], xlabel: str,
-                title: str, log: bool, unit: str, empty: str = "no values"):
+                title: str, log: bool, unit: str, empty: str = "no values", count: str = "n"):
     """A figure of horizontal box plots, one panel per robot, one box per variant: ``value``
     maps a (robot, variant) group to the values to plot (NaN dropped). Returns the figure or
     None when nothing has a value."""
@@ -213,8 +215,11 @@ def _box_panels(plt, frame: pd.DataFrame, value, colours: dict[str, str], xlabel
             box.set_edgecolor("0.2")
             box.set_alpha(0.9)
         ax.set_yticks(positions, [v for v, _ in rows], fontsize=8)
-        for _, y, data in placed:
-            ax.annotate(f"{_num(np.median(data))} {unit}  n={len(data)}", (1.01, y),
+        for variant, y, data in placed:
+            if len(data) <= POINTS_UP_TO:  # few values: show them, a box alone would hide them
+                ax.plot(data, np.full(len(data), y), "o", ms=5, mfc=colours.get(variant, "0.6"),
+                        mec="0.1", mew=0.6, zorder=4)
+            ax.annotate(f"{_num(np.median(data))} {unit}  {count}={len(data)}", (1.01, y),
                         xycoords=("axes fraction", "data"), fontsize=7, va="center",
                         annotation_clip=False)
         for y in missing:
@@ -240,13 +245,23 @@ def _num(value: float) -> str:
 
 
 def _times_figure(plt, group, task, kind, colours):
+    """Times per solve; for a trajectory one value per ``solve_trajectory`` call (its time /
+    n, the same on every row of the call), so n counts calls, not steps."""
     what = "time per step (µs; the solve_trajectory call / n)" if kind == "trajectory" else \
         "time per solve (µs)"
+
+    def values(g):
+        t = g["time_ns"].to_numpy(dtype=float) / 1e3
+        if kind == "trajectory" and "repetition" in g:
+            return g.assign(_t=t).groupby("repetition")["_t"].mean().to_numpy()
+        return t
+
     return _box_panels(
-        plt, group, lambda g: g["time_ns"].to_numpy(dtype=float) / 1e3, colours,
+        plt, group, values, colours,
         what + ", log scale",
         f"{task}: {what.split(' (')[0]} (box: quartiles, whiskers: "
-        f"p{WHISKERS[0]}-p{WHISKERS[1]})", log=True, unit="µs", empty="not timed")
+        f"p{WHISKERS[0]}-p{WHISKERS[1]})", log=True, unit="µs", empty="not timed",
+        count="calls" if kind == "trajectory" else "n")
 
 
 def _margins_figure(plt, group, task, colours):
