@@ -194,7 +194,9 @@ def test_load_entry_points_in_process(site, monkeypatch):
     assert "failed to load: ModuleNotFoundError" in loaded["needs_missing"]
     assert plugins.load_entry_points("ik_testbed.no_such_group") == {}
     found = plugins.find_entry_points(plugins.SOLVER_GROUP)
-    assert isinstance(found["my_dls"], EntryPoint)
+    assert type(found["my_dls"]).__name__ == "EntryPoint"  # (a reloaded importlib.metadata
+    # in the same session would make isinstance fail)
+    assert found["my_dls"].value == "my_ik_solver:MyDLS"
 
 
 def test_registry_discovers_plugins_and_keeps_builtins(site, monkeypatch, nero):
