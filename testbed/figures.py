@@ -322,7 +322,7 @@ def _legend_outside(fig, colours: dict[str, str], variants: list[str], extra=())
     for handle, label in extra:
         handles.append(handle)
         labels.append(label)
-    fig.legend(handles, labels, loc="outside right upper", fontsize=8, frameon=False)
+    fig.legend(handles, labels, loc="outside right center", fontsize=8, frameon=False)
 
 
 def _draw_profiles(axes, curves, colours, left: float, right: float) -> None:
@@ -594,7 +594,7 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
         handles.append(Line2D([], [], ls="", marker="v", mfc="none", mec="#ff7f0e", ms=5,
                               mew=1.2))
         labels.append("reported discontinuity")
-    fig.legend(handles, labels, loc="outside right upper", fontsize=8, frameon=False)
+    fig.legend(handles, labels, loc="outside right center", fontsize=8, frameon=False)
     fig.suptitle(f"{robot} {task}: joint paths and per-step joint jumps (repetition 0)",
                  fontsize=10)
     return fig

@@ -96,7 +96,7 @@ def write_shard(run_dir: Path, shard_id: str, table: Any) -> Path:
     import pyarrow.parquet as pq
 
     buffer = io.BytesIO()
-    pq.write_table(table, buffer)
+    pq.write_table(table, buffer, compression="zstd")
     return atomic_write_bytes(shard_file(run_dir, shard_id), buffer.getvalue())
 
 

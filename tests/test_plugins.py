@@ -9,7 +9,6 @@ import shutil
 import subprocess
 import sys
 import textwrap
-from importlib.metadata import EntryPoint
 from pathlib import Path
 
 import numpy as np
