@@ -226,3 +226,15 @@ def test_config_reference_is_current():
 
     assert (ROOT / "docs" / "configs.md").read_text() == config_reference(), \
         "docs/configs.md is stale: python -m testbed config --schema > docs/configs.md"
+
+
+@pytest.mark.parametrize("run", ["trajectory_circle", "self_motion"])
+def test_verify_reproduces_every_verdict_of_a_committed_result(run):
+    """`ik-testbed verify` on a committed run: every stored verdict recomputed from the stored
+    target and q with a freshly loaded model."""
+    from testbed.cli import main
+    from testbed.reverify import reverify
+
+    mismatches, checked = reverify(ROOT / "results" / run)
+    assert checked > 100 and mismatches.empty
+    assert main(["verify", str(ROOT / "results" / run)]) == 0
