@@ -125,7 +125,25 @@ class TracIKSolver(Solver):
                 return IKResult(None, Status.NOT_CONVERGED, 0, f"TRAC-IK returned "
                                 f"{int(out[0])}: time budget reached", {"deadline_hit": True})
             return IKResult(None, Status.NOT_CONVERGED, 0, f"TRAC-IK returned {int(out[0])}")
-        return IKResult(out[1:], Status.SOLVED, 0, "TRAC-IK converged")
+        q = np.asarray(out[1:], dtype=np.float64)
+        robot = self.robot
+        if np.any(q < robot.lower) or np.any(q > robot.upper):
+            # TRAC-IK's SQP path can end a hair beyond a bound (9.5e-8 rad seen on NERO, seed
+            # far outside the limits); up to 1e-6 rad it is clipped and the pose re-checked
+            # (the claim must hold for the returned q), else the answer is not claimed
+            violation = robot.limit_violation(q)
+            if violation > 1e-6:
+                return IKResult(q, Status.JOINT_LIMITS, 0, f"TRAC-IK converged {violation:.3g} "
+                                "rad beyond a joint limit")
+            q = np.clip(q, robot.lower, robot.upper)
+            from testbed.verify import verify
+
+            if not verify(robot, target, q, self.tolerance).success:
+                return IKResult(q, Status.NOT_CONVERGED, 0, "TRAC-IK converged beyond a joint "
+                                "limit; clipped, the pose misses the tolerance")
+            return IKResult(q, Status.SOLVED, 0, "TRAC-IK converged (clipped "
+                            f"{violation:.2g} rad into the limits)", {"clipped": violation})
+        return IKResult(q, Status.SOLVED, 0, "TRAC-IK converged")
 
 
 def _quaternion_xyzw(target: NDArray[np.float64]) -> tuple[float, float, float, float]:

@@ -198,7 +198,9 @@ def latex_table(summary: pd.DataFrame, columns: list[str], caption: str, label: 
     column gap (LaTeX's default is 6pt; ``""`` keeps it)."""
     present = [c for c in columns if c in summary.columns]
     if not present:
-        raise ValueError(f"none of the columns {columns} is in the summary")
+        from testbed.errors import RunDataError
+
+        raise RunDataError(f"none of the columns {columns} is in the summary")
     heads = {**HEADERS, **(headers or {})}
     formats = dict(formats or {})
     numeric = {c: _is_numeric(summary[c]) for c in present}
