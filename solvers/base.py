@@ -161,6 +161,27 @@ def missing_package(pip_name: str, error: str | None) -> str | None:
 
 
 _clock = time.perf_counter
+_NDARRAY, _F64, _POSE_SHAPE = np.ndarray, np.dtype(np.float64), (4, 4)
+_contract_ok: Any = None
+""":func:`solvers.fast_contract.contract_ok` once loaded (:func:`_load_contract_ok`)."""
+
+
+def _load_contract_ok() -> Any:
+    """Import the compiled input check on the first solve (importing :mod:`solvers` does not
+    import numba)."""
+    global _contract_ok
+    from solvers.fast_contract import contract_ok
+
+    _contract_ok = contract_ok
+    return contract_ok
+
+
+try:  # numpy ≥ 2: the error state is a context variable; ignoring all is one set/reset
+    from numpy._core._ufunc_config import _extobj_contextvar
+    with np.errstate(all="ignore"):
+        _IGNORE_ALL = _extobj_contextvar.get()
+except (ImportError, AttributeError):  # pragma: no cover - numpy 1.x: np.errstate each time
+    _extobj_contextvar = _IGNORE_ALL = None
 """The clock of every deadline (:func:`time.perf_counter`, seconds); tests may replace it."""
 
 MAX_TIME_BUDGET = 3600.0
@@ -394,8 +415,14 @@ class Solver(ABC):
         raises :class:`~testbed.errors.InvalidInputError`.
         """
         budget = check_time_budget(time_budget)
+        seed_q = self.robot.neutral if seed is None else seed
+        if type(target) is _NDARRAY and target.dtype is _F64 and target.shape == _POSE_SHAPE \
+                and type(seed_q) is _NDARRAY and seed_q.dtype is _F64 \
+                and seed_q.shape == (self.robot.nq,) and target.flags.carray \
+                and seed_q.flags.carray and (_contract_ok or _load_contract_ok())(target, seed_q):
+            return self._run(target, seed_q, budget)  # what check_pose/check_joints return
         target = check_pose(target, "target")
-        seed_q = self.robot.neutral if seed is None else check_joints(seed, self.robot.nq, "seed")
+        seed_q = check_joints(seed_q, self.robot.nq, "seed")
         return self._run(target, seed_q, budget)
 
     def _run(self, target: NDArray[np.float64], seed: NDArray[np.float64],
@@ -433,8 +460,13 @@ class Solver(ABC):
                        ) -> IKResult:
         """:meth:`_run` without the deadline bookkeeping (``self.deadline`` as it is)."""
         capture = None
+        # np.errstate(all="ignore") as one context-variable set/reset of a prepared state
+        # (building the state anew took ~1.5 µs of every solve); np.errstate on numpy 1.x
+        errors = np.errstate(all="ignore") if _extobj_contextvar is None else None
         try:
-            with np.errstate(all="ignore"):
+            token = _extobj_contextvar.set(_IGNORE_ALL) if errors is None else \
+                errors.__enter__()
+            try:
                 if self.captures_stdout:
                     capture = self.__dict__.get("_capture")
                     if capture is None:
@@ -443,6 +475,11 @@ class Solver(ABC):
                         result = self._solve(target, seed)
                 else:
                     result = self._solve(target, seed)
+            finally:
+                if errors is None:
+                    _extobj_contextvar.reset(token)
+                else:  # pragma: no cover - numpy 1.x
+                    errors.__exit__(None, None, None)
         except Exception as exc:  # the solver's failure, not the caller's: a result
             info = {"exception": type(exc).__name__}
             if capture is not None and capture.text:
@@ -531,10 +568,17 @@ def _checked_result(result: Any, nq: int) -> IKResult:
     """The output contract of ``_solve``: an :class:`IKResult` whose ``q`` is None or a finite
     float64 vector of ``nq`` joints. Joints that are not are dropped (``q = None``, with the
     reason appended to the message); a success claimed with them becomes ``Status.ERROR``."""
-    if not isinstance(result, IKResult):
+    if type(result) is not IKResult and not isinstance(result, IKResult):
         return IKResult(None, Status.ERROR, 0, f"solver returned {type(result).__name__}, not "
                         "an IKResult")
-    if result.q is None:
+    q = result.q
+    if q is None:
+        return result
+    # fast path: a float64 (nq,) array whose sum is finite has only finite entries (a NaN or
+    # an infinity makes the sum NaN or infinite); a finite q whose sum overflows takes the
+    # full check below
+    if type(q) is _NDARRAY and q.dtype is _F64 and q.shape == (nq,) and \
+            math.isfinite(sum(q.tolist())):
         return result
     try:
         q = np.asarray(result.q, dtype=np.float64)
