@@ -6,7 +6,9 @@ Settings from EAIK's documentation (``eaik.IK_HP.HPRobot`` and the C++ ``EAIK.Ro
 the whole 7R arm is given as ``H`` (7, 3) and ``P`` (8, 3) with the tip's zero-configuration
 rotation ``R6T`` and EAIK's own joint locking (``fixed_axes = [(j, value)]``), in double
 precision. EAIK remodels the reference points itself and flags least-squares solutions
-(``is_LS``): only the others are kept. One EAIK robot is built per locked value and cached.
+(``is_LS``): only the others are candidates, and EAIK's arrays (``Q``, ``is_LS``) go to the
+compiled candidate pick as they are (:func:`solvers.locked_joint.pick`). One EAIK robot is built
+per locked value and cached.
 """
 
 from __future__ import annotations
@@ -56,11 +58,7 @@ class EAIKSolver(LockedJointSolver):
     def _build(self, value: float) -> Any:
         return _eaik_robot(self._axes, self._points, self._home, self._locked, value)
 
-    def _exact_solutions(self, library: Any, value: float,
-                         target: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _candidates(self, library: Any, target: NDArray[np.float64]
+                    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         solution = library.calculate_IK(target)
-        qs = solution.Q
-        ls = solution.is_LS
-        if any(ls):
-            return qs[~np.asarray(ls, dtype=bool)]
-        return qs
+        return solution.Q, solution.is_LS

@@ -12,7 +12,9 @@ returned no correct solution here (panda, joint 3 locked: 30 solutions flagged e
 targets, none within 1e-6 of the target by FK; NERO, joint 4 locked: none). ik-geo takes and
 returns rotations
 transposed relative to the usual ``R_tip_to_base`` (checked by forward kinematics), so the target
-rotation is passed as ``Rᵀ``; solutions it flags as least-squares are dropped.
+rotation is passed as ``Rᵀ`` (written by a compiled helper into buffers the solver owns); solutions
+it flags as least-squares are dropped while its lists are flattened into one array for the
+compiled candidate pick (:func:`solvers.locked_joint.pick`).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from solvers.arm_angle.geometry import srs_geometry
@@ -49,6 +52,22 @@ def intersection_points(robot: Robot, axes: NDArray, points: NDArray) -> NDArray
     return out
 
 
+_NO_FLAGS = np.zeros(0, dtype=np.bool_)
+"""The least-squares flags given to the pick: none (those solutions are dropped before)."""
+
+
+@njit(cache=True)
+def library_frame(target: NDArray, home_rotation_t: NDArray, rotation: NDArray,
+                  position: NDArray) -> None:  # pragma: no cover - compiled
+    """ik-geo's inputs for ``target`` (4, 4): ``rotation`` = (R · R_homeᵀ)ᵀ (ik-geo's
+    transposed convention, the tool's rotation at q = 0 taken off) and ``position`` = p."""
+    for a in range(3):
+        for b in range(3):
+            rotation[b, a] = target[a, 0] * home_rotation_t[0, b] + \
+                target[a, 1] * home_rotation_t[1, b] + target[a, 2] * home_rotation_t[2, b]
+        position[a] = target[a, 3]
+
+
 class IKGeoSolver(LockedJointSolver):
     """ik-geo on the locked-joint 6R chain, one ik-geo robot per locked value (cached)."""
 
@@ -76,14 +95,21 @@ class IKGeoSolver(LockedJointSolver):
     def __init__(self, robot: Robot, options: LockedOptions | None = None) -> None:
         super().__init__(robot, options)
         self._ref_points = intersection_points(robot, self._axes, self._points)
+        self._rotation = np.empty((3, 3))  # the target in ik-geo's convention, per solve
+        self._position = np.empty(3)
 
     def _build(self, value: float) -> tuple[Any, NDArray]:
         axes, offsets, home = self.locked_chain(value, self._ref_points)
         return ik_geo.Robot.spherical_two_intersecting(axes, offsets), home[:3, :3].T.copy()
 
-    def _exact_solutions(self, library: tuple[Any, NDArray], value: float,
-                         target: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _candidates(self, library: tuple[Any, NDArray], target: NDArray[np.float64]
+                    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         robot, home_rotation_t = library
-        rotation = target[:3, :3] @ home_rotation_t
-        solutions = robot.get_ik(rotation.T, target[:3, 3])  # ik-geo's transposed convention
-        return np.array([q for q, ls in solutions if not ls], dtype=np.float64).reshape(-1, 6)
+        rotation, position = self._rotation, self._position
+        library_frame(target, home_rotation_t, rotation, position)
+        exact: list[float] = []
+        extend = exact.extend
+        for q, least_squares in robot.get_ik(rotation, position):  # ik-geo's lists
+            if not least_squares:
+                extend(q)
+        return np.array(exact, dtype=np.float64).reshape(-1, 6), _NO_FLAGS

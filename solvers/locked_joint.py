@@ -19,11 +19,22 @@ for each locked value is reused across solves (a bounded cache; EAIK and ik-geo 
 in a few µs, about as long as they take to solve). At the first value with an in-limits
 exact solution, the one nearest the seed (Euclidean in joint space) is returned.
 
-Candidates are chosen without any forward kinematics: a library's exact (non-least-squares)
-solutions are taken as exact, shifted by 2π into the joint range where needed, and filtered by
-the joint limits in one compiled pass (:func:`nearest_inside`; about 0.3 µs, where the same in
-numpy took ~5 µs, more than the library's own solve); the harness verifies every answer
-afterwards (:func:`testbed.verify`), so an inexact "exact" solution shows as a false success.
+Candidates are chosen in one compiled pass over all of one call's solutions (:func:`pick`;
+about 0.5 µs, where numpy per candidate took ~5 µs, more than the library's own solve): the
+library's least-squares solutions are dropped, the others are shifted by 2π into the joint
+range where needed (:func:`wrap_above`) and filtered by the joint limits (the locked joint
+itself is not judged by the library's echo of it: it is set to the locked value, which lies
+within its limits), and the in-limits one nearest the seed (Euclidean in joint space, as
+:func:`nearest_inside`) is claimed only if its forward kinematics meets the solver's
+verification tolerance (``TOLERANCES[tolerance]``, position ‖p − p*‖ and the angle of R*ᵀR,
+the measures of :func:`testbed.verify`); one that does not is passed over for the next nearest.
+The forward kinematics is the product of exponentials of the axes and points at q = 0 that
+the libraries are given (equal to Pinocchio's to ~1e-15 m; tested), so it catches a library's
+inexact "exact" solution, not a model mismatch; the harness still verifies every answer
+(:func:`testbed.verify`). Statuses: an in-limits solution meeting the tolerance: ``solved``;
+solutions meeting the tolerance, none within the limits: ``joint_limits``; none meeting it:
+``unreachable`` (the message says when the library flagged solutions exact that missed the
+tolerance, ``info["inexact_solutions"]``).
 
 Time budget: with ``lock = scan`` the deadline of the interface ``time_budget``
 (:meth:`solvers.base.Solver.solve`) is checked before every locked value after the first; a
@@ -33,6 +44,7 @@ With ``lock = seed`` a solve is one closed form (microseconds) and the budget is
 
 from __future__ import annotations
 
+import math
 from abc import abstractmethod
 from dataclasses import dataclass
 from typing import Any
@@ -45,6 +57,7 @@ from solvers.arm_angle.geometry import axes_at_zero
 from solvers.base import IKResult, Solver, Status, option
 from testbed.errors import SolverError
 from testbed.robots import Robot
+from testbed.verify import TOLERANCES
 
 TWO_PI = 2.0 * np.pi
 CACHE_SIZE = 4096
@@ -66,8 +79,8 @@ class LockedJointSolver(Solver):
     """Base of solvers that lock one joint of a 7-DoF arm and solve the remaining 6R exactly.
 
     Subclasses implement :meth:`_build` (the library object for one locked value) and
-    :meth:`_exact_solutions` (its exact solutions, rows of 7 joints, or of the 6 unlocked ones
-    when ``solutions_include_locked`` is False).
+    :meth:`_candidates` (one library call's solutions, rows of 7 joints, or of the 6 unlocked
+    ones when ``solutions_include_locked`` is False, and their least-squares flags).
     """
 
     Options = LockedOptions
@@ -94,6 +107,11 @@ class LockedJointSolver(Solver):
                                                  opt.step), robot.lower[j], robot.upper[j]))
         # EAIK and ik-geo answer in [−π, π]: a 2π shift is needed only where a range leaves it
         self._wrap = bool(np.any(robot.lower < -np.pi) or np.any(robot.upper > np.pi))
+        tol = TOLERANCES[self.tolerance]
+        self._consts = pick_constants(robot.lower, robot.upper, self._axes, self._points,
+                                      self._home, self._wrap, self._columns_locked, j,
+                                      tol.position, tol.rotation)
+        self._grid_list: list[float] = self._grid.tolist()
         if opt.locked_joint != LockedOptions().locked_joint:  # the default: check_robot
             reason = self.decomposition_problem(robot, self._locked)
             if reason is not None:
@@ -150,10 +168,12 @@ class LockedJointSolver(Solver):
         """The library object solving the arm with the locked joint at ``value``."""
 
     @abstractmethod
-    def _exact_solutions(self, library: Any, value: float,
-                         target: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Exact solutions (least-squares ones dropped): ``(k, 7)``, or ``(k, 6)`` without the
-        locked joint when ``solutions_include_locked`` is False."""
+    def _candidates(self, library: Any, target: NDArray[np.float64]
+                    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """One library call's solutions for ``target`` and their least-squares flags:
+        ``(qs (k, 7) or (k, 6) without the locked joint when solutions_include_locked is False,
+        ls (k,) bool)``; ``ls`` may be shorter than ``k`` (rows beyond it are not least-squares,
+        e.g. an empty array when the least-squares ones were already dropped)."""
 
     def library_for(self, value: float) -> Any:
         """The cached library object for a locked value (built on first use)."""
@@ -167,51 +187,67 @@ class LockedJointSolver(Solver):
     # ------------------------------------------------------------------ solving
     def _lock_values(self, start: float) -> list[float]:
         """Locked values to try, in order: ``start`` (within the limits), then for ``scan`` the
-        grid, nearest to ``start`` first."""
+        grid, nearest to ``start`` first (ties in grid order)."""
         if self.options.lock == "seed":
             return [start]
+        return [start, *self._scan_order(start)]
+
+    def _scan_order(self, start: float) -> list[float]:
+        """The scan grid, nearest to ``start`` first (ties in grid order)."""
         grid = self._grid
-        return [start, *grid[np.argsort(np.abs(grid - start), kind="stable")].tolist()]
+        return grid[np.argsort(np.abs(grid - start), kind="stable")].tolist()
 
     def _solve(self, target: NDArray[np.float64], seed: NDArray[np.float64]) -> IKResult:
-        lower, upper = self.robot.lower, self.robot.upper
         j = self._locked
         lock_lower, lock_upper = self._lock_range
-        seed_value = start = float(seed[j])
+        seed_value = start = seed.item(j)
         note = ""
         if not lock_lower <= seed_value <= lock_upper:  # a valid seed may leave the limits
             start, how = lock_value_in_limits(seed_value, lock_lower, lock_upper)
             note = (f"; the seed's q{j + 1} = {seed_value:.9g} rad is outside its limits: "
                     f"locked at {start:.9g} rad ({how})")
-        any_exact = False
-        attempt = 0
-        for attempt, value in enumerate(self._lock_values(start), start=1):
-            if attempt > 1 and self._past_deadline():
-                return IKResult(None, Status.NOT_CONVERGED, attempt - 1,
-                                f"time budget reached after {attempt - 1} locked value(s)" + note,
-                                {"lock_attempts": attempt - 1})
-            qs = self._exact_solutions(self.library_for(value), value, target)
-            if not len(qs):
-                continue
-            any_exact = True
-            best = nearest_inside(qs, lower, upper, seed, self._wrap, self._columns_locked)
-            if best < 0:
-                continue
-            if self._columns_locked < 0:
-                q = qs[best].copy()
-            else:
-                q = np.empty(self.robot.nq)
-                q[self._keep] = qs[best]
-            if self._wrap:  # the representatives nearest_inside judged within the limits
-                q = wrap_above(q, lower)
-            q[j] = value  # exactly the value the library solved for (within the limits)
-            info = {"locked_value": value, "lock_attempts": attempt}
-            if note:
-                info["seed_lock_value"] = seed_value
-            return IKResult(q, Status.SOLVED, attempt, "closed form" + note, info)
-        if any_exact:
+        q = np.empty(self.robot.nq)
+        cache, consts = self._cache, self._consts
+        scan = self.options.lock == "scan"
+        values: list[float] | None = None  # the scan's order, built only if the seed's fails
+        value = start
+        attempt = in_tolerance = inexact = 0
+        while True:
+            attempt += 1
+            library = cache.get(value)
+            if library is None:
+                library = self.library_for(value)
+            qs, ls = self._candidates(library, target)
+            code = pick(qs, ls, seed, value, target, consts, q) if len(qs) else \
+                NO_CANDIDATE
+            if code >= 0:
+                info = {"locked_value": value, "lock_attempts": attempt}
+                if note:
+                    info["seed_lock_value"] = seed_value
+                return IKResult(q, Status.SOLVED, attempt, "closed form" + note, info)
+            if code == OUTSIDE_LIMITS:
+                in_tolerance += 1
+            elif code == INEXACT:
+                inexact += 1
+            if not scan:
+                break
+            if values is None:
+                values = self._scan_order(start)
+            if attempt > len(values):
+                break
+            if self._past_deadline():
+                return IKResult(None, Status.NOT_CONVERGED, attempt,
+                                f"time budget reached after {attempt} locked value(s)" + note,
+                                {"lock_attempts": attempt})
+            value = values[attempt - 1]
+        if in_tolerance:
             return IKResult(None, Status.JOINT_LIMITS, attempt,
                             "exact solutions exist but none within limits" + note)
+        if inexact:
+            return IKResult(None, Status.UNREACHABLE, attempt,
+                            "no exact solution for any locked value tried (the library flagged "
+                            f"solutions exact for {inexact} locked value(s), but they miss the "
+                            "pose tolerance)" + note, {"inexact_solutions": inexact})
         return IKResult(None, Status.UNREACHABLE, attempt,
                         "no exact solution for any locked value tried" + note)
 
@@ -260,6 +296,175 @@ def nearest_inside(qs: NDArray, lower: NDArray, upper: NDArray, seed: NDArray,
         if inside and d < best_d:
             best, best_d = i, d
     return best
+
+
+NO_CANDIDATE = -3
+""":func:`pick`: no solution the library flags exact (all least-squares, or none at all)."""
+INEXACT = -2
+""":func:`pick`: solutions flagged exact, none meeting the pose tolerance."""
+OUTSIDE_LIMITS = -1
+""":func:`pick`: solutions meeting the pose tolerance, none within the joint limits."""
+
+
+@njit(cache=True)
+def _fill(qs: NDArray, i: int, value: float, consts: NDArray, out: NDArray) -> None:
+    """``out`` = row ``i`` of ``qs`` as a full joint vector: the locked joint at ``value``,
+    every other value (with wrap) at its 2π representative above its lower limit
+    (``consts`` as in :func:`pick`)."""
+    n = out.shape[0]
+    wrap, column, locked = consts[n + 3, 0] != 0.0, int(consts[n + 3, 1]), int(consts[n + 3, 2])
+    for c in range(qs.shape[1]):
+        j = c if column < 0 or c < column else c + 1
+        if j == locked:
+            continue
+        v = qs[i, c]
+        if wrap:
+            lo = consts[j, 0]
+            v = lo + (v - lo) % TWO_PI
+        out[j] = v
+    out[locked] = value
+
+
+@njit(cache=True)
+def _meets_tolerance(q: NDArray, target: NDArray, consts: NDArray) -> bool:
+    """Whether the tip pose of ``q`` (n) is within the position tolerance (m, ‖p − p*‖) and
+    the rotation tolerance (rad, the angle of R*ᵀR by atan2 of its sine and cosine, as
+    :func:`testbed.poses.rotation_angle`) of ``target``; NaN fails. The pose is the product
+    of exponentials of the unit axes ``consts[:n, 2:5]`` through the points ``consts[:n,
+    5:8]`` at q = 0, times the tip at q = 0 ``consts[n:n + 3, :4]`` (``consts`` as in
+    :func:`pick`)."""
+    n = q.shape[0]
+    # accumulated rotation r and translation t of exp(ξ1 q1) … exp(ξn qn)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    t0 = t1 = t2 = 0.0
+    for j in range(n):
+        ax, ay, az = consts[j, 2], consts[j, 3], consts[j, 4]
+        px, py, pz = consts[j, 5], consts[j, 6], consts[j, 7]
+        s, c = math.sin(q[j]), math.cos(q[j])
+        v = 1.0 - c
+        # Rodrigues: e = c I + s [a]x + (1 − c) a aᵀ; exp(ξ q) = (e, (I − e) p)
+        e00, e01, e02 = c + v * ax * ax, v * ax * ay - s * az, v * ax * az + s * ay
+        e10, e11, e12 = v * ax * ay + s * az, c + v * ay * ay, v * ay * az - s * ax
+        e20, e21, e22 = v * ax * az - s * ay, v * ay * az + s * ax, c + v * az * az
+        d0 = px - (e00 * px + e01 * py + e02 * pz)
+        d1 = py - (e10 * px + e11 * py + e12 * pz)
+        d2 = pz - (e20 * px + e21 * py + e22 * pz)
+        t0, t1, t2 = (t0 + r00 * d0 + r01 * d1 + r02 * d2, t1 + r10 * d0 + r11 * d1 + r12 * d2,
+                      t2 + r20 * d0 + r21 * d1 + r22 * d2)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = (
+            r00 * e00 + r01 * e10 + r02 * e20, r00 * e01 + r01 * e11 + r02 * e21,
+            r00 * e02 + r01 * e12 + r02 * e22, r10 * e00 + r11 * e10 + r12 * e20,
+            r10 * e01 + r11 * e11 + r12 * e21, r10 * e02 + r11 * e12 + r12 * e22,
+            r20 * e00 + r21 * e10 + r22 * e20, r20 * e01 + r21 * e11 + r22 * e21,
+            r20 * e02 + r21 * e12 + r22 * e22)
+    h = n  # the tip at q = 0: rows h, h + 1, h + 2 hold [R_home | p_home]
+    ex = r00 * consts[h, 3] + r01 * consts[h + 1, 3] + r02 * consts[h + 2, 3] + t0 - target[0, 3]
+    ey = r10 * consts[h, 3] + r11 * consts[h + 1, 3] + r12 * consts[h + 2, 3] + t1 - target[1, 3]
+    ez = r20 * consts[h, 3] + r21 * consts[h + 1, 3] + r22 * consts[h + 2, 3] + t2 - target[2, 3]
+    if not math.sqrt(ex * ex + ey * ey + ez * ez) <= consts[n + 3, 3]:
+        return False
+    # m = R*ᵀ R_tip, R_tip = r R_home: its trace and skew part give the angle
+    trace = 0.0
+    m01 = m02 = m10 = m12 = m20 = m21 = 0.0
+    for b in range(3):
+        tip0 = r00 * consts[h, b] + r01 * consts[h + 1, b] + r02 * consts[h + 2, b]
+        tip1 = r10 * consts[h, b] + r11 * consts[h + 1, b] + r12 * consts[h + 2, b]
+        tip2 = r20 * consts[h, b] + r21 * consts[h + 1, b] + r22 * consts[h + 2, b]
+        for a in range(3):
+            mab = target[0, a] * tip0 + target[1, a] * tip1 + target[2, a] * tip2
+            if a == b:
+                trace += mab
+            elif a == 0:
+                if b == 1:
+                    m01 = mab
+                else:
+                    m02 = mab
+            elif a == 1:
+                if b == 0:
+                    m10 = mab
+                else:
+                    m12 = mab
+            elif b == 0:
+                m20 = mab
+            else:
+                m21 = mab
+    cos = 0.5 * (trace - 1.0)
+    sx, sy, sz = 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
+    return math.atan2(math.sqrt(sx * sx + sy * sy + sz * sz), cos) <= consts[n + 3, 4]
+
+
+def pick_constants(lower: NDArray, upper: NDArray, axes: NDArray, points: NDArray,
+                   home: NDArray, wrap: bool, column: int, locked: int, tol_position: float,
+                   tol_rotation: float) -> NDArray[np.float64]:
+    """The constants of :func:`pick` as one ``(n + 4, 8)`` array (one argument to the compiled
+    call instead of five): rows ``0..n−1`` per joint ``[lower, upper, axis (3), point (3)]``
+    (rad; unit axis and a point on it at q = 0, base frame, m); rows ``n..n+2`` columns 0-3 the
+    tip pose at q = 0 ``[R | p]``; row ``n+3`` ``[wrap, column of the locked joint in a
+    solution row or −1, locked joint (0-based), position tolerance (m), rotation tolerance
+    (rad)]``."""
+    n = len(lower)
+    consts = np.zeros((n + 4, 8))
+    consts[:n] = np.column_stack([lower, upper, axes, points])
+    consts[n:n + 3, :4] = home[:3, :4]
+    consts[n + 3, :5] = [float(wrap), float(column), float(locked), tol_position, tol_rotation]
+    return consts
+
+
+@njit(cache=True)
+def pick(qs: NDArray, ls: NDArray, seed: NDArray, value: float, target: NDArray,
+         consts: NDArray, out: NDArray) -> int:
+    """Choose among one library call's solutions (all in one compiled pass).
+
+    ``qs`` (k, m): the solutions, full joint vectors (m = n) or without the locked joint
+    (m = n − 1); ``ls`` (≤ k) bool: least-squares flags (rows beyond its length are not
+    least-squares); ``seed`` (n); ``value``: the locked value (rad, within its limits);
+    ``target`` (4, 4); ``consts``: :func:`pick_constants`; ``out`` (n): the answer.
+
+    Among the non-least-squares rows, each as a full joint vector (:func:`_fill`: 2π
+    representatives above the lower limits with wrap, the locked joint at ``value``) within
+    ``[lower, upper]``, the nearest to ``seed`` (Euclidean; the first on ties, as
+    :func:`nearest_inside`) whose forward kinematics meets the tolerances
+    (:func:`_meets_tolerance`) is written to ``out`` and its index returned; one that misses
+    them is passed over for the next nearest. Otherwise :data:`OUTSIDE_LIMITS` (a row meets the
+    tolerances, none is within the limits), :data:`INEXACT` (rows flagged exact exist, none
+    meets them) or :data:`NO_CANDIDATE`; ``out`` is then scratch. ``qs`` is only read."""
+    k, n = qs.shape[0], out.shape[0]
+    locked = int(consts[n + 3, 2])
+    # per row: its squared distance (≥ 0) if within the limits and not yet rejected, else
+    # −1 least-squares, −2 outside the limits, −3 flagged exact but missing the tolerances
+    dist = np.empty(k)
+    flagged = False
+    for i in range(k):
+        if i < ls.shape[0] and ls[i]:
+            dist[i] = -1.0
+            continue
+        flagged = True
+        _fill(qs, i, value, consts, out)
+        d = 0.0
+        for j in range(n):
+            v = out[j]
+            if j != locked and not (consts[j, 0] <= v <= consts[j, 1]):
+                d = -2.0
+                break
+            d += (v - seed[j]) ** 2
+        dist[i] = d
+    while True:
+        best, best_d = -1, np.inf
+        for i in range(k):
+            if 0.0 <= dist[i] < best_d:
+                best, best_d = i, dist[i]
+        if best < 0:
+            break
+        _fill(qs, best, value, consts, out)
+        if _meets_tolerance(out, target, consts):
+            return best
+        dist[best] = -3.0
+    for i in range(k):
+        if dist[i] == -2.0:
+            _fill(qs, i, value, consts, out)
+            if _meets_tolerance(out, target, consts):
+                return OUTSIDE_LIMITS
+    return INEXACT if flagged else NO_CANDIDATE
 
 
 def wrap_above(q: NDArray, lower: NDArray) -> NDArray:
