@@ -19,10 +19,10 @@ for each locked value is reused across solves (a bounded cache; EAIK and ik-geo 
 in a few µs, about as long as they take to solve). At the first value with an in-limits
 exact solution, the one nearest the seed (Euclidean in joint space) is returned.
 
-Candidates are chosen in one compiled pass over all of one call's solutions (:func:`pick`;
-about 0.5 µs, where numpy per candidate took ~5 µs, more than the library's own solve): the
-library's least-squares solutions are dropped, the others are shifted by 2π into the joint
-range where needed (:func:`wrap_above`) and filtered by the joint limits (the locked joint
+Candidates are chosen in one compiled call over all of one library call's solutions
+(:func:`pick`; about 1 µs with the call itself and the claim check, where numpy per candidate
+took ~5 µs, as long as the library's own solve): the library's least-squares solutions are
+dropped, the others are shifted by 2π into the joint range where needed (:func:`wrap_above`) and filtered by the joint limits (the locked joint
 itself is not judged by the library's echo of it: it is set to the locked value, which lies
 within its limits), and the in-limits one nearest the seed (Euclidean in joint space, as
 :func:`nearest_inside`) is claimed only if its forward kinematics meets the solver's
@@ -111,7 +111,6 @@ class LockedJointSolver(Solver):
         self._consts = pick_constants(robot.lower, robot.upper, self._axes, self._points,
                                       self._home, self._wrap, self._columns_locked, j,
                                       tol.position, tol.rotation)
-        self._grid_list: list[float] = self._grid.tolist()
         if opt.locked_joint != LockedOptions().locked_joint:  # the default: check_robot
             reason = self.decomposition_problem(robot, self._locked)
             if reason is not None:
