@@ -22,19 +22,19 @@ exact solution, the one nearest the seed (Euclidean in joint space) is returned.
 Candidates are chosen in one compiled call over all of one library call's solutions
 (:func:`pick`; about 1 µs with the call itself and the claim check, where numpy per candidate
 took ~5 µs, as long as the library's own solve): the library's least-squares solutions are
-dropped, the others are shifted by 2π into the joint range where needed (:func:`wrap_above`) and filtered by the joint limits (the locked joint
-itself is not judged by the library's echo of it: it is set to the locked value, which lies
-within its limits), and the in-limits one nearest the seed (Euclidean in joint space, as
-:func:`nearest_inside`) is claimed only if its forward kinematics meets the solver's
-verification tolerance (``TOLERANCES[tolerance]``, position ‖p − p*‖ and the angle of R*ᵀR,
-the measures of :func:`testbed.verify`); one that does not is passed over for the next nearest.
-The forward kinematics is the product of exponentials of the axes and points at q = 0 that
-the libraries are given (equal to Pinocchio's to ~1e-15 m; tested), so it catches a library's
-inexact "exact" solution, not a model mismatch; the harness still verifies every answer
-(:func:`testbed.verify`). Statuses: an in-limits solution meeting the tolerance: ``solved``;
-solutions meeting the tolerance, none within the limits: ``joint_limits``; none meeting it:
-``unreachable`` (the message says when the library flagged solutions exact that missed the
-tolerance, ``info["inexact_solutions"]``).
+dropped, the others are shifted by 2π into the joint range where needed (:func:`wrap_above`) and
+filtered by the joint limits (the locked joint itself is not judged by the library's echo of it:
+it is set to the locked value, which lies within its limits), and the in-limits one nearest the
+seed (Euclidean in joint space, as :func:`nearest_inside`) is claimed only if its forward
+kinematics meets the solver's verification tolerance (``TOLERANCES[tolerance]``, position ‖p −
+p*‖ and the angle of R*ᵀR, the measures of :func:`testbed.verify`); one that does not is passed
+over for the next nearest. The forward kinematics is the product of exponentials of the axes and
+points at q = 0 that the libraries are given (equal to Pinocchio's to ~1e-15 m; tested), so it
+catches a library's inexact "exact" solution, not a model mismatch; the harness still verifies
+every answer (:func:`testbed.verify`). Statuses: an in-limits solution meeting the tolerance:
+``solved``; solutions meeting the tolerance, none within the limits: ``joint_limits``; none
+meeting it: ``unreachable`` (the message says when the library flagged solutions exact that
+missed the tolerance, ``info["inexact_solutions"]``).
 
 Time budget: with ``lock = scan`` the deadline of the interface ``time_budget``
 (:meth:`solvers.base.Solver.solve`) is checked before every locked value after the first; a
