@@ -9,7 +9,8 @@ printed (goal ≤ 1.3×).
 timed region: the library's robot, solver or plant) and the inputs already in the library's
 format (quaternions, locked chains and seeds prepared untimed). The wrapper's time therefore
 includes all it adds: input validation, conversions, choosing among candidates, a claim check
-by the library's FK where the library gives no success flag (ikpy), and the ``IKResult``.
+(ikpy: the library's FK, as it gives no success flag; eaik and ik_geo: a compiled FK of the
+chosen candidate on the axes the libraries are given), and the ``IKResult``.
 For peers whose documented use is a loop of library calls (pybullet's accurate-IK loop, pink's
 differential IK iterated to convergence, drake's program built per target), the bare side is
 that same loop written directly against the library.
