@@ -102,6 +102,9 @@ COLUMNS: tuple[Column, ...] = (
 SCHEMA = pa.schema([pa.field(c.name, c.type) for c in COLUMNS])
 """The Arrow schema of a trial table (every shard has exactly this schema)."""
 BY_NAME: dict[str, Column] = {c.name: c for c in COLUMNS}
+DICTIONARY_COLUMNS = [c.name for c in COLUMNS if pa.types.is_string(c.type)]
+"""Columns written dictionary-encoded (few distinct strings); the float and list columns are
+not (dictionary pages of unique floats cost time and space: 3× faster writes without)."""
 KEY = ("robot", "variant", "task", "timing_mode", "repetition", "index", "sample")
 """Columns that identify a row (a run holds each key once)."""
 TIME_COLUMNS = ("time_ns", "within_budget", "host", "shard")
@@ -308,6 +311,6 @@ class Results:
 
         table = pa.Table.from_pandas(self.frame, schema=SCHEMA, preserve_index=False)
         buffer = io.BytesIO()
-        pq.write_table(table, buffer)
+        pq.write_table(table, buffer, compression="zstd", use_dictionary=DICTIONARY_COLUMNS)
         atomic_write_bytes(path, buffer.getvalue())
         return path

@@ -95,8 +95,11 @@ def write_shard(run_dir: Path, shard_id: str, table: Any) -> Path:
 
     import pyarrow.parquet as pq
 
+    from testbed.results import DICTIONARY_COLUMNS
+
     buffer = io.BytesIO()
-    pq.write_table(table, buffer, compression="zstd")
+    pq.write_table(table, buffer, compression="zstd", use_dictionary=[
+        c for c in DICTIONARY_COLUMNS if c in table.column_names])
     return atomic_write_bytes(shard_file(run_dir, shard_id), buffer.getvalue())
 
 

@@ -17,20 +17,23 @@ def result_columns(nq: int, results: Sequence[Any], errors: Sequence[str],
                    times_ns: Sequence[int]) -> dict[str, Any]:
     """Columns of the solver's own answers: q (n, nq; NaN rows: none), status,
     claimed_success, iterations, time_ns, message."""
+    from solvers.base import Status
+
+    solved = Status.SOLVED
     n = len(results)
     q = np.full((n, nq), np.nan)
-    status, claimed, iterations, message = [], np.zeros(n, bool), np.zeros(n, np.int64), []
-    for i, (result, error) in enumerate(zip(results, errors)):
+    status, message = [""] * n, [""] * n
+    claimed, iterations = np.zeros(n, bool), np.zeros(n, np.int64)
+    for i, result in enumerate(results):
         if result is None:
-            status.append("error")
-            message.append(error)
+            status[i], message[i] = "error", errors[i]
             continue
         if result.q is not None:
             q[i] = result.q
-        status.append(result.status.value)
-        claimed[i] = result.success
+        status[i] = result.status.value
+        claimed[i] = result.status is solved  # = result.success
         iterations[i] = result.iterations
-        message.append(result.message)
+        message[i] = result.message
     return {"q": q, "status": status, "claimed_success": claimed, "iterations": iterations,
             "time_ns": np.asarray(times_ns, dtype=np.int64), "message": message}
 

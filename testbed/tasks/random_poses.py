@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -67,9 +68,19 @@ class RandomPoses(TaskKind):
         kwargs = budget_kwargs(solver, ctx.time_budget)
         targets, seeds = inst.targets[lo:hi], inst.seeds[lo:hi]
         timed_call(solver.solve, targets[0], seeds[0], **kwargs)  # untimed warm-up
+        n = len(targets)
+        results: list[Any] = [None] * n
+        errors = [""] * n
+        times = np.empty(n, dtype=np.int64)
+        solve, clock = solver.solve, time.perf_counter_ns
         with gc_paused():
-            timed = [timed_call(solver.solve, t, s, **kwargs) for t, s in zip(targets, seeds)]
-        results, times, errors = zip(*timed) if timed else ((), (), ())
+            for i in range(n):  # timed_call inlined: the harness's own cost per solve
+                start = clock()
+                try:
+                    results[i] = solve(targets[i], seeds[i], **kwargs)
+                except Exception as exc:  # recorded, the run goes on
+                    errors[i] = f"{type(exc).__name__}: {exc}"
+                times[i] = clock() - start
         cols = result_columns(solver.robot.nq, results, errors, times)
         cols["seed_q"] = seeds
         return cols
