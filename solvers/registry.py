@@ -107,7 +107,7 @@ def _load(name: str) -> tuple[type[Solver] | None, str | None]:
     entry = REGISTRY[name]
     if isinstance(entry, Unusable):
         return None, entry.reason
-    if isinstance(entry, EntryPoint):
+    if plugins.is_entry_point(entry):
         cls, reason = _plugin_class(name, entry)
         if cls is None:
             return None, reason

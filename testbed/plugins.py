@@ -30,6 +30,15 @@ TASK_GROUP = "ik_testbed.tasks"
 _MAX_REASON = 300  # characters of an exception message kept in a reason
 
 
+def is_entry_point(obj: object) -> bool:
+    """Whether ``obj`` is an entry point: the standard library's class, or the
+    ``importlib_metadata`` backport's, whose finder ``importlib.metadata`` itself returns once
+    the backport is imported (dask.distributed imports it)."""
+    return isinstance(obj, EntryPoint) or (
+        type(obj).__name__ == "EntryPoint" and callable(getattr(obj, "load", None))
+        and isinstance(getattr(obj, "value", None), str))
+
+
 def origin(entry_point: EntryPoint) -> str:
     """Where an entry point comes from, for messages: ``"entry point 'my_dls' =
     'my_ik_solver:MyDLS' of my-ik-solver 0.1"``."""

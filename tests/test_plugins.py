@@ -193,8 +193,7 @@ def test_load_entry_points_in_process(site, monkeypatch):
     assert "failed to load: ModuleNotFoundError" in loaded["needs_missing"]
     assert plugins.load_entry_points("ik_testbed.no_such_group") == {}
     found = plugins.find_entry_points(plugins.SOLVER_GROUP)
-    assert type(found["my_dls"]).__name__ == "EntryPoint"  # (a reloaded importlib.metadata
-    # in the same session would make isinstance fail)
+    assert plugins.is_entry_point(found["my_dls"])
     assert found["my_dls"].value == "my_ik_solver:MyDLS"
 
 
@@ -263,3 +262,19 @@ def test_example_task_kind_plugin_runs_through_the_cli(tmp_path):
     assert "Grid of positions (plugin task kind)" in (tmp_path / "run" / "summary.md").read_text()
     schema = _cli(site, "config", "--schema", cwd=tmp_path)
     assert 'kind = "grid_poses"' in schema.stdout
+
+
+def test_plugins_load_after_dask_installs_the_metadata_backport(site, monkeypatch, nero):
+    """dask.distributed imports importlib_metadata, whose finder then makes
+    importlib.metadata return the backport's EntryPoint class (as on a Dask worker): plugin
+    solvers still load."""
+    import distributed  # noqa: F401 - installs the backport's finder
+
+    monkeypatch.syspath_prepend(str(site))
+    try:
+        registry.discover_plugins(refresh=True)
+        assert "my_dls" in solvers.available()
+        assert solvers.make("my_dls", nero).name == "my_dls"
+    finally:
+        monkeypatch.undo()
+        registry.discover_plugins(refresh=True)
