@@ -30,8 +30,6 @@ from testbed.results import Results
 from testbed.shards import atomic_write_text
 from testbed.tasks import task_kind, task_kinds
 
-SHIFT_S = 1e-5
-
 
 def summarize(frame: pd.DataFrame, budget: float, baseline: str | None) -> pd.DataFrame:
     """One row per (robot, variant, task, timing mode): the task kind's aggregates
@@ -253,17 +251,6 @@ def continuity_side_by_side(summary: pd.DataFrame) -> list[str]:
         times.append("| " + " | ".join([robot, task] + [
             _fmt(by.loc[v, "median_us"]) if v in by.index else "–" for v in variants]) + " |")
     return lines + times + [""]
-
-
-def _save(fig, path: Path, layout: bool = True) -> Path:
-    """Lay out (unless done), write (PNG, 110 dpi) and close a figure."""
-    import matplotlib.pyplot as plt
-
-    if layout:
-        fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 def _figures(frame: pd.DataFrame, run_dir: Path, meta: dict | None = None) -> list[Path]:

@@ -185,12 +185,9 @@ def _arrow_column(col: Column, values: Any, n: int) -> pa.Array:
         if isinstance(values, np.ndarray) and values.ndim == 2:
             flat = pa.array(values.reshape(-1), pa.float64())
             offsets = pa.array(np.arange(n + 1, dtype=np.int32) * values.shape[1])
-            arr = pa.ListArray.from_arrays(offsets, flat)
             rows_nan = ~np.all(np.isfinite(values), axis=1) if values.size else np.zeros(n, bool)
-            if rows_nan.any():  # a row with no answer (NaN) is stored as null
-                mask = pa.array(rows_nan)
-                arr = pa.ListArray.from_arrays(offsets, flat, mask=mask)
-            return arr
+            mask = pa.array(rows_nan) if rows_nan.any() else None  # no answer (NaN) → null
+            return pa.ListArray.from_arrays(offsets, flat, mask=mask)
         return pa.array([None if v is None else [float(x) for x in v] for v in values], col.type)
     if np.isscalar(values) or isinstance(values, (str, bool)):
         values = [values] * n
@@ -286,9 +283,10 @@ class Results:
             return cls(frame, meta)
         try:
             import pyarrow.dataset as ds
+            import pyarrow.parquet as pq
 
             table = ds.dataset(path, format="parquet", schema=SCHEMA).to_table() \
-                if path.is_dir() else pa.parquet.read_table(path)
+                if path.is_dir() else pq.read_table(path)
         except (OSError, pa.ArrowInvalid, FileNotFoundError) as exc:
             raise RunDataError(f"{path}: not a readable trial table ({exc})") from None
         return cls(_to_frame(table), meta)

@@ -152,7 +152,7 @@ def plan_shards(config: ExperimentConfig, robots: list[str] | None = None,
                 if spec.name not in tasks or (spec.robots and robot not in spec.robots):
                     continue
                 plugin = task_kind(spec.kind)
-                for span in _spans(plugin, spec, config.chunk_size):
+                for span in plugin.chunks(spec, config.chunk_size):
                     per = _solves(spec, span)
                     for mode in config.timing:
                         if mode == "interleaved" and plugin.interleavable:
@@ -166,14 +166,6 @@ def plan_shards(config: ExperimentConfig, robots: list[str] | None = None,
                             shards.append(Shard(_shard_id(robot, spec.name, mode, rep, *span, v),
                                                 robot, t, mode, rep, *span, (v,), per))
     return shards
-
-
-def _spans(plugin: Any, spec: Any, chunk_size: int) -> list[tuple[int, int]]:
-    """Chunks of a task without building it (a stand-in instance of the task's size)."""
-    n = plugin.size(spec)
-    dummy = TaskInstance(spec.name, spec.kind, np.empty((max(n, 1), 0)), 0,
-                         extra={"psis": np.empty(getattr(spec, "n_psi", 1))})
-    return plugin.chunks(dummy, chunk_size)
 
 
 def _solves(spec: Any, span: tuple[int, int]) -> int:

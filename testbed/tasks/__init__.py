@@ -20,16 +20,6 @@ BUILT_IN: tuple[type[TaskKind], ...] = (RandomPoses, Trajectory, SelfMotion)
 
 
 @functools.lru_cache(maxsize=1)
-def plugin_problems() -> dict[str, str]:
-    """Entry points of ``ik_testbed.tasks`` that could not be loaded, with the reason."""
-    task_kinds()
-    return dict(_PROBLEMS)
-
-
-_PROBLEMS: dict[str, str] = {}
-
-
-@functools.lru_cache(maxsize=1)
 def task_kinds() -> dict[str, TaskKind]:
     """Every task kind: the built-in ones, then the entry-point plugins (a plugin that fails to
     load, is not a TaskKind subclass or reuses a built-in kind is left out with a warning)."""
@@ -46,7 +36,6 @@ def task_kinds() -> dict[str, TaskKind]:
         else:
             kinds[cls.kind] = cls()
             continue
-        _PROBLEMS[name] = reason
         warnings.warn(f"ik_testbed.tasks plugin {name!r} not loaded: {reason}", stacklevel=2)
     return kinds
 

@@ -136,10 +136,10 @@ class TaskKind(ABC):
         the runner plans shards with it."""
         return int(spec.n)
 
-    def chunks(self, inst: TaskInstance, chunk_size: int) -> list[tuple[int, int]]:
-        """``[start, stop)`` index ranges of the shards of ``inst`` (default: ``chunk_size``
-        targets each)."""
-        n = len(inst.targets)
+    def chunks(self, spec: Any, chunk_size: int) -> list[tuple[int, int]]:
+        """``[start, stop)`` target index ranges of the shards of ``spec``, planned without
+        building it (default: ``chunk_size`` of its :meth:`size` targets each)."""
+        n = self.size(spec)
         return [(i, min(i + chunk_size, n)) for i in range(0, n, chunk_size)]
 
     @abstractmethod

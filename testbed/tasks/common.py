@@ -60,25 +60,13 @@ def verify_columns(robot: Robot, targets: NDArray[np.float64], qs: NDArray[np.fl
                    tol: Tolerance) -> dict[str, Any]:
     """The harness's verdict columns of answers ``qs`` (n, nq; NaN rows: no answer) to
     ``targets`` (n, 4, 4): verified, position_error, rotation_error, limit_violation, margin,
-    margin_fraction, and the target columns. Batched (:mod:`testbed.verify_batch`) where
-    available; each row means exactly what :func:`testbed.verify.verify` says."""
-    try:
-        from testbed.verify_batch import verify_rows
-    except ImportError:  # pragma: no cover - the per-row reference
-        verify_rows = None
-    if verify_rows is not None:
-        cols = dict(verify_rows(robot, targets, qs, tol))
-        cols = {k: cols[k] for k in ("verified", "position_error", "rotation_error",
-                                     "limit_violation")}
-    else:
-        from testbed.verify import verify
+    margin_fraction, and the target columns. Batched (:func:`testbed.verify_batch.
+    verify_rows`); each row means exactly what :func:`testbed.verify.verify` says."""
+    from testbed.verify_batch import verify_rows
 
-        verdicts = [verify(robot, t, q if np.all(np.isfinite(q)) else None, tol)
-                    for t, q in zip(targets, qs)]
-        cols = {"verified": np.array([v.success for v in verdicts], bool),
-                "position_error": np.array([v.position_error for v in verdicts]),
-                "rotation_error": np.array([v.rotation_error for v in verdicts]),
-                "limit_violation": np.array([v.limit_violation for v in verdicts])}
+    verdict = verify_rows(robot, targets, qs, tol)
+    cols = {k: verdict[k] for k in ("verified", "position_error", "rotation_error",
+                                    "limit_violation")}
     margin, fraction = limit_margins(robot, qs)
     ok = np.isfinite(cols["limit_violation"])
     cols["margin"] = np.where(ok, margin, np.nan)

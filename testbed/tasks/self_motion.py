@@ -56,9 +56,9 @@ class SelfMotion(TaskKind):
         return TaskInstance(spec.name, self.kind, targets, seed,
                             extra={"psis": np.linspace(-np.pi, np.pi, spec.n_psi)})
 
-    def chunks(self, inst: TaskInstance, chunk_size: int) -> list[tuple[int, int]]:
-        per = max(1, chunk_size // len(inst.extra["psis"]))
-        n = len(inst.targets)
+    def chunks(self, spec: Any, chunk_size: int) -> list[tuple[int, int]]:
+        per = max(1, chunk_size // spec.n_psi)  # chunk_size counts sweep points
+        n = spec.n
         return [(i, min(i + per, n)) for i in range(0, n, per)]
 
     def run(self, solver: Any, inst: TaskInstance, span: tuple[int, int], ctx: RunContext

@@ -218,7 +218,7 @@ class Trajectory(TaskKind):
     def size(self, spec: Any) -> int:
         return spec.n if spec.path not in ("joints", "random_joints") else -1  # once built
 
-    def chunks(self, inst: TaskInstance, chunk_size: int) -> list[tuple[int, int]]:
+    def chunks(self, spec: Any, chunk_size: int) -> list[tuple[int, int]]:
         return [(0, -1)]  # a path is solved in order: one shard (-1: to its end)
 
     def validate_for_robot(self, robot: Robot, spec: Any, key: str, config_seed: int) -> None:
