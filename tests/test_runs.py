@@ -238,3 +238,17 @@ def test_verify_reproduces_every_verdict_of_a_committed_result(run):
     mismatches, checked = reverify(ROOT / "results" / run)
     assert checked > 100 and mismatches.empty
     assert main(["verify", str(ROOT / "results" / run)]) == 0
+
+
+def test_a_solver_without_the_budget_keyword_is_told_not_silently_skipped(nero):
+    from testbed.tasks.base import budget_kwargs
+
+    class OldStyle:
+        def solve(self, target, seed):
+            return None
+
+    with pytest.warns(UserWarning, match="takes no time_budget keyword"):
+        assert budget_kwargs(OldStyle(), 0.05) == {}
+    import solvers
+
+    assert budget_kwargs(solvers.make("pinocchio_dls", nero), 0.05) == {"time_budget": 0.05}

@@ -17,8 +17,10 @@ an ``ik_testbed.tasks`` entry point).
 
 from __future__ import annotations
 
+import functools
 import gc
 import time
+import warnings
 from abc import ABC, abstractmethod
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -86,8 +88,19 @@ def budget_kwargs(solver: Any, budget: float) -> dict[str, float]:
     try:
         params = inspect.signature(solver.solve).parameters
     except (TypeError, ValueError):
-        return {}
-    return {"time_budget": budget} if "time_budget" in params else {}
+        params = {}
+    if "time_budget" in params:
+        return {"time_budget": budget}
+    _warn_no_budget(type(solver).__name__)
+    return {}
+
+
+@functools.cache
+def _warn_no_budget(solver_class: str) -> None:
+    """Say once per solver class that it runs without the deadline (never silently)."""
+    warnings.warn(f"{solver_class}.solve() takes no time_budget keyword: it runs without the "
+                  "config's deadline (the report still charges failures the budget)",
+                  stacklevel=3)
 
 
 @contextmanager
