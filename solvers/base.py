@@ -556,6 +556,14 @@ class Solver(ABC):
                 current = result.q
         return results
 
+    def tracker(self, seed: ArrayLike | None = None, **options: Any) -> Any:
+        """A streaming tracker from ``seed`` (:mod:`solvers.tracker`: targets one at a time,
+        each solved from the previous answer; ``options``: ``jump_threshold``, ``time_budget``).
+        The arm-angle solver returns its compiled tracker with the same interface."""
+        from solvers.tracker import Tracker
+
+        return Tracker(self, seed, **options)
+
     def warmup(self) -> None:
         """One-time preparation kept out of the timings (default: one solve at the neutral pose)."""
         self.solve(self.robot.fk(self.robot.neutral), self.robot.neutral)

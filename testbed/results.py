@@ -82,18 +82,21 @@ COLUMNS: tuple[Column, ...] = (
            "distance to the nearer limit"),
     Column("margin_fraction", pa.float64(), "", "the margin as a fraction of that joint's range"),
     Column("q", _VEC, "rad", "returned joint vector (null: none)"),
-    Column("step_jump", pa.float64(), "rad", "trajectory/self-motion: L∞ joint step from the "
-           "previous row (testbed.metrics.joint_steps)"),
-    Column("elbow_step", pa.float64(), "m", "trajectory: elbow (joint 4 origin) displacement "
-           "from the previous sample"),
+    Column("step_jump", pa.float64(), "rad", "trajectory: L∞ joint step to this row's q from "
+           "the last verified configuration before it (the seed before the first row), null "
+           "where this row is not verified (testbed.metrics.verified_steps); self-motion: from "
+           "the previous row (testbed.metrics.joint_steps)"),
+    Column("elbow_step", pa.float64(), "m", "trajectory: elbow (joint 4 origin) displacement, "
+           "by the rule of step_jump"),
     Column("psi", pa.float64(), "rad", "arm angle of q (S-R-S robots), or the swept ψ"),
     Column("psi_step", pa.float64(), "rad", "trajectory: arm-angle change, wrapped to (−π, π]"),
     Column("reference_step", pa.float64(), "rad", "trajectory in joint space: L∞ step of the "
-           "generating joint path"),
+           "generating joint path (the first row's from the start configuration)"),
     Column("jump_exceeds", pa.bool_(), "", "step_jump above the task's jump_threshold"),
-    Column("claimed_discontinuity", pa.bool_(), "", "the solver reported the step as an "
-           "unavoidable jump"),
-    Column("min_step", pa.float64(), "rad", "arm_angle greedy: the smallest possible step"),
+    Column("claimed_discontinuity", pa.bool_(), "", "the solver flagged the step as a jump "
+           "(arm_angle and every tracker: its step above jump_threshold)"),
+    Column("min_step", pa.float64(), "rad", "arm_angle: the smallest possible step from the "
+           "previous answer, where it was computed"),
     Column("host", pa.string(), "", "host name of the process that ran the shard"),
     Column("message", pa.string(), "", "the solver's message or the harness's reason"),
 )

@@ -19,6 +19,7 @@ from solvers.arm_angle.closed_form import (
     T_Q4,
     TWO_PI,
     _coupled_last,
+    _triple_at,
     exact_joint,
     joints_at,
     sinusoid,
@@ -29,7 +30,13 @@ from solvers.arm_angle.jit import kernel
 MAX_IV = 16  # maximum number of feasible intervals per branch (upper bound is 13)
 ROOTS_SIZE = 16  # scratch floats for the crossings of one joint (at most 4, plus 2 ends)
 BUF_SIZE = 6 * MAX_IV  # flat scratch of three interval lists
-TOUCH_EPS = 1e-12  # diamond-angle gap (≤ 2e-12 rad) within which two arcs count as touching
+NEAR_TOUCH = 1e-8  # diamond-angle gap or width (≤ 2e-8 rad) below which an arc is settled on
+#                    the joints themselves (:func:`_settle_narrow`): a feasible set that is one
+#                    arm angle (joints exactly on limits) has ends from different equations
+#                    that agree only to ~1e-11 rad
+SETTLE_EPS = 0.25 * LIMIT_EPS  # violation accepted at a settled point (a quarter of the
+#                                 allowance of joints_at: its radians round trip stays within)
+SETTLE_ITERATIONS = 60  # golden-section steps of _settle_narrow (bracket 4e-8 → 1e-20 rad)
 CONSTANT_EPS = 1e-24  # squared sin ψ / cos ψ amplitude below which a joint is constant in ψ
 
 
@@ -309,15 +316,16 @@ def _intersect(buf, a, na, b, nb, c):
     """Intersection of the sorted disjoint interval lists of ``na`` rows from row ``a`` and
     ``nb`` rows from row ``b`` of the flat ``buf``, written from row ``c``; returns its count.
 
-    Two arcs that only touch, or miss each other by at most :data:`TOUCH_EPS`, meet in one
+    Two arcs that only touch, or miss each other by at most :data:`NEAR_TOUCH`, meet in one
     point (kept as a zero-width interval): that is the whole feasible set when several joints
     sit exactly on limits, and their boundaries, computed from different equations, agree only
-    to round-off."""
+    to round-off. Such a point is only a candidate: :func:`branch_arcs` settles it on the
+    joints (:func:`_settle_narrow`) and drops it when no arm angle there is feasible."""
     i = j = count = 0
     while i < na and j < nb:
         lo = max(buf[2 * (a + i)], buf[2 * (b + j)])
         hi = min(buf[2 * (a + i) + 1], buf[2 * (b + j) + 1])
-        if hi > lo - TOUCH_EPS:
+        if hi > lo - NEAR_TOUCH:
             if hi < lo:
                 lo = hi = 0.5 * (lo + hi)
             buf[2 * (c + count)], buf[2 * (c + count) + 1] = lo, hi
@@ -349,7 +357,82 @@ def branch_arcs(tab, geo, s2, s6, buf, roots):
         if ncur == 0:
             return 0, 0
         cur, nxt = nxt, cur
+    for i in range(ncur):
+        if buf[2 * (cur + i) + 1] - buf[2 * (cur + i)] < NEAR_TOUCH:
+            return cur, _settle_narrow(tab, geo, s2, s6, buf, cur, ncur, roots)
     return cur, ncur
+
+
+@kernel
+def limit_violation(tab, geo, s2, s6, psi, q):
+    """The largest signed distance (rad) by which a joint of the branch at ψ lies beyond a
+    limit: positive outside, negative (the smallest margin) when every joint is within. The
+    joints are those of :func:`closed_form.joints_at` before their representative is chosen
+    (no round-off allowance, so the function is V-shaped at a touching point, not flat);
+    angles compare modulo 2π. ``q``: 7 floats of scratch."""
+    s, c = math.sin(psi), math.cos(psi)
+    _triple_at(tab, geo, 0, s2, s, c, q)
+    _triple_at(tab, geo, 1, s6, s, c, q)
+    q[3] = tab[T_Q4]
+    worst = -1e300
+    for j in range(7):
+        lo, hi = geo[G_LO + j], geo[G_HI + j]
+        if hi - lo >= TWO_PI:
+            continue
+        r = lo + ((q[j] - lo) % TWO_PI)
+        if r <= hi:
+            v = -min(r - lo, hi - r)
+        else:
+            v = min(r - hi, lo + TWO_PI - r)
+        worst = max(worst, v)
+    return worst
+
+
+@kernel
+def settle_point(tab, geo, s2, s6, a, b, q):
+    """The arm angle in [a, b] (radians, a narrow bracket) of least :func:`limit_violation`,
+    by golden-section search (the violation is the largest of a few monotone functions there),
+    and that violation; ``q``: 7 floats of scratch."""
+    g = 0.5 * (math.sqrt(5.0) - 1.0)
+    x1, x2 = b - g * (b - a), a + g * (b - a)
+    f1 = limit_violation(tab, geo, s2, s6, x1, q)
+    f2 = limit_violation(tab, geo, s2, s6, x2, q)
+    for _ in range(SETTLE_ITERATIONS):
+        if f1 <= f2:
+            b, x2, f2 = x2, x1, f1
+            x1 = b - g * (b - a)
+            f1 = limit_violation(tab, geo, s2, s6, x1, q)
+        else:
+            a, x1, f1 = x1, x2, f2
+            x2 = a + g * (b - a)
+            f2 = limit_violation(tab, geo, s2, s6, x2, q)
+    return (x1, f1) if f1 <= f2 else (x2, f2)
+
+
+@kernel
+def _settle_narrow(tab, geo, s2, s6, buf, row, n, roots):
+    """Decide the arcs narrower than :data:`NEAR_TOUCH` (touching points and slivers, from
+    row ``row`` of the ``n`` arcs in ``buf``) on the joints: an arc whose middle is feasible
+    stays; otherwise the arm angle of least limit violation within NEAR_TOUCH of it (golden
+    section) replaces it as a point when its joints are within the limits (to SETTLE_EPS),
+    else the arc is dropped. Where joints sit exactly on limits the feasible set is one arm
+    angle, whose ends come from different equations and agree only to round-off; the joints
+    decide. Returns the new count (arcs compacted in place)."""
+    q = roots[0:7]  # joint_intervals is done with its scratch
+    kept = 0
+    for i in range(n):
+        lo, hi = buf[2 * (row + i)], buf[2 * (row + i) + 1]
+        if hi - lo < NEAR_TOUCH and lo > -2.0 + NEAR_TOUCH and hi < 2.0 - NEAR_TOUCH:
+            mid = unpseudo(0.5 * (lo + hi))
+            if limit_violation(tab, geo, s2, s6, mid, q) > SETTLE_EPS:
+                psi, worst = settle_point(tab, geo, s2, s6, unpseudo(lo - NEAR_TOUCH),
+                                          unpseudo(hi + NEAR_TOUCH), q)
+                if worst > SETTLE_EPS:
+                    continue
+                lo = hi = pseudo(math.sin(psi), math.cos(psi))
+        buf[2 * (row + kept)], buf[2 * (row + kept) + 1] = lo, hi
+        kept += 1
+    return kept
 
 
 @kernel

@@ -11,7 +11,7 @@ import pandas as pd
 from pydantic import Field, field_validator, model_validator
 
 from testbed.errors import ConfigError, TestbedError
-from testbed.metrics import elbow_steps, joint_steps
+from testbed.metrics import joint_steps, verified_elbow_steps, verified_steps
 from testbed.paths import arc_path, circle_path, joint_space_path, line_path, random_waypoints
 from testbed.poses import wrap_angle
 from testbed.robots import Robot
@@ -289,10 +289,16 @@ class Trajectory(TaskKind):
         seed_q[0] = inst.start
         cols["seed_q"] = seed_q
         path = cols["q"]
-        cols["step_jump"] = np.concatenate([[np.nan], joint_steps(robot, path)])
-        cols["elbow_step"] = np.concatenate([[np.nan], elbow_steps(robot, path)])
+        # steps as the harness counts them for every solver (testbed.metrics.verified_steps):
+        # from the seed to the first answer too, between verified configurations only
+        from testbed.verify_batch import verify_rows
+
+        verified = verify_rows(robot, inst.targets, path, ctx.tolerance)["verified"]
+        cols["step_jump"] = verified_steps(robot, inst.start, path, verified)
+        cols["elbow_step"] = verified_elbow_steps(robot, inst.start, path, verified)
         reference = inst.extra.get("reference")
-        cols["reference_step"] = np.concatenate([[np.nan], joint_steps(robot, reference)]) \
+        cols["reference_step"] = joint_steps(robot, np.vstack([np.asarray(inst.start)[None],
+                                                               reference])) \
             if reference is not None else np.full(count, np.nan)
         helper = _helper_for(robot)
         if helper is not None:
