@@ -288,6 +288,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         run_scaling(args.workers, args.sweep, args.robot, _writable_dir(
             args.out if args.out != "results/bench" else "results/bench_scaling", "--out"))
         return 0
+    if args.stream:
+        from testbed.stream_bench import ROBOTS, run_stream_bench
+
+        run_stream_bench(ROBOTS, args.n, _writable_dir(
+            args.out if args.out != "results/bench" else "results/bench_stream", "--out"))
+        return 0
     if args.tracking:
         from testbed.tracking_bench import run_tracking_bench
 
@@ -469,6 +475,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--workers", type=_int_in(1, 64), default=2,
                        help="--scaling: Dask workers of the parallel runs")
     bench.add_argument("--sweep", help="--scaling: also this config, limited to --robot")
+    bench.add_argument("--stream", action="store_true",
+                       help="one call per sample of a 1 kHz joint stream: the arm-angle "
+                       "tracker, solve and warm-started peers (-n samples per robot)")
     bench.add_argument("--tracking", action="store_true",
                        help="trajectory tracking: arm_angle's continuity modes vs baselines")
     repro = command("reproduce", "reproduce a paper's comparison (hu2020)", _cmd_reproduce)

@@ -1,5 +1,6 @@
-"""Continuity of arm-angle trajectories: greedy steps against dense sampling of every branch,
-global tracking against the generating joint path, unavoidable jumps reported."""
+"""Continuity of arm-angle trajectories: online (greedy) steps against dense sampling of every
+branch, global tracking against the generating joint path and its certified lower bound,
+jumps reported."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from testbed.errors import SolverError
 from testbed.metrics import joint_steps
 from testbed.paths import joint_space_path
 
-TIE = 0.01  # the default tie_tolerance (rad)
+EPS = 1.0  # the default tie_relative: a step is at most (1 + EPS) × the smallest + δ
 
 # (robot, name, waypoints): paths through the degenerate places of each arm, continuous by
 # construction (targets = FK of the joint path, steps ≤ 0.002 rad)
@@ -66,15 +67,16 @@ def test_greedy_never_steps_more_than_any_branch_and_arm_angle_allow(robot_name,
     assert _all_verified(robot, targets, results)
     path = np.vstack([reference[:1], [r.q for r in results]])
     steps = joint_steps(robot, path)
-    # a step ≤ the tolerance cannot break the rule: check the 12 largest others, and 4 more
-    over = np.flatnonzero(steps > TIE)
-    largest = over[np.argsort(steps[over])[::-1][:12]]
-    for t in largest:
+    # the 12 largest steps, and 4 more: each within the tie bound of the densely sampled
+    # smallest step, and the bound the tracker used below that smallest step
+    largest = np.argsort(steps)[::-1][:12]
+    for t in list(largest) + list(np.random.default_rng(0).choice(len(targets), 4, False)):
         dense = _dense_smallest_step(solver, targets[t], path[t])
-        assert steps[t] <= dense + TIE, f"sample {t}: step {steps[t]:.4f} > {dense:.4f} + tol"
-        assert results[t].info["min_step"] <= dense + 1e-6  # the exact smallest, not above
-    for t in np.random.default_rng(0).choice(len(targets), 4, replace=False):
-        assert steps[t] <= _dense_smallest_step(solver, targets[t], path[t]) + TIE
+        delta = results[t].info["tie_delta"]
+        assert steps[t] <= (1 + EPS) * dense + delta + 1e-9, f"sample {t}: {steps[t]:.4g}"
+        assert results[t].info.get("min_step_lower_bound", 0.0) <= dense + 1e-9
+    generating = joint_steps(robot, reference).max()
+    assert steps.max() <= 2.0 * generating + 1e-9  # 6× on these paths with the old rule
     assert not any(r.info["discontinuity"] for r in results)
 
 
@@ -86,8 +88,12 @@ def test_global_tracking_stays_within_twice_the_generating_step(robot_name, name
     assert _all_verified(robot, targets, results)
     path = np.vstack([reference[:1], [r.q for r in results]])
     generating = joint_steps(robot, reference).max()
-    assert joint_steps(robot, path)[1:].max() <= 2.0 * generating
+    largest = joint_steps(robot, path).max()
+    assert largest <= 2.0 * generating
     assert all(r.info["continuity"] == "global" for r in results)
+    lower = results[0].info["path_lower_bound"]
+    assert 0.0 < lower <= generating  # certified: the generating path's own largest step
+    assert results[0].info["optimality_gap"] == pytest.approx(largest / lower)
 
 
 def test_one_millimetre_through_the_shoulder_singularity_is_a_small_step():
@@ -100,7 +106,7 @@ def test_one_millimetre_through_the_shoulder_singularity_is_a_small_step():
     (greedy,) = solver.solve_trajectory([robot.fk(moved)], seed, continuity="greedy")
     (planned,) = solver.solve_trajectory([robot.fk(moved)], seed, continuity="global")
     assert verify(robot, robot.fk(moved), greedy.q) and verify(robot, robot.fk(moved), planned.q)
-    assert np.abs(greedy.q - seed).max() <= 0.002 + TIE
+    assert np.abs(greedy.q - seed).max() <= (1 + EPS) * 0.002 + 1e-6
     assert np.abs(planned.q - seed).max() == pytest.approx(0.002, abs=1e-4)
     assert greedy.info["branch"][0] == -1  # the shoulder label flipped with q2
     (old,) = solver.solve_trajectory([robot.fk(moved)], seed, continuity="none")
@@ -115,12 +121,14 @@ def test_an_unavoidable_jump_is_reported_with_the_smallest_possible_step():
     results = solver.solve_trajectory([robot.fk(a), robot.fk(b)], a, continuity="greedy")
     jump = results[1]
     assert verify(robot, robot.fk(b), jump.q) and jump.info["discontinuity"]
-    assert jump.info["min_step"] > 0.1
-    assert jump.info["step"] <= jump.info["min_step"] + TIE
-    assert "unavoidable jump" in jump.message
+    assert jump.info["min_step_lower_bound"] > 0.1
+    assert jump.info["step"] <= (1 + EPS) * jump.info["min_step_lower_bound"] + \
+        jump.info["tie_delta"]
+    assert "jump" in jump.message
     assert not results[0].info["discontinuity"]
     planned = solver.solve_trajectory([robot.fk(a), robot.fk(b)], a, continuity="global")
     assert planned[1].info["discontinuity"] and verify(robot, robot.fk(b), planned[1].q)
+    assert planned[1].info["path_lower_bound"] > 0.1  # the jump is certified unavoidable
 
 
 def test_continuity_none_is_solve_from_the_previous_answer():
@@ -165,7 +173,31 @@ def test_arm_angle_tools_refuse_bad_arm_angles_branches_and_options():
                  lambda: solver.self_motion(target, [0.1], "x")):
         with pytest.raises(InvalidInputError):
             call()
-    for options in ({"beam_width": 1000}, {"delta_psi": 0.0}, {"tie_tolerance": -1.0},
+    for options in ({"tie_relative": 1000.0}, {"delta_psi": 0.0}, {"tie_tolerance": -1.0},
                     {"jump_threshold": 0.0}):
         with pytest.raises(SolverError, match="out of bounds"):
             solvers.make("arm_angle", robot, **options)
+
+
+def test_the_tie_bound_is_relative_on_a_slow_path():
+    """A 0.0005 rad joint path: the old absolute 0.01 rad tolerance allowed 0.0107 rad steps
+    (21×); the relative bound keeps every step within (1 + ε) × the smallest + δ."""
+    robot, reference, _ = _path("nero", HARSH[0][2])
+    reference = joint_space_path(reference[[0, -1]], 0.0005)[:400]
+    targets = np.stack([robot.fk(q) for q in reference[1:]])
+    results = solvers.make("arm_angle", robot).solve_trajectory(targets, reference[0])
+    path = np.vstack([reference[:1], [r.q for r in results]])
+    assert joint_steps(robot, path).max() <= (1 + EPS) * 0.0005 * 1.01
+
+
+def test_a_small_cartesian_move_takes_a_small_step():
+    """0.05 mm Cartesian moves: steps of 0.01 rad (2.4 mm at the elbow) with the old rule."""
+    from testbed.paths import line_path
+
+    robot = load_robot("iiwa14")
+    start = np.array([0.3, 0.6, -0.5, 1.0, 0.4, 0.3, 0.2])
+    targets = line_path(robot.fk(start), np.array([0.0, 0.01, 0.0]), 200, 0.25)
+    results = solvers.make("arm_angle", robot).solve_trajectory(targets, start)
+    path = np.vstack([start[None], [r.q for r in results]])
+    assert all(verify(robot, t, r.q).success for t, r in zip(targets, results))
+    assert joint_steps(robot, path).max() < 1e-3

@@ -37,7 +37,9 @@ from solvers.arm_angle.jit import kernel
 TWO_PI = 2.0 * math.pi
 SINGULAR_EPS = 1e-9  # |sin| of a middle joint below which an answer is flagged singular
 COUPLED_EPS = 1e-5  # |sin| below which the last joint of a triple is solved from rotations
-LIMIT_EPS = 1e-12  # rad beyond a limit accepted as round-off (the value is clamped)
+LIMIT_EPS = 1e-10  # rad beyond a limit accepted as round-off (the value is clamped): near a
+#                    singularity the joints of a configuration exactly on its limits come out
+#                    of the closed form ~1e-12 beyond them (errors grow as 1/|sin q_mid|)
 REACH_EPS = 1e-12  # |cos θ4'| beyond 1 by at most this is clamped (boundary of the workspace)
 STRAIGHT_EPS = 1e-12  # |cos θ4'| within this of 1 is exactly 1: a straight elbow. acos would
 # turn the round-off of cos θ4' (1e-16) into θ4' ≈ 1.5e-8 rad, enough to make a singular

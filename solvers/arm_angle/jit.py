@@ -24,7 +24,7 @@ from typing import Any
 from numba import njit
 
 KERNEL_SOURCES = ("jit.py", "linalg.py", "closed_form.py", "intervals.py", "refine.py",
-                  "kernels.py", "tracking.py")
+                  "kernels.py", "tracking.py", "online.py")
 KERNELS: list[Any] = []
 """Every dispatcher made by :func:`kernel` (and :func:`register`)."""
 

@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from solvers.arm_angle import kernels as K
+from solvers.arm_angle import planning
 from solvers.arm_angle import trajectory as tracking
 from solvers.arm_angle.geometry import (
     DEFAULT_AXIS_TOLERANCE,
@@ -54,6 +55,7 @@ from solvers.arm_angle.geometry import (
     SRSGeometry,
     srs_geometry,
 )
+from solvers.arm_angle.tracker import ArmAngleTracker
 from solvers.arm_angle.trajectory import MODES as TRACKING_MODES
 from solvers.base import IKResult, Solver, Status, check_target, check_time_budget, option
 from testbed.errors import InvalidInputError, InvalidPoseError, SolverError
@@ -70,9 +72,12 @@ BRANCH_LABELS: tuple[BranchLabel, ...] = tuple(
 # names bound once for the per-solve path (each saves an attribute lookup)
 _F64, _NDARRAY, _empty = np.dtype(np.float64), np.ndarray, np.empty
 _entry, _ST_BAD_INPUT, _ST_UNREACHABLE = K.entry, K.ST_BAD_INPUT, K.ST_UNREACHABLE
+_ST_SINGULAR = K.ST_SINGULAR
 _STATUS = {K.ST_SOLVED: Status.SOLVED, K.ST_UNREACHABLE: Status.UNREACHABLE,
-           K.ST_JOINT_LIMITS: Status.JOINT_LIMITS, K.ST_SINGULAR: Status.SINGULAR,
+           K.ST_JOINT_LIMITS: Status.JOINT_LIMITS, K.ST_SINGULAR: Status.SOLVED,
            K.ST_NOT_CONVERGED: Status.NOT_CONVERGED}
+"""Claimed status of each kernel code: an exact singular answer is a solution (its joints are
+checked like any other), claimed as solved with ``info['singular']``."""
 _MESSAGES = {K.ST_SOLVED: "closed form", K.ST_UNREACHABLE: "wrist centre out of reach",
              K.ST_JOINT_LIMITS: "no branch has a feasible arm angle",
              K.ST_SINGULAR: "closed form at a singular configuration",
@@ -134,19 +139,21 @@ class ArmAngleOptions:
         f"Beyond {EXACT_TOLERANCE:g} the arm is near-S-R-S: solved on the idealised geometry, "
         "every answer refined on the true model")
     continuity: str = option(
-        "greedy", "solve_trajectory: 'greedy' (each step at most the smallest possible plus "
-        "tie_tolerance, over all branches and ψ), 'global' (the whole path's largest step "
-        "minimised), 'none' (each sample solved from the previous answer, Hu 2020's rule)",
-        choices=TRACKING_MODES)
+        "greedy", "solve_trajectory: 'greedy' (the online tracker's algorithm: each step at "
+        "most (1 + tie_relative) × the smallest possible + δ over all branches and ψ, the "
+        "continuation of the recent motion at junctions), 'global' (the whole path's largest "
+        "step minimised, with a certified lower bound), 'none' (each sample solved from the "
+        "previous answer, Hu 2020's rule)", choices=TRACKING_MODES)
+    tie_relative: float = option(
+        1.0, "ε of the tie bound (1 + ε) m + δ on each online step, m the smallest possible "
+        "step: Hu's answer is kept within it, else the continuation of the recent motion",
+        bounds=(0.0, 100.0))
     tie_tolerance: float = option(
-        0.01, "rad: greedy tracking keeps Hu's answer, or lets Hu's objective choose, among "
-        "continuations whose step is within this of the smallest possible",
-        bounds=(0.0, 3.2))
+        0.25, "δ of the tie bound as a fraction of the path's recent step size (an "
+        "exponential average of the steps taken; at least 1e-9 rad)", bounds=(0.0, 100.0))
     jump_threshold: float = option(
-        0.1, "rad: a step is reported as an unavoidable discontinuity (info['discontinuity']) "
-        "when the smallest possible step exceeds this", bounds=(1e-6, 7.0))
-    beam_width: int = option(6, "global tracking: configurations kept per branch per sample",
-                             bounds=(1, 64))
+        0.1, "rad: a step above this is flagged (info['discontinuity'], the message), in "
+        "every continuity mode but 'none'", bounds=(1e-6, 7.0))
 
 
 class ArmAngleSolver(Solver):
@@ -248,7 +255,7 @@ class ArmAngleSolver(Solver):
         if code == _ST_UNREACHABLE:
             return IKResult(None, Status.UNREACHABLE, 0, _MESSAGES[code])
         details = {"psi": psi, "branch": (s2, s4, s6), "branch_switched": switched == 1,
-                   "dangerous_joints": mask}
+                   "dangerous_joints": mask, "singular": code == _ST_SINGULAR}
         if switched:
             details["feasible_branches"] = feasible
         return IKResult(q, _STATUS[code], 0, _MESSAGES[code], details)
@@ -281,6 +288,7 @@ class ArmAngleSolver(Solver):
         batch = K.solve_many if self._mode == K.MODE_OPTIMAL else K.solve_many_modes
         batch(self._geo, targets, seeds, q, status)
         q[(status == K.ST_UNREACHABLE) | (status == K.ST_BAD_INPUT)] = np.nan
+        status[status == K.ST_SINGULAR] = K.ST_SOLVED  # claimed, as in solve
         return q, status
 
     # ------------------------------------------------------------------ near-S-R-S arms
@@ -310,7 +318,7 @@ class ArmAngleSolver(Solver):
         info["true_rotation_error"] = rerr
         info["geometry"] = self._geometry_text
         message = result.message
-        if result.status is Status.SOLVED or result.status is Status.SINGULAR:
+        if result.status is Status.SOLVED:
             message += "; refined on the true model"
         return IKResult(result.q, result.status, steps, message, info)
 
@@ -344,7 +352,7 @@ class ArmAngleSolver(Solver):
             info = dict(result.info)
             info.update(refine_steps=int(steps[0]), geometry=self._geometry_text)
             status, message = result.status, result.message
-            if status in (Status.SOLVED, Status.SINGULAR):
+            if status is Status.SOLVED:
                 if ok[0]:
                     message += "; refined on the true model"
                 else:
@@ -388,11 +396,26 @@ class ArmAngleSolver(Solver):
         arr = tracking.as_targets(targets)
         start = self._neutral if seed is None else check_joints(seed, self.robot.nq, "seed")
         opt = self.options
+        online = tracking.greedy_results(self, arr, start, opt.tie_relative,
+                                         opt.tie_tolerance, opt.jump_threshold)
         if mode == "greedy":
-            return tracking.greedy_results(self._geo, arr, start, opt.tie_tolerance,
-                                           opt.jump_threshold)
-        return tracking.global_results(self, arr, start, opt.tie_tolerance,
-                                       opt.jump_threshold, opt.beam_width)
+            return online
+        return planning.global_results(self, arr, start, online, (
+            opt.tie_relative, opt.tie_tolerance, opt.jump_threshold))
+
+    def tracker(self, seed: ArrayLike | None = None, *, tie_relative: float | None = None,
+                tie_tolerance: float | None = None, jump_threshold: float | None = None
+                ) -> ArmAngleTracker:
+        """The compiled streaming tracker from ``seed`` (:mod:`solvers.arm_angle.tracker`:
+        ``step(target) -> IKResult``, allocation-free ``step_into(target, q_out) -> code``),
+        the algorithm of ``continuity="greedy"`` (:mod:`solvers.arm_angle.online`); options
+        default to the solver's. Its answers equal ``solve_trajectory``'s for the same
+        targets."""
+        if self._mode != K.MODE_OPTIMAL:
+            return super().tracker(seed, jump_threshold=self.options.jump_threshold
+                                   if jump_threshold is None else jump_threshold)
+        return ArmAngleTracker(self, seed, tie_relative=tie_relative,
+                               tie_tolerance=tie_tolerance, jump_threshold=jump_threshold)
 
     # ------------------------------------------------------------------ closed-form tools
     def _table(self, target: NDArray[np.float64], s4: int) -> NDArray[np.float64] | None:

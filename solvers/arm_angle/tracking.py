@@ -1,5 +1,6 @@
-"""Continuity of arm-angle paths (numba kernels, ``cache=True``): the smallest joint step that
-reaches a target from a previous configuration, greedy tracking, and whole-path tracking.
+"""Continuity of arm-angle paths (numba kernels, ``cache=True``): box sets, the smallest joint
+step that reaches a target from a previous configuration, reachable sets and smoothing of
+whole paths (used by :mod:`solvers.arm_angle.online` and :mod:`solvers.arm_angle.planning`).
 
 Step metric
 -----------
@@ -32,27 +33,18 @@ from solvers.arm_angle.closed_form import (
     G_PHI_W,
     G_TRIG,
     GEO_SIZE,
-    ST_BAD_INPUT,
-    ST_JOINT_LIMITS,
-    ST_SINGULAR,
     ST_SOLVED,
-    ST_UNREACHABLE,
     TAB_SIZE,
     TWO_PI,
     branch_tables,
     joints_at,
     wrap,
 )
-from solvers.arm_angle.intervals import BUF_SIZE, ROOTS_SIZE, branch_arcs, radians
+from solvers.arm_angle.intervals import branch_arcs, radians
 from solvers.arm_angle.jit import kernel
-from solvers.arm_angle.kernels import S_BUF, S_CACHE, S_ROOTS, branch_solution, solve_one
 
 STEP_RESOLUTION = 1e-6  # rad: bisection stops when the bracket of the smallest step is this narrow
 BIG_STEP = 8.0  # rad: larger than any step between configurations within limits of range < 2π
-
-# out[] of one tracked sample
-O_PSI, O_S2, O_S4, O_S6, O_STEP, O_MIN, O_SEARCHED = 0, 1, 2, 3, 4, 5, 6
-OUT_SIZE = 8
 
 
 # ------------------------------------------------------------------ metric and representation
@@ -275,114 +267,7 @@ def smallest_step(geo, target, centre, upper, work, tabs, buf, roots, first, can
     return hi, best
 
 
-# ------------------------------------------------------------------ greedy tracking
-@kernel
-def greedy_step(geo, target, q_prev, tol, q_out, state, work, tabs, cand, out):
-    """One greedy tracking step from ``q_prev`` (the previous answer) to ``target``.
-
-    1. Hu 2020's answer from ``q_prev`` (:func:`kernels.solve_one`: its branch, optimal ψ).
-    2. If its step exceeds ``tol``, the smallest step over all 8 branches and all feasible ψ
-       is computed exactly (:func:`smallest_step`). Hu's answer stands when its step is within
-       ``tol`` of it; otherwise, among the configurations within (smallest + ``tol``), each
-       branch's Hu optimum restricted to that box set (eq. 30-33 and Fig. 7 on the box arcs) is
-       formed and the one of least weighted objective (eq. 19) is taken. A branch-label flip
-       at a shoulder or wrist singularity is thus an ordinary candidate.
-
-    ``out`` receives ψ, s2, s4, s6, the step taken, the smallest step (−1 when not computed:
-    then it is ≤ the step ≤ ``tol``) and whether the search ran. Returns a status code.
-    """
-    code = solve_one(geo, target, q_prev, q_out, state)
-    for i in range(OUT_SIZE):
-        out[i] = -1.0
-    out[O_SEARCHED] = 0.0
-    if code == ST_BAD_INPUT or code == ST_UNREACHABLE:
-        return code
-    out[O_PSI], out[O_S2], out[O_S4], out[O_S6] = state[0], state[1], state[2], state[3]
-    if code == ST_JOINT_LIMITS:
-        return code
-    nearest_representatives(geo, q_prev, q_out)
-    d_hu = joint_step(geo, q_out, q_prev)
-    out[O_STEP] = d_hu
-    if d_hu <= tol:
-        return code
-    out[O_SEARCHED] = 1.0
-    branch_tables(geo, target, 1.0, tabs[:TAB_SIZE])
-    branch_tables(geo, target, -1.0, tabs[TAB_SIZE:])
-    buf = state[S_BUF:S_BUF + BUF_SIZE]
-    roots = state[S_ROOTS:S_ROOTS + ROOTS_SIZE]
-    first = branch_index(out[O_S2], out[O_S4], out[O_S6])
-    smallest, _ = smallest_step(geo, target, q_prev, d_hu, work, tabs, buf, roots, first,
-                                 cand)
-    out[O_MIN] = smallest
-    # ``smallest`` is above the true smallest step by at most STEP_RESOLUTION: the tolerance
-    # is applied from below it, so a step never exceeds the true smallest + ``tol``
-    radius = max(smallest, smallest + tol - STEP_RESOLUTION)
-    if d_hu <= radius:
-        return code
-    box_limits(geo, q_prev, radius, work)
-    cache = state[S_CACHE:S_CACHE + 19]
-    psi_prev = cache[7]
-    weights = cache[11:18]
-    c2, c6 = _signs_of(geo, q_prev)
-    best_f = 1e300
-    status = code
-    for e in range(8):
-        s2, s4, s6 = _branch_signs(e)
-        if not _flip_possible(geo, q_prev, radius, s2, s6, c2, c6):
-            continue
-        tab = tabs[:TAB_SIZE] if s4 > 0.0 else tabs[TAB_SIZE:]
-        for c in range(5):  # Hu's optimum on the box arcs, then the singular arm angles
-            if c == 0:
-                ok, psi, sing = branch_solution(tab, work, s2, s6, q_prev, weights, psi_prev,
-                                                cand, state, True)
-            else:
-                psi = singular_arm_angle(tab, (c - 1) // 2, (c - 1) % 2)
-                if psi != psi:
-                    continue
-                ok, sing = joints_at(tab, work, s2, s6, psi, cand)
-            if not ok:
-                continue
-            nearest_representatives(geo, q_prev, cand)
-            f = 0.0
-            for j in range(7):
-                dj = cand[j] - q_prev[j]
-                if geo[G_CONT + j] != 0.0:
-                    dj = wrap(dj)
-                f += weights[j] * dj * dj
-            step = joint_step(geo, cand, q_prev)
-            if f == 0.0:  # flat objective (every weight zero): the nearer one
-                f = 1e-300 * step
-            if f < best_f:
-                best_f = f
-                for j in range(7):
-                    q_out[j] = cand[j]
-                out[O_PSI], out[O_S2], out[O_S4], out[O_S6] = psi, s2, s4, s6
-                out[O_STEP] = step
-                status = ST_SINGULAR if sing else ST_SOLVED
-    return status
-
-
-@kernel
-def greedy_path(geo, targets, seed, tol, q_out, codes, out, state, work, tabs, cand):
-    """:func:`greedy_step` along ``targets`` (T, 4, 4) from ``seed``; each step starts from the
-    last configuration returned. Fills ``q_out`` (T, 7), ``codes`` (T,) and ``out``
-    (T, OUT_SIZE)."""
-    prev = seed
-    for t in range(targets.shape[0]):
-        code = greedy_step(geo, targets[t], prev, tol, q_out[t], state, work, tabs, cand, out[t])
-        codes[t] = code
-        if code == ST_SOLVED or code == ST_SINGULAR:
-            prev = q_out[t]
-
-
 # ------------------------------------------------------------------ whole-path tracking
-# beam layout: per layer, per probe: q (7), branch, ψ, parent, largest step, sum of steps,
-# singular flag
-P_Q, P_BRANCH, P_PSI, P_PARENT, P_MAX, P_SUM, P_SING = 0, 7, 8, 9, 10, 11, 12
-PROBE_SIZE = 13
-CHILDREN_PER_ARC = 3  # the box arc's two ends (pulled 5 % inside) and its middle
-
-
 @kernel
 def any_feasible(geo, tabs, buf, roots):
     """Whether any branch of the tables ``tabs`` has a feasible ψ (true limits)."""
@@ -393,167 +278,6 @@ def any_feasible(geo, tabs, buf, roots):
         if n > 0:
             return True
     return False
-
-
-@kernel
-def _better(a, b):
-    """Whether probe ``a`` has a better (largest step, then sum) cost than probe ``b``."""
-    return a[P_MAX] < b[P_MAX] or (a[P_MAX] == b[P_MAX] and a[P_SUM] < b[P_SUM])
-
-
-@kernel
-def _expand(geo, tabs, probe, index, d, work, buf, roots, children, n_children, cand):
-    """Append to ``children`` every child of ``probe`` (row ``index`` of its layer) within
-    ``d``: on each branch that can hold one, three configurations of each box arc. Returns the
-    new count (children beyond the array's capacity are dropped)."""
-    centre = probe[P_Q:P_Q + 7]
-    if not box_limits(geo, centre, d, work):
-        return n_children
-    c2, c6 = _signs_of(geo, centre)
-    for e in range(8):
-        s2, s4, s6 = _branch_signs(e)
-        if not _flip_possible(geo, centre, d, s2, s6, c2, c6):
-            continue
-        tab = tabs[:TAB_SIZE] if s4 > 0.0 else tabs[TAB_SIZE:]
-        row, n = branch_arcs(tab, work, s2, s6, buf, roots)
-        for a in range(n + 4):
-            if a < n:
-                lo = radians(buf[2 * (row + a)])
-                hi = radians(buf[2 * (row + a) + 1])
-                per_arc = CHILDREN_PER_ARC
-            else:  # the singular arm angles, which the arcs cannot show
-                lo = hi = singular_arm_angle(tab, (a - n) // 2, (a - n) % 2)
-                per_arc = 0 if lo != lo else 1
-            for k in range(per_arc):
-                if n_children >= children.shape[0]:
-                    return n_children
-                psi = lo + (0.05 + 0.45 * k) * (hi - lo)
-                ok, sing = joints_at(tab, work, s2, s6, psi, cand)
-                if not ok:
-                    continue
-                nearest_representatives(geo, centre, cand)
-                step = joint_step(geo, cand, centre)
-                if step > d:
-                    continue
-                child = children[n_children]
-                for j in range(7):
-                    child[P_Q + j] = cand[j]
-                child[P_BRANCH] = e
-                child[P_PSI] = psi
-                child[P_PARENT] = index
-                child[P_MAX] = max(probe[P_MAX], step)
-                child[P_SUM] = probe[P_SUM] + step
-                child[P_SING] = 1.0 if sing else 0.0
-                n_children += 1
-    return n_children
-
-
-@kernel
-def _select(children, n_children, layer, per_branch, order, keep):
-    """Copy at most ``per_branch`` children of each branch into ``layer``: near-duplicates
-    (ψ within 1e-9) keep the better cost; of the rest, the two ends of the widest gap in ψ
-    (the frontier of the reachable set, which moves fastest towards or away from closing arcs),
-    the best-cost child and evenly spaced others. Returns the layer's probe count."""
-    count = 0
-    for e in range(8):
-        m = 0
-        for i in range(n_children):
-            if children[i, P_BRANCH] == e:
-                order[m] = i
-                m += 1
-        if m == 0:
-            continue
-        for i in range(1, m):  # insertion sort by ψ
-            key = order[i]
-            k = i - 1
-            while k >= 0 and children[order[k], P_PSI] > children[key, P_PSI]:
-                order[k + 1] = order[k]
-                k -= 1
-            order[k + 1] = key
-        u = 0  # merge near-duplicates
-        for i in range(m):
-            if u > 0 and children[order[i], P_PSI] - children[order[u - 1], P_PSI] < 1e-9:
-                if _better(children[order[i]], children[order[u - 1]]):
-                    order[u - 1] = order[i]
-                continue
-            order[u] = order[i]
-            u += 1
-        for i in range(u):
-            keep[i] = u <= per_branch
-        if u > per_branch:
-            gap_at, gap = 0, -1.0  # widest circular gap: between order[gap_at - 1] and it
-            for i in range(u):
-                prev = children[order[i - 1], P_PSI] - (TWO_PI if i == 0 else 0.0)
-                g = children[order[i], P_PSI] - prev
-                if g > gap:
-                    gap, gap_at = g, i
-            best = 0
-            for i in range(1, u):
-                if _better(children[order[i]], children[order[best]]):
-                    best = i
-            keep[gap_at] = True
-            keep[(gap_at - 1) % u] = True
-            keep[best] = True
-            spare = per_branch - 3
-            for s in range(spare):
-                keep[(gap_at + (s + 1) * u // (spare + 1)) % u] = True
-        for i in range(u):
-            if keep[i]:
-                for f in range(PROBE_SIZE):
-                    layer[count, f] = children[order[i], f]
-                count += 1
-    return count
-
-
-@kernel
-def beam_path(geo, tabs_all, usable, seed_probe, d, d_first, per_branch, anchor, anchor_info,
-              history, counts, children, order, keep, work, buf, roots, cand):
-    """Forward pass of whole-path tracking at threshold ``d``: layer 0 of ``history`` is the
-    seed, layer t + 1 holds probes of target t reachable from layer t by steps ≤ ``d`` (the
-    first step, from the seed, by ≤ max(d, ``d_first``)). A target with ``usable[t]`` False
-    (unreachable, or no feasible ψ on any branch) is skipped: its layer repeats the previous
-    one. ``anchor`` (T, 7) is a reference path (exact smallest-step greedy tracking; rows of
-    NaN where it has none) with ``anchor_info`` (T, 3: ψ, branch index, singular flag): its
-    configuration at each target is also a child of every probe within ``d`` of it, so the
-    beam can follow it through narrow passages (near-singular crossings) that its own probes
-    may straddle. Returns the first target at which the beam died, or −1 when it reached the
-    end."""
-    for f in range(PROBE_SIZE):
-        history[0, 0, f] = seed_probe[f]
-    counts[0] = 1
-    radius = max(d, d_first)
-    for t in range(tabs_all.shape[0]):
-        prev, nxt = history[t], history[t + 1]
-        if not usable[t]:
-            for p in range(counts[t]):
-                for f in range(PROBE_SIZE):
-                    nxt[p, f] = prev[p, f]
-                nxt[p, P_PARENT] = p
-            counts[t + 1] = counts[t]
-            continue
-        n_children = 0
-        for p in range(counts[t]):
-            n_children = _expand(geo, tabs_all[t], prev[p], p, radius, work, buf, roots,
-                                 children, n_children, cand)
-            a = anchor[t]
-            if a[0] == a[0] and n_children < children.shape[0]:
-                step = joint_step(geo, a, prev[p, P_Q:P_Q + 7])
-                if step <= radius:
-                    child = children[n_children]
-                    for j in range(7):
-                        child[P_Q + j] = a[j]
-                    child[P_BRANCH] = anchor_info[t, 1]
-                    child[P_PSI] = anchor_info[t, 0]
-                    child[P_PARENT] = p
-                    child[P_MAX] = max(prev[p, P_MAX], step)
-                    child[P_SUM] = prev[p, P_SUM] + step
-                    child[P_SING] = anchor_info[t, 2]
-                    n_children += 1
-        if n_children == 0:
-            return t
-        radius = d
-        counts[t + 1] = _select(children, n_children, nxt, per_branch, order, keep)
-    return -1
 
 
 @kernel
