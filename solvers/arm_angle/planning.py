@@ -63,18 +63,25 @@ def _label(index: int) -> tuple[int, int, int]:
 
 
 class _Scratch:
-    """Buffers of the compiled planning kernels for a path of ``count`` samples."""
+    """Buffers of the compiled planning kernels (the reachable sets are allocated when a
+    repair needs them, for its window)."""
 
-    def __init__(self, count: int) -> None:
+    def __init__(self) -> None:
         self.work = np.empty(K.GEO_SIZE)
         self.buf = np.empty(K.BUF_SIZE)
         self.roots = np.empty(K.ROOTS_SIZE)
         self.cand = np.empty(14)
-        self.sets = np.zeros((count, 8, TR.MAX_R, TR.R_SIZE))
-        self.counts = np.zeros((count, 8), dtype=np.int64)
         self.pieces = np.zeros((4096, TR.PC_SIZE))
         self.hull = np.zeros((2, 3))
         self.order = np.zeros(4096, dtype=np.int64)
+        self._sets: tuple[NDArray, NDArray] | None = None
+
+    def sets(self, count: int) -> tuple[NDArray, NDArray]:
+        """(reachable sets, their counts) for a window of ``count`` samples."""
+        if self._sets is None or len(self._sets[1]) < count:
+            self._sets = (np.zeros((count, 8, TR.MAX_R, TR.R_SIZE)),
+                          np.zeros((count, 8), dtype=np.int64))
+        return self._sets[0][:count], self._sets[1][:count]
 
 
 def path_lower_bound(geo: NDArray, targets: NDArray, seed: NDArray, first_step: float
@@ -102,9 +109,13 @@ def path_lower_bound(geo: NDArray, targets: NDArray, seed: NDArray, first_step: 
 
 
 def _steps(geo: NDArray, seed: NDArray, path: NDArray) -> NDArray[np.float64]:
-    """Step of every sample of ``path`` from the previous one (the seed before the first)."""
-    previous = np.vstack([seed[None], path[:-1]])
-    return np.array([TR.joint_step(geo, a, b) for a, b in zip(path, previous)])
+    """Step of every sample of ``path`` from the previous one (the seed before the first),
+    :func:`tracking.joint_step` vectorised (a continuous joint's difference wrapped)."""
+    delta = path - np.vstack([seed[None], path[:-1]])
+    continuous = geo[K.G_CONT:K.G_CONT + 7] != 0.0
+    if continuous.any():
+        delta[:, continuous] = np.remainder(delta[:, continuous] + np.pi, 2 * np.pi) - np.pi
+    return np.abs(delta).max(axis=1)
 
 
 def _online_rest(solver, targets: NDArray, prev: NDArray, prev2: NDArray, options
@@ -142,13 +153,13 @@ def _repair_window(geo, tabs, path, info, seed, lo, hi, d, s: _Scratch) -> bool:
     new_path = np.empty((count, 7))
     new_info = np.empty((count, 3))
     first = max(d, TR.joint_step(geo, path[lo], start)) if lo == 0 else d
-    died = TR.reach_forward(geo, window, start, d, first, anchor, anchor_info,
-                            s.sets[:count], s.counts[:count], s.pieces, s.hull, s.order,
-                            s.work, s.buf, s.roots, s.cand)
+    sets, counts = s.sets(count)
+    died = TR.reach_forward(geo, window, start, d, first, anchor, anchor_info, sets, counts,
+                            s.pieces, s.hull, s.order, s.work, s.buf, s.roots, s.cand)
     if died >= 0:
         return False
-    if TR.reach_back(geo, window, start, d, first, s.sets[:count], s.counts[:count], new_path,
-                     new_info, s.work, s.buf, s.roots, s.cand) >= 0:
+    if TR.reach_back(geo, window, start, d, first, sets, counts, new_path, new_info, s.work,
+                     s.buf, s.roots, s.cand) >= 0:
         return False
     path[lo:hi], info[lo:hi] = new_path, new_info
     return True
@@ -205,29 +216,31 @@ def _repair(solver, targets, tabs, path, info, seed, bound, options, s: _Scratch
     return repaired
 
 
-def global_results(solver, targets: NDArray, seed: NDArray, online: list[IKResult],
+def global_results(solver, targets: NDArray, seed: NDArray,
+                   online: tuple[NDArray, NDArray, NDArray],
                    options: tuple[float, float, float]) -> list[IKResult]:
     """Whole-path tracking (module docstring) as :class:`IKResult` objects, given the online
-    tracker's ``online`` results for the same targets and its ``options`` (ε, δ factor, jump
-    threshold)."""
+    tracker's arrays ``online`` = (q, codes, out) for the same targets
+    (:func:`trajectory.online_arrays`) and its ``options`` (ε, δ factor, jump threshold)."""
+    from solvers.arm_angle.trajectory import results_from_arrays
+
     geo = solver._geo
     jump = options[2]
+    q_on, codes_on, out_on = online
     count = targets.shape[0]
-    s = _Scratch(count)
+    s = _Scratch()
     tabs_all = np.empty((count, 2 * K.TAB_SIZE))
     usable = np.zeros(count, dtype=np.bool_)
     TR.path_tables(geo, targets, tabs_all, usable, s.buf, s.roots)
     used = np.flatnonzero(usable)
-    if used.size == 0 or any(online[t].q is None or online[t].status is not Status.SOLVED
-                             for t in used):
-        return _relabel(online, "online kept: a sample without an online answer")
+    solved = (codes_on == K.ST_SOLVED) | (codes_on == K.ST_SINGULAR)
+    if used.size == 0 or not solved[used].all():
+        return _relabel(results_from_arrays(solver, q_on, codes_on, out_on),
+                        "online kept: a sample without an online answer")
     tabs = np.ascontiguousarray(tabs_all[used])
     kept = np.ascontiguousarray(targets[used])
-    path = np.array([online[t].q for t in used])
-    info = np.array([[online[t].info["psi"],
-                      4 * (online[t].info["branch"][1] < 0) + 2 * (online[t].info["branch"][0] < 0)
-                      + (online[t].info["branch"][2] < 0), online[t].info.get("singular", False)]
-                     for t in used], dtype=np.float64)
+    path = np.ascontiguousarray(q_on[used])
+    info = _info_rows(out_on[used], codes_on[used])
     first, _ = TR.smallest_step(geo, kept[0], seed, TR.BIG_STEP, s.work, tabs[0], s.buf,
                                 s.roots, 0, s.cand[:7])
     bound = path_lower_bound(geo, kept, seed, max(first - TR.STEP_RESOLUTION, 0.0))
@@ -242,31 +255,34 @@ def global_results(solver, targets: NDArray, seed: NDArray, online: list[IKResul
     steps = _steps(geo, seed, path)
     largest = float(steps.max())
     if largest > online_largest:  # never worse than the online path
-        path = np.array([online[t].q for t in used])
+        path = np.ascontiguousarray(q_on[used])
+        info = _info_rows(out_on[used], codes_on[used])
         steps = _steps(geo, seed, path)
         largest = online_largest
-        info = None
     lower = float(bound.max())
-    results = list(online)
-    for k, t in enumerate(used):
-        step = float(steps[k])
+    gap = largest / lower if lower > 0.0 else np.inf
+    path.setflags(write=False)
+    rows = list(path)
+    results: list[IKResult | None] = [None] * count
+    for k, (t, step, psi, branch, singular) in enumerate(zip(
+            used.tolist(), steps.tolist(), info[:, 0].tolist(), info[:, 1].tolist(),
+            info[:, 2].tolist())):
         flagged = step > jump
         message = "closed form, global tracking"
         if flagged:
             message += f"; jump: step {step:.3g} rad (no path's largest step is below " \
                        f"{lower:.3g} rad)"
-        row = online[t].info if info is None else {
-            "psi": float(info[k, 0]), "branch": _label(int(info[k, 1])),
-            "singular": bool(info[k, 2])}
-        results[t] = IKResult(path[k].copy(), Status.SOLVED, 0, message, {
-            "continuity": "global", "psi": row["psi"], "branch": row["branch"], "step": step,
-            "discontinuity": flagged, "singular": row["singular"],
-            "path_largest_step": largest, "path_lower_bound": lower,
-            "optimality_gap": largest / lower if lower > 0.0 else np.inf,
+        results[t] = IKResult(rows[k], Status.SOLVED, 0, message, {
+            "continuity": "global", "psi": psi, "branch": _label(int(branch)), "step": step,
+            "discontinuity": flagged, "singular": singular != 0.0,
+            "path_largest_step": largest, "path_lower_bound": lower, "optimality_gap": gap,
             "repaired_windows": repaired})
-    for t in np.flatnonzero(~usable):
-        results[t] = _relabel([online[t]], "")[0]
-    return results
+    rest = np.flatnonzero(~usable)
+    if rest.size:
+        others = results_from_arrays(solver, q_on, codes_on, out_on)
+        for t in rest.tolist():
+            results[t] = _relabel([others[t]], "")[0]
+    return results  # type: ignore[return-value]
 
 
 def _relabel(results: list[IKResult], note: str) -> list[IKResult]:

@@ -396,12 +396,11 @@ class ArmAngleSolver(Solver):
         arr = tracking.as_targets(targets)
         start = self._neutral if seed is None else check_joints(seed, self.robot.nq, "seed")
         opt = self.options
-        online = tracking.greedy_results(self, arr, start, opt.tie_relative,
-                                         opt.tie_tolerance, opt.jump_threshold)
+        options = (opt.tie_relative, opt.tie_tolerance, opt.jump_threshold)
+        online = tracking.online_arrays(self, arr, start, *options)
         if mode == "greedy":
-            return online
-        return planning.global_results(self, arr, start, online, (
-            opt.tie_relative, opt.tie_tolerance, opt.jump_threshold))
+            return tracking.results_from_arrays(self, *online)
+        return planning.global_results(self, arr, start, online, options)
 
     def tracker(self, seed: ArrayLike | None = None, *, tie_relative: float | None = None,
                 tie_tolerance: float | None = None, jump_threshold: float | None = None

@@ -59,10 +59,14 @@ def online_arrays(solver, targets: NDArray, seed: NDArray, tie_relative: float,
 def greedy_results(solver, targets: NDArray, seed: NDArray, tie_relative: float,
                    tie_tolerance: float, jump_threshold: float) -> list[IKResult]:
     """Online tracking as :class:`IKResult` objects, answer by answer what the streaming
-    tracker's :meth:`~solvers.arm_angle.tracker.ArmAngleTracker.step` returns. The answers'
-    ``q`` are rows of one array (read-only views)."""
-    q, codes, out = online_arrays(solver, targets, seed, tie_relative, tie_tolerance,
-                                  jump_threshold)
+    tracker's :meth:`~solvers.arm_angle.tracker.ArmAngleTracker.step` returns."""
+    return results_from_arrays(solver, *online_arrays(solver, targets, seed, tie_relative,
+                                                      tie_tolerance, jump_threshold))
+
+
+def results_from_arrays(solver, q: NDArray, codes: NDArray, out: NDArray) -> list[IKResult]:
+    """The :class:`IKResult` objects of :func:`online_arrays`' output; the answers' ``q`` are
+    rows of one array (read-only views)."""
     q.setflags(write=False)
     rows = list(q)
     geometry = solver._geometry_text if solver.near_srs else None
