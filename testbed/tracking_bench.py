@@ -46,7 +46,7 @@ def run_tracking_bench(robots: tuple[str, ...], out: str | Path, seed: int = 7) 
     import solvers
     from testbed import load_robot, verify
     from testbed.metadata import system_metadata
-    from testbed.metrics import joint_steps
+    from testbed.metrics import verified_steps
 
     figures: dict = {"metadata": system_metadata(), "samples": SAMPLES, "robots": {}}
     for name in robots:
@@ -62,10 +62,11 @@ def run_tracking_bench(robots: tuple[str, ...], out: str | Path, seed: int = 7) 
                     if b in solvers.available()]
         for label, solver, kwargs, repeats in entries:
             seconds, results = _measure(solver, targets, start, repeats, **kwargs)
-            path = np.vstack([start] + [np.full(robot.nq, np.nan) if r.q is None else r.q
-                                        for r in results])
-            steps = joint_steps(robot, path)[1:]
-            failed = sum(not verify(robot, t, r.q).success for t, r in zip(targets, results))
+            path = np.array([np.full(robot.nq, np.nan) if r.q is None else r.q
+                             for r in results])
+            ok = np.array([verify(robot, t, r.q).success for t, r in zip(targets, results)])
+            steps = verified_steps(robot, start, path, ok)  # the harness's rule: seed step too
+            failed = int((~ok).sum())
             rows[label] = {"seconds": seconds, "us_per_sample": 1e6 * seconds / len(targets),
                            "largest_step_rad": float(np.nanmax(steps)), "unverified": failed}
         dls = rows.get("pinocchio_dls", {}).get("seconds", np.nan)

@@ -262,7 +262,7 @@ def test_wrist_singularity_is_flagged_and_exact():
     q = np.array([0.3, 0.5, 0.2, 1.0, 0.4, 0.0, 0.1])  # iiwa14: q6 = 0 aligns axes 5 and 7
     target = solver.robot.fk(q)
     result = _check_finite_and_exact(solver, target, seed=q)  # from q itself: ψ stays there
-    assert result.status is Status.SINGULAR
+    assert result.status is Status.SOLVED and result.info["singular"]  # claimed, flagged
     assert result.q[4] == 0.0  # documented choice: the first joint of the triple is 0
 
 

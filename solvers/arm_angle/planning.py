@@ -13,10 +13,12 @@ Steps are L∞ joint distances (rad; :func:`tracking.joint_step`). The algorithm
    :func:`tracking.reach_forward` (exact box sets, per branch the ψ intervals reachable by
    steps ≤ d, carried by continuity, with the online path as an anchor through narrow
    passages) are run on a window from :data:`REPAIR_BACK` samples before it to
-   :data:`REPAIR_AHEAD` after, at d = twice the median step; where no path of such steps
-   crosses the window its start is moved back (×4) to the path's start, then d is doubled
-   (at most :data:`REPAIR_DOUBLINGS` times, below the step being repaired), all within a
-   budget of :data:`REPAIR_BUDGET` × the path's length reachable-set samples. A path read
+   :data:`REPAIR_AHEAD` after, at d = twice the median step, doubled (at most
+   :data:`REPAIR_DOUBLINGS` times, below the largest step in and just after the window) while
+   no path of such steps
+   crosses the window (then :data:`REPAIR_BISECTIONS` bisections between the last two d);
+   then the window's start moves back (×4) up to the path's start, all within a budget of
+   :data:`REPAIR_BUDGET` × the path's length reachable-set samples. A path read
    back through the sets (every step checked exactly) replaces the window, and the online
    tracker continues from its end.
 3. **Smoothing**: each sample next to the largest steps is moved to the configuration that
@@ -52,7 +54,8 @@ BAD_FACTOR = 4.0  # a step above this × the median step is repaired
 REPAIR_BACK = 128  # samples before a large step where the first repair window starts
 REPAIR_AHEAD = 64  # samples after it where the repair window ends
 MAX_REPAIRS = 64  # repair attempts per path (each large step is tried once)
-REPAIR_DOUBLINGS = 3  # d of a repair: twice the median step, doubled at most this often
+REPAIR_DOUBLINGS = 4  # d of a repair: twice the median step, doubled at most this often
+REPAIR_BISECTIONS = 3  # after a repair at a doubled d, bisections between it and the failed one
 REPAIR_BUDGET = 8  # reachable-set samples a path's repairs may compute, × its length
 HOT_ROUNDS = 2000  # smoothing: passes over the samples next to the largest steps
 
@@ -141,10 +144,11 @@ def _info_rows(out: NDArray, codes: NDArray) -> NDArray[np.float64]:
         codes == K.ST_SINGULAR]).astype(np.float64)
 
 
-def _repair_window(geo, tabs, path, info, seed, lo, hi, d, s: _Scratch) -> bool:
+def _repair_window(geo, tabs, path, info, seed, lo, hi, d, s: _Scratch) -> tuple[bool, int]:
     """Replace samples ``lo … hi − 1`` of ``path`` by a path read back through the reachable
     sets at threshold ``d`` from the configuration before ``lo`` (the seed for ``lo == 0``),
-    anchored on the current path. Returns whether it succeeded (else nothing changed)."""
+    anchored on the current path. Returns (whether it succeeded — else nothing changed —,
+    the samples the reachable sets were computed for)."""
     start = seed if lo == 0 else path[lo - 1]
     window = np.ascontiguousarray(tabs[lo:hi])
     anchor = np.ascontiguousarray(path[lo:hi])
@@ -157,50 +161,62 @@ def _repair_window(geo, tabs, path, info, seed, lo, hi, d, s: _Scratch) -> bool:
     died = TR.reach_forward(geo, window, start, d, first, anchor, anchor_info, sets, counts,
                             s.pieces, s.hull, s.order, s.work, s.buf, s.roots, s.cand)
     if died >= 0:
-        return False
+        return False, died + 1
     if TR.reach_back(geo, window, start, d, first, sets, counts, new_path, new_info, s.work,
                      s.buf, s.roots, s.cand) >= 0:
-        return False
+        return False, count
     path[lo:hi], info[lo:hi] = new_path, new_info
-    return True
+    return True, count
 
 
 def _repair(solver, targets, tabs, path, info, seed, bound, options, s: _Scratch) -> int:
-    """Repair the large steps of ``path`` in place (module docstring, item 2), in order;
-    returns how many windows were replaced."""
+    """Repair the large steps of ``path`` in place (module docstring, item 2): a pass in path
+    order, then one over what remains, the largest first; returns how many windows were
+    replaced."""
     geo = solver._geo
     count = len(path)
     repaired = 0
     budget = REPAIR_BUDGET * count
     tried: set[int] = set()
-    for _ in range(MAX_REPAIRS):
+    largest_first = False  # first pass: in path order; second: the largest remaining first
+    for _ in range(2 * MAX_REPAIRS):
         steps = _steps(geo, seed, path)
         typical = float(np.median(steps[1:])) if count > 1 else 0.0
         limit = max(BAD_FACTOR * typical, 4 * TR.STEP_RESOLUTION)
         bad = [k for k in np.flatnonzero(steps > limit).tolist()
                if k > 0 and k not in tried and steps[k] > 2.0 * bound[k]]
         if not bad:
-            return repaired
-        k = bad[0]
+            if largest_first:
+                return repaired
+            largest_first, tried = True, set()
+            continue
+        k = max(bad, key=lambda i: steps[i]) if largest_first else bad[0]
         tried.add(k)
         hi = min(count, k + REPAIR_AHEAD)
+        cap = float(steps[k:min(count, hi + REPAIR_AHEAD)].max())  # d stays below this
         d = max(2.0 * typical, 1.01 * float(bound[max(0, k - REPAIR_BACK):hi].max()),
                 4 * TR.STEP_RESOLUTION)
         done = False
-        for _ in range(REPAIR_DOUBLINGS + 1):
-            if done or d >= steps[k] or budget <= 0:
+        back = REPAIR_BACK  # short windows first, each at growing d (cheap where it fails)
+        while not done and budget > 0:
+            lo = max(0, k - back)
+            radius, failed = d, 0.0
+            for _ in range(REPAIR_DOUBLINGS + 1):
+                if radius >= cap or budget <= 0:
+                    break
+                done, cost = _repair_window(geo, tabs, path, info, seed, lo, hi, radius, s)
+                budget -= cost
+                if done:
+                    break
+                failed, radius = radius, 2.0 * radius
+            for _ in range(REPAIR_BISECTIONS if done and failed > 0.0 else 0):
+                mid = 0.5 * (failed + radius)  # a smaller d that still crosses the window
+                better, cost = _repair_window(geo, tabs, path, info, seed, lo, hi, mid, s)
+                budget -= cost
+                failed, radius = (failed, mid) if better else (mid, radius)
+            if lo == 0:
                 break
-            back = REPAIR_BACK
-            while budget > 0:
-                lo = max(0, k - back)
-                budget -= hi - lo
-                if _repair_window(geo, tabs, path, info, seed, lo, hi, d, s):
-                    done = True
-                    break
-                if lo == 0:
-                    break
-                back *= 4
-            d *= 2.0
+            back *= 4
         if not done:
             continue
         repaired += 1

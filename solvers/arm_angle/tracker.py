@@ -80,8 +80,9 @@ def step_info(out: list[float], code: int, geometry: str | None) -> dict[str, An
         info["hu_answer"] = out[ON.O_HU_KEPT] != 0.0
         info["tie_delta"] = out[ON.O_DELTA]
         if out[ON.O_MIN_LO] >= 0.0:
-            info["min_step"] = out[ON.O_MIN_HI] if out[ON.O_SEARCHED] else None
             info["min_step_lower_bound"] = out[ON.O_MIN_LO]
+            if out[ON.O_SEARCHED]:
+                info["min_step"] = out[ON.O_MIN_HI]
         if out[ON.O_JUNCTION]:
             info["junction"] = True
     if geometry is not None:
