@@ -17,7 +17,8 @@ Entries, all in one process on the same targets from the stream's first configur
 
 The three arm-angle entries run in alternating blocks of :data:`BLOCK` samples (the host's
 speed drifts over minutes; each entry keeps its own state across blocks). Each call is timed
-alone (``perf_counter_ns``). Reported per entry: p50 / p99 / p99.9 / max µs per call, mean,
+alone (``perf_counter_ns``, Python's garbage collector paused as in the harness). Reported
+per entry: p50 / p99 / p99.9 / max µs per call, mean,
 the ratio of its p50 and mean to ``solve``'s, the largest step (L∞ rad, between verified
 configurations, the seed→first step included: :func:`testbed.metrics.verified_steps`),
 the samples the harness could not verify and the steps flagged. Written to
@@ -85,13 +86,16 @@ class _Entry:
         self.flagged = 0
 
     def run(self, targets: np.ndarray, lo: int, hi: int) -> None:
+        from testbed.tasks.base import gc_paused
+
         clock = time.perf_counter_ns
-        for i in range(lo, hi):
-            target = targets[i]
-            began = clock()
-            flag = self.call(target, self.q[i])
-            self.ns[i] = clock() - began
-            self.flagged += flag
+        with gc_paused():  # as the harness times solves
+            for i in range(lo, hi):
+                target = targets[i]
+                began = clock()
+                flag = self.call(target, self.q[i])
+                self.ns[i] = clock() - began
+                self.flagged += flag
 
 
 def _arm_angle_entries(arm: Any, start: np.ndarray, count: int) -> list[_Entry]:
@@ -161,9 +165,12 @@ def stream_robot(name: str, count: int, peers: tuple[str, ...]) -> dict[str, Any
             flags = int(np.nansum(pair_steps(robot, prev, entry.q) > arm.options.jump_threshold))
         rows[entry.label] = {**_percentiles(entry.ns),
                              **_continuity(robot, targets, start, entry.q, flags)}
-    began = time.perf_counter()
-    planned = arm.solve_trajectory(targets, start, continuity="global")
-    seconds = time.perf_counter() - began
+    from testbed.tasks.base import gc_paused
+
+    with gc_paused():
+        began = time.perf_counter()
+        planned = arm.solve_trajectory(targets, start, continuity="global")
+        seconds = time.perf_counter() - began
     q = np.array([np.full(7, np.nan) if r.q is None else r.q for r in planned])
     rows["arm_angle global (whole stream)"] = {
         "mean_us": 1e6 * seconds / count, "path_lower_bound": planned[0].info.get(
@@ -213,7 +220,10 @@ def _table(figures: dict[str, Any]) -> list[str]:
         extra = ""
         if r.get("path_lower_bound") is not None:
             extra = f" (certified bound {r['path_lower_bound']:.4f}, gap " \
-                    f"{r['optimality_gap']:.2f})"
+                    f"{r['optimality_gap']:.2f}"
+            if r.get("mean_vs_dls") is not None:
+                extra += f"; time per sample {r['mean_vs_dls']:.3f} × DLS's mean"
+            extra += ")"
         lines.append(
             f"| {label} | {calls} | {r['mean_us']:.1f} | "
             f"{r.get('p50_vs_solve', float('nan')):.2f} | {r['mean_vs_solve']:.2f} | "
