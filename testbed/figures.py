@@ -33,8 +33,9 @@ from __future__ import annotations
 import colorsys
 import json
 import re
+import sys
 import zlib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -135,8 +136,8 @@ def _pyplot():
 
 
 def save_figure(fig, run_dir: Path, stem: str, vector: str = VECTOR_FORMAT) -> Path:
-    """Write ``stem.png`` (DPI) and ``stem.<vector>`` without dates; close; return the PNG."""
-    plt = _pyplot()
+    """Write ``stem.png`` (DPI) and ``stem.<vector>`` without dates; close the figure if
+    pyplot manages it; return the PNG. Leaves pyplot's backend as it is."""
     png = run_dir / f"{stem}.png"
     engine = fig.get_layout_engine()
     if engine is not None:  # lay out once (at the PNG's dpi), for both files
@@ -151,7 +152,8 @@ def save_figure(fig, run_dir: Path, stem: str, vector: str = VECTOR_FORMAT) -> P
 
         with matplotlib.rc_context({"svg.hashsalt": stem}):
             fig.savefig(run_dir / f"{stem}.{vector}", metadata=meta)
-    plt.close(fig)
+    if "matplotlib.pyplot" in sys.modules:  # a pyplot figure: release it (others: a no-op)
+        sys.modules["matplotlib.pyplot"].close(fig)
     return png
 
 
@@ -672,6 +674,110 @@ def _by_timing_mode(frame: pd.DataFrame):
             yield (task, str(mode)), part
 
 
+FIGURE_KINDS = ("times", "margins", "profile", "profile_ratio", "budget", "trajectory",
+                "self_motion")
+"""The figure kinds of :func:`iter_figures`: the stem prefixes of the module docstring."""
+
+
+class UnmanagedFigures:
+    """A stand-in for ``matplotlib.pyplot`` in the drawing functions: figures made with
+    :class:`matplotlib.figure.Figure` directly, outside pyplot's figure manager.
+
+    Such figures leave the caller's pyplot state and backend alone (a notebook keeps its
+    inline backend and its open figures), are freed when no longer referenced, and display in
+    Jupyter like any figure; :func:`save_figure` writes them as it writes pyplot's."""
+
+    @staticmethod
+    def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, layout=None, **kwargs):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=figsize, layout=layout)
+        FigureCanvasAgg(fig)  # a canvas that draws (layout and PNG), as pyplot's Agg does
+        return fig, fig.subplots(nrows, ncols, **kwargs)
+
+    @staticmethod
+    def get_cmap(name: str):
+        import matplotlib
+
+        return matplotlib.colormaps[name]
+
+    @staticmethod
+    def close(fig) -> None:
+        """Nothing to release: the figure is not registered anywhere."""
+
+
+def iter_figures(frame: pd.DataFrame, meta: dict | None = None,
+                 kinds: Iterable[str] | None = None, plt: Any = None
+                 ) -> Iterator[tuple[str, Any]]:
+    """Draw the figures of a trial frame one at a time: yields ``(stem, Figure)``.
+
+    ``frame`` and ``meta`` as in :func:`make_figures`; ``kinds`` (default: all) limits the
+    drawing to some of :data:`FIGURE_KINDS`; ``plt`` is ``matplotlib.pyplot`` or
+    :class:`UnmanagedFigures` (default). Figures are drawn lazily, so a caller that saves
+    each one before asking for the next holds one figure at a time; a figure with nothing to
+    draw (e.g. margins where nothing was verified) is left out."""
+    for stem, fig in _draw(frame, meta, kinds, plt or UnmanagedFigures()):
+        if fig is not None:
+            yield stem, fig
+
+
+def _draw(frame: pd.DataFrame, meta: dict | None, kinds: Iterable[str] | None, plt: Any):
+    """(stem, Figure or None) for every figure of :func:`iter_figures`."""
+    meta = meta or {}
+    wanted = set(FIGURE_KINDS if kinds is None else kinds)
+    unknown = wanted - set(FIGURE_KINDS)
+    if unknown:
+        from testbed.errors import TestbedError
+
+        raise TestbedError(f"unknown figure kind(s) {sorted(unknown)}; expected one of "
+                           f"{', '.join(FIGURE_KINDS)}")
+    budget = meta.get("time_budget_s")
+    budget = float(budget) if isinstance(budget, (int, float)) and budget > 0 else None
+    if frame.empty:
+        return
+    colours = _frame_colours(frame)
+
+    timed = frame[frame["task_kind"].isin(_TIMED_KINDS)]
+    if "time_ns" in timed:
+        timed = timed[timed["time_ns"].notna()]
+    for (task, mode), group in _by_timing_mode(timed):
+        kind = group["task_kind"].iloc[0]
+        name, suffix = (task, "") if mode is None else (f"{task} ({mode} timing)", f"_{mode}")
+        if "times" in wanted:
+            yield f"times_{task}{suffix}", _times_figure(plt, group, name, kind, colours)
+        if "margins" in wanted and (mode is None or mode == _first_mode(timed)):
+            # margins do not depend on timing
+            yield f"margins_{task}", _margins_figure(plt, group, task, colours)
+        if kind == "random_poses" and wanted & {"profile", "profile_ratio", "budget"}:
+            trials = _trials(group)
+            if trials.empty:
+                continue
+            if "profile" in wanted:
+                yield f"profile_{task}{suffix}", _time_profile(plt, trials, name, budget,
+                                                               colours)
+            if "profile_ratio" in wanted:
+                yield f"profile_ratio_{task}{suffix}", _ratio_profile(plt, trials, name,
+                                                                      colours)
+            if "budget" in wanted:
+                yield f"budget_{task}{suffix}", _budget_figure(plt, trials, name, budget,
+                                                               colours)
+    if "q" in frame and "trajectory" in wanted:
+        paths = frame[frame["task_kind"] == "trajectory"]
+        if _first_mode(paths) is not None:  # the joint paths of one timing mode
+            paths = paths[paths["timing_mode"] == _first_mode(paths)]
+        for (robot, task), group in paths.groupby(["robot", "task"], sort=False):
+            threshold = _jump_threshold(meta, task, group)
+            yield (f"trajectory_{robot}_{task}",
+                   _trajectory_figure(plt, group, robot, task, threshold, colours))
+    sweeps = frame[(frame["task_kind"] == "self_motion") & (frame["status"] == "solved")]
+    if "psi" in sweeps and "self_motion" in wanted:
+        for (robot, task, variant), group in sweeps.groupby(["robot", "task", "variant"],
+                                                            sort=False):
+            yield (f"self_motion_{robot}_{task}_{variant}",
+                   _self_motion_figure(plt, group, robot, task, variant))
+
+
 def make_figures(frame: pd.DataFrame, run_dir: Path, meta: dict | None = None,
                  vector: str = VECTOR_FORMAT) -> list[Path]:
     """Write every figure of the module docstring into ``run_dir`` as PNG (``DPI``) and
@@ -682,52 +788,9 @@ def make_figures(frame: pd.DataFrame, run_dir: Path, meta: dict | None = None,
     values splits the time figures and profiles per mode, stems ``times_<task>_<mode>`` and
     so on). ``meta``: the run's metadata.json; used are ``time_budget_s`` (s, the profiles'
     vertical line and the budget view's last column) and ``config`` (a trajectory task's
-    ``jump_threshold``)."""
-    plt = _pyplot()
+    ``jump_threshold``). Each figure is written as soon as it is drawn (:func:`iter_figures`),
+    so memory holds one figure at a time."""
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    meta = meta or {}
-    budget = meta.get("time_budget_s")
-    budget = float(budget) if isinstance(budget, (int, float)) and budget > 0 else None
-    if frame.empty:
-        return []
-    colours = _frame_colours(frame)
-    made: list[Path] = []
-
-    def keep(fig, stem):
-        if fig is not None:
-            made.append(save_figure(fig, run_dir, stem, vector))
-
-    timed = frame[frame["task_kind"].isin(_TIMED_KINDS)]
-    if "time_ns" in timed:
-        timed = timed[timed["time_ns"].notna()]
-    for (task, mode), group in _by_timing_mode(timed):
-        kind = group["task_kind"].iloc[0]
-        name, suffix = (task, "") if mode is None else (f"{task} ({mode} timing)", f"_{mode}")
-        keep(_times_figure(plt, group, name, kind, colours), f"times_{task}{suffix}")
-        if mode is None or mode == _first_mode(timed):  # margins do not depend on timing
-            keep(_margins_figure(plt, group, task, colours), f"margins_{task}")
-        if kind == "random_poses":
-            trials = _trials(group)
-            if not trials.empty:
-                keep(_time_profile(plt, trials, name, budget, colours),
-                     f"profile_{task}{suffix}")
-                keep(_ratio_profile(plt, trials, name, colours),
-                     f"profile_ratio_{task}{suffix}")
-                keep(_budget_figure(plt, trials, name, budget, colours),
-                     f"budget_{task}{suffix}")
-    if "q" in frame:
-        paths = frame[frame["task_kind"] == "trajectory"]
-        if _first_mode(paths) is not None:  # the joint paths of one timing mode
-            paths = paths[paths["timing_mode"] == _first_mode(paths)]
-        for (robot, task), group in paths.groupby(["robot", "task"], sort=False):
-            threshold = _jump_threshold(meta, task, group)
-            keep(_trajectory_figure(plt, group, robot, task, threshold, colours),
-                 f"trajectory_{robot}_{task}")
-    sweeps = frame[(frame["task_kind"] == "self_motion") & (frame["status"] == "solved")]
-    if "psi" in sweeps:
-        for (robot, task, variant), group in sweeps.groupby(["robot", "task", "variant"],
-                                                            sort=False):
-            keep(_self_motion_figure(plt, group, robot, task, variant),
-                 f"self_motion_{robot}_{task}_{variant}")
-    return made
+    return [save_figure(fig, run_dir, stem, vector)
+            for stem, fig in iter_figures(frame, meta)]

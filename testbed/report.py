@@ -1,4 +1,8 @@
-"""Reports of a run directory: ``summary.md``, ``summary.csv``, ``summary.tex`` and figures.
+"""Reports of a run: ``summary.md``, ``summary.csv``, ``summary.tex`` and figures.
+
+:func:`build_report` (also ``testbed.report(results)``: the module is callable) makes a
+:class:`Report` in memory, with its tables, figures and Markdown; :meth:`Report.write` writes
+them; :func:`write_report` does both for a run directory.
 
 Aggregates (per robot × solver variant × task):
 
@@ -20,7 +24,10 @@ Aggregates (per robot × solver variant × task):
 from __future__ import annotations
 
 import json
+import sys
+import types
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -130,92 +137,209 @@ def _glossary(columns: list[str]) -> list[str]:
     return [*lines, ""]
 
 
-def write_report(run_dir: Path, baseline: str | None = None) -> Path:
-    """Write ``summary.{md,csv,tex}`` and the figures into ``run_dir``; returns summary.md."""
-    run_dir = Path(run_dir)
-    results = Results.read(run_dir)
-    frame, meta = results.frame, results.meta
-    baseline = baseline or meta.get("baseline")
-    summary = summarize(frame, meta["time_budget_s"], baseline)
-    summary.to_csv(run_dir / "summary.csv", index=False)
-    from testbed.latex import latex_summary
+class Report:
+    """A run's report built in memory: its tables, figures and ``summary.md`` text before
+    anything is written; :meth:`write` puts them into a directory.
 
-    (run_dir / "summary.tex").write_text(latex_summary(summary, meta["experiment"]))
-    figures = _figures(frame, run_dir, meta)
+    Made by :func:`build_report` (also ``testbed.report(results)``). Attributes:
 
-    tol = meta["tolerance"]
+    * ``summary``: every aggregate, one row per (robot, variant, task, timing mode)
+      (:func:`summarize`; times in µs, margins in rad);
+    * ``tables``: the tables of ``summary.md``, one DataFrame per task kind, keyed by the
+      kind's title, with the columns shown there (rows of refused variants left out; their
+      reasons are in ``summary["note"]``);
+    * ``figures``: ``{stem: matplotlib Figure}``, every figure of
+      :func:`testbed.figures.iter_figures` (drawn on first access, outside pyplot);
+    * ``markdown``: the text of ``summary.md`` (draws the figures, whose names it lists);
+    * ``latex``: the text of ``summary.tex``;
+    * ``meta``: the run's metadata; ``baseline``: the variant of the speed ratios.
+    """
+
+    def __init__(self, results: Results, baseline: str | None = None,
+                 time_budget: float | None = None) -> None:
+        self.frame, self.meta = results.frame, results.meta
+        self.baseline = baseline or self.meta.get("baseline")
+        budget = time_budget if time_budget is not None else self.meta.get("time_budget_s")
+        if not isinstance(budget, (int, float)) or budget <= 0:
+            raise TestbedError("report: no time budget (metadata key 'time_budget_s', s per "
+                               "solve); pass time_budget=")
+        self.time_budget = float(budget)
+        self.summary = summarize(self.frame, self.time_budget, self.baseline)
+        self.tables, self._notes, self._shown = _kind_tables(self.summary)
+        self._figures: dict[str, Any] | None = None
+        self._markdown: str | None = None
+
+    def __repr__(self) -> str:
+        return (f"Report({self.meta.get('experiment', '?')!r}: {len(self.summary)} summary "
+                f"rows, tables {list(self.tables)})")
+
+    @property
+    def figures(self) -> dict[str, Any]:
+        """``{stem: Figure}``: every figure of the run, drawn on first access."""
+        if self._figures is None:
+            from testbed.figures import iter_figures
+
+            self._figures = dict(iter_figures(self.frame, self.meta))
+        return self._figures
+
+    @property
+    def markdown(self) -> str:
+        """The text of ``summary.md`` (figures referenced as ``STEM.png`` beside it)."""
+        if self._markdown is None:
+            self._markdown = self._render(list(self.figures))
+        return self._markdown
+
+    @property
+    def latex(self) -> str:
+        """The text of ``summary.tex`` (one booktabs table per task kind)."""
+        from testbed.latex import latex_summary
+
+        return latex_summary(self.summary, self.meta.get("experiment", ""))
+
+    def write(self, run_dir: str | Path) -> Path:
+        """Write ``summary.{md,csv,tex}`` and every figure (PNG + SVG) into ``run_dir``
+        (created if missing); returns the path of summary.md. Figures not drawn yet are drawn
+        and written one at a time, so memory holds one figure, not all."""
+        from testbed.figures import VECTOR_FORMAT, iter_figures, save_figure
+
+        run_dir = Path(run_dir)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        self.summary.to_csv(run_dir / "summary.csv", index=False)
+        (run_dir / "summary.tex").write_text(self.latex)
+        drawn = self._figures.items() if self._figures is not None else \
+            iter_figures(self.frame, self.meta)
+        stems = []
+        for stem, fig in drawn:
+            save_figure(fig, run_dir, stem, VECTOR_FORMAT)
+            stems.append(stem)
+        path = run_dir / "summary.md"
+        atomic_write_text(path, self._markdown or self._render(stems))
+        return path
+
+    def _repr_html_(self) -> str:
+        """The report's tables as HTML (a notebook shows this for a Report)."""
+        import html
+
+        parts = [f"<h3>Report: {html.escape(str(self.meta.get('experiment', '')))}</h3>"]
+        for title, table in self.tables.items():
+            parts.append(f"<h4>{html.escape(title)}</h4>")
+            parts.append(table.to_html(index=False, float_format=_fmt, na_rep="–"))
+        for line in self._notes:
+            parts.append(f"<p>{html.escape(line)}</p>")
+        return "\n".join(parts)
+
+    def _render(self, figure_stems: list[str]) -> str:
+        """summary.md: header, one table per task kind, continuity side by side, set-up
+        times, figures (``STEM.png``), limitations, glossary, resolved config."""
+        meta, summary = self.meta, self.summary
+        lines = [f"# {meta.get('experiment', '')}", "", meta.get("description", ""), "",
+                 "| | |", "|---|---|"] + [f"| {k} | {v} |"
+                                          for k, v in _header(meta, self.baseline)]
+        lines += ["", f"**Timing rule.** {meta.get('timing_rule', '–')}", "",
+                  "Success is verified by the harness (Pinocchio FK of the returned q and the "
+                  "joint limits), never taken from the solver. Times are µs; `sgm_us` is the "
+                  "shifted geometric mean (shift 10 µs) with failures charged the time budget; "
+                  "`ratio_vs_baseline` divides it by the baseline's. Margins are in rad.", ""]
+        for title, table in self.tables.items():
+            lines += [f"## {title}", "", _markdown_table(table)]
+            lines += [f"\n- {note}" for note in self._notes.get(title, [])]
+            lines.append("")
+        lines += continuity_side_by_side(summary)
+        setup = meta.get("setup_seconds", {})
+        lines += ["## Set-up time (construction + warm-up/JIT, s, not in the per-solve times)",
+                  ""]
+        for robot, items in setup.items():
+            lines.append(f"- {robot}: " + ", ".join(
+                f"{k} {v:.3g}" if isinstance(v, float) else f"{k} ({v[:60]})"
+                for k, v in items.items()))
+        lines += ["", "## Figures", ""] + [f"![{stem}]({stem}.png)" for stem in figure_stems]
+        lines += ["", "## Known limitations", "",
+                  "- Times are wall-clock on a shared machine; compare ratios within one run.",
+                  "- Python call overhead is part of every solver's time (all solvers are "
+                  "called through the same Python interface).",
+                  "- In the blocked mode a variant's solves run back to back, so caches and "
+                  "branch predictors stay warm; the interleaved mode (variants taking turns per "
+                  "target) shows the latency of a solver called among other work, which is "
+                  "higher for microsecond solvers. Compare both where the run has both.",
+                  "- A false success is a claim the harness did not verify; the cause split "
+                  "counts a claim beyond a joint limit under limits, any other under pose.", ""]
+        lines += _glossary(self._shown)
+        lines += ["## Resolved configuration (every default the run used)", "", "```json",
+                  json.dumps(meta.get("config_resolved", {}), indent=1), "```", ""]
+        return "\n".join(lines)
+
+
+def _header(meta: dict, baseline: str | None) -> list[tuple[str, Any]]:
+    """(key, value) rows of the summary's header table (absent metadata: "–")."""
+    get = meta.get
+    tol = get("tolerance") or {}
     header = [
-        ("experiment", meta["experiment"]), ("date (UTC)", meta["date_utc"]),
-        ("git commit", f"{meta['git_commit']} (dirty: {meta['git_dirty']})"),
-        ("config sha256", meta["config_sha256"][:16]), ("CPU", meta["cpu_model"]),
-        ("cores", meta["cpu_count"]), ("python", meta["python"]),
-        ("packages", ", ".join(f"{k} {v}" for k, v in meta["packages"].items() if v)),
-        ("tolerance", f"{tol['name']}: {tol['position']} m, {tol['rotation']} rad, limits "
-                      f"±{tol['limits']} rad" + (f", twist {tol['twist']}" if tol["twist"]
-                                                   else "")),
-        ("time budget", f"{meta['time_budget_s']} s per solve (given to every solver that "
+        ("experiment", get("experiment", "–")), ("date (UTC)", get("date_utc", "–")),
+        ("git commit", f"{get('git_commit', '–')} (dirty: {get('git_dirty', '–')})"),
+        ("config sha256", str(get("config_sha256", "–"))[:16]),
+        ("CPU", get("cpu_model", "–")), ("cores", get("cpu_count", "–")),
+        ("python", get("python", "–")),
+        ("packages", ", ".join(f"{k} {v}" for k, v in get("packages", {}).items() if v)),
+        ("tolerance", f"{tol.get('name')}: {tol.get('position')} m, {tol.get('rotation')} rad, "
+                      f"limits ±{tol.get('limits')} rad"
+                      + (f", twist {tol['twist']}" if tol.get("twist") else "")
+         if tol else "–"),
+        ("time budget", f"{get('time_budget_s', '–')} s per solve (given to every solver that "
                         "takes a deadline; solves not verified within it are charged it)"),
-        ("seed / repetitions", f"{meta['seed']} / {meta['repetitions']}"
-                               + (" (new targets each)" if meta.get("resample") else
+        ("seed / repetitions", f"{get('seed', '–')} / {get('repetitions', '–')}"
+                               + (" (new targets each)" if get("resample") else
                                   " (the same targets)")),
-        ("timing modes", ", ".join(meta.get("timing_modes", ["blocked"]))),
-        ("executor", meta.get("executor", "serial")),
-        ("status", f"{meta.get('status', 'complete')}, {len(meta.get('shards', {}))} of "
-                   f"{len(meta.get('planned_shards', [])) or '?'} shards"),
-        ("wall time", f"{meta['wall_seconds']} s"), ("baseline", baseline or "–"),
+        ("timing modes", ", ".join(get("timing_modes", ["blocked"]))),
+        ("executor", get("executor", "serial")),
+        ("status", f"{get('status', 'complete')}, {len(get('shards', {}))} of "
+                   f"{len(get('planned_shards', [])) or '?'} shards"),
+        ("wall time", f"{get('wall_seconds', '–')} s"), ("baseline", baseline or "–"),
     ]
-    if meta.get("modes_not_supported"):
+    if get("modes_not_supported"):
         header.append(("modes not run", ", ".join(meta["modes_not_supported"])
                        + " (the task kind has no interleaved mode)"))
-    lines = [f"# {meta['experiment']}", "", meta.get("description", ""), "",
-             "| | |", "|---|---|"] + [f"| {k} | {v} |" for k, v in header]
-    lines += ["", f"**Timing rule.** {meta['timing_rule']}", "",
-              "Success is verified by the harness (Pinocchio FK of the returned q and the "
-              "joint limits), never taken from the solver. Times are µs; `sgm_us` is the "
-              "shifted geometric mean (shift 10 µs) with failures charged the time budget; "
-              "`ratio_vs_baseline` divides it by the baseline's. Margins are in rad.", ""]
+    return header
+
+
+def _kind_tables(summary: pd.DataFrame
+                 ) -> tuple[dict[str, pd.DataFrame], dict[str, list[str]], list[str]]:
+    """Per task kind present (in :func:`testbed.tasks.task_kinds` order): its title → the
+    summary rows with the kind's ``summary_columns`` (a ``timing_mode`` column only where it
+    varies; refused rows left out, so a table may have no rows), title → note lines of the
+    refused rows, and every column shown, in order of first appearance."""
+    tables: dict[str, pd.DataFrame] = {}
+    notes: dict[str, list[str]] = {}
     shown: list[str] = []
+    if "kind" not in summary:
+        return tables, notes, shown
     for kind, plugin in task_kinds().items():
         part = summary[summary["kind"] == kind]
         if part.empty:
             continue
-        lines += [f"## {plugin.title}", ""]
         cols = [c for c in plugin.summary_columns if c in part.columns
                 and not (c == "timing_mode" and part[c].nunique() < 2)]
         shown += [c for c in cols if c not in shown]
-        rows = part[cols]
-        if "note" in part:
-            done = part["note"].isna()
-            lines.append(_markdown_table(rows[done.to_numpy()]))
-            for _, r in part[~done].iterrows():
-                lines.append(f"\n- {r['robot']} / {r['variant']} / {r['task']}: {r['note']}")
-        else:
-            lines.append(_markdown_table(rows))
-        lines.append("")
-    lines += continuity_side_by_side(summary)
-    setup = meta.get("setup_seconds", {})
-    lines += ["## Set-up time (construction + warm-up/JIT, s, not in the per-solve times)", ""]
-    for robot, items in setup.items():
-        lines.append(f"- {robot}: " + ", ".join(
-            f"{k} {v:.3g}" if isinstance(v, float) else f"{k} ({v[:60]})"
-            for k, v in items.items()))
-    lines += ["", "## Figures", ""] + [f"![{f.stem}]({f.name})" for f in figures]
-    lines += ["", "## Known limitations", "",
-              "- Times are wall-clock on a shared machine; compare ratios within one run.",
-              "- Python call overhead is part of every solver's time (all solvers are called "
-              "through the same Python interface).",
-              "- In the blocked mode a variant's solves run back to back, so caches and branch "
-              "predictors stay warm; the interleaved mode (variants taking turns per target) "
-              "shows the latency of a solver called among other work, which is higher for "
-              "microsecond solvers. Compare both where the run has both.",
-              "- A false success is a claim the harness did not verify; the cause split counts a "
-              "claim beyond a joint limit under limits, any other under pose.", ""]
-    lines += _glossary(shown)
-    lines += ["## Resolved configuration (every default the run used)", "", "```json",
-              json.dumps(meta.get("config_resolved", {}), indent=1), "```", ""]
-    path = run_dir / "summary.md"
-    atomic_write_text(path, "\n".join(lines))
-    return path
+        done = part["note"].isna().to_numpy() if "note" in part else \
+            np.ones(len(part), dtype=bool)
+        tables[plugin.title] = part.loc[done, cols].reset_index(drop=True)
+        notes[plugin.title] = [f"{r['robot']} / {r['variant']} / {r['task']}: {r['note']}"
+                               for _, r in part[~done].iterrows()]
+    return tables, {k: v for k, v in notes.items() if v}, shown
+
+
+def build_report(results: Results | str | Path, baseline: str | None = None,
+                 time_budget: float | None = None) -> Report:
+    """A :class:`Report` of ``results`` (a :class:`~testbed.results.Results` or a run
+    directory), nothing written. ``baseline``: the variant of the speed ratios (default: the
+    config's); ``time_budget`` (s per solve): default the run's ``time_budget_s``."""
+    if not isinstance(results, Results):
+        results = Results.read(results)
+    return Report(results, baseline, time_budget)
+
+
+def write_report(run_dir: Path, baseline: str | None = None) -> Path:
+    """Write ``summary.{md,csv,tex}`` and the figures into ``run_dir``; returns summary.md."""
+    return build_report(Path(run_dir), baseline).write(run_dir)
 
 
 def continuity_side_by_side(summary: pd.DataFrame) -> list[str]:
@@ -253,8 +377,13 @@ def continuity_side_by_side(summary: pd.DataFrame) -> list[str]:
     return lines + times + [""]
 
 
-def _figures(frame: pd.DataFrame, run_dir: Path, meta: dict | None = None) -> list[Path]:
-    """Every figure of the run (:func:`testbed.figures.make_figures`): PNG + SVG, PNG paths."""
-    from testbed.figures import make_figures
+class _CallableModule(types.ModuleType):
+    """This module's type: calling the module builds a report, so ``testbed.report(results)``
+    works while ``testbed.report.summarize`` and the other names stay reachable."""
 
-    return make_figures(frame, run_dir, meta)
+    def __call__(self, results: Results | str | Path, baseline: str | None = None,
+                 time_budget: float | None = None) -> Report:
+        return build_report(results, baseline, time_budget)
+
+
+sys.modules[__name__].__class__ = _CallableModule

@@ -214,6 +214,19 @@ def make_table(columns: Mapping[str, Any], n: int) -> pa.Table:
     return pa.Table.from_arrays(arrays, schema=SCHEMA)
 
 
+_PLOT_ROWS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "times": (("random_poses", "trajectory"), ("task", "timing_mode")),
+    "margins": (("random_poses", "trajectory"), ("task",)),
+    "profile": (("random_poses",), ("task", "timing_mode")),
+    "profile_ratio": (("random_poses",), ("task", "timing_mode")),
+    "budget": (("random_poses",), ("task", "timing_mode")),
+    "trajectory": (("trajectory",), ("robot", "task")),
+    "self_motion": (("self_motion",), ("robot", "task", "variant")),
+}
+"""Per figure kind of :meth:`Results.plot`: the task kinds it draws, and the columns that
+must hold one value for the selection to be one figure."""
+
+
 def _to_frame(table: pa.Table) -> pd.DataFrame:
     frame = table.to_pandas()
     for name in ("q", "seed_q"):
@@ -254,6 +267,97 @@ class Results:
     def __repr__(self) -> str:
         groups = self.frame.groupby(["robot", "variant", "task"]).ngroups if len(self) else 0
         return f"Results({len(self)} rows, {groups} (robot, variant, task) groups)"
+
+    def summary(self, baseline: str | None = None,
+                time_budget: float | None = None) -> pd.DataFrame:
+        """The report's aggregates: one row per (robot, variant, task, timing mode).
+
+        The same table as ``summary.csv`` (:func:`testbed.report.summarize`): verified and
+        claimed %, false successes, times in µs (median, p95, p99, shifted geometric mean),
+        the speed ratio to ``baseline`` (default: the run's), joint-limit margins in rad, and
+        the trajectory and self-motion columns of those task kinds. ``time_budget`` (s per
+        solve; default the run's ``time_budget_s``) is what an unverified solve is charged.
+        """
+        from testbed.report import summarize
+
+        budget = time_budget if time_budget is not None else self.meta.get("time_budget_s")
+        if not isinstance(budget, (int, float)) or budget <= 0:
+            raise RunDataError("Results.summary: no time budget (metadata key "
+                               "'time_budget_s', s per solve); pass time_budget=")
+        return summarize(self.frame, float(budget), baseline or self.meta.get("baseline"))
+
+    def plot(self, kind: str, *, task: str | None = None, timing_mode: str | None = None,
+             robot: str | Iterable[str] | None = None,
+             variant: str | Iterable[str] | None = None) -> Any:
+        """One figure of the report as a :class:`matplotlib.figure.Figure` (nothing written).
+
+        ``kind``: one of :data:`testbed.figures.FIGURE_KINDS` — ``times`` and ``margins``
+        (box plots, µs and rad), ``profile`` and ``profile_ratio`` (performance profiles in
+        time and in the ratio to the best), ``budget`` (verified % within per-solve budgets),
+        ``trajectory`` (joint path and per-step jumps), ``self_motion`` (drift against ψ).
+        The keywords select rows first; where the selection still holds several figures of
+        that kind (several tasks, timing modes, or for trajectories robots), a
+        :class:`~testbed.errors.RunDataError` names the choices. The figure is made outside
+        pyplot (a notebook's backend and open figures are left alone)."""
+        from testbed.figures import FIGURE_KINDS, iter_figures
+
+        if kind not in FIGURE_KINDS:
+            raise RunDataError(f"Results.plot: unknown kind {kind!r}; expected one of "
+                               f"{', '.join(FIGURE_KINDS)}")
+        frame = self.frame
+        for column, wanted in (("task", task), ("timing_mode", timing_mode), ("robot", robot),
+                               ("variant", variant)):
+            if wanted is None:
+                continue
+            values = [wanted] if isinstance(wanted, str) else list(wanted)
+            present = set(frame[column].dropna())
+            missing = [v for v in values if v not in present]
+            if missing:
+                raise RunDataError(f"Results.plot: {column} {missing} not in the selection; "
+                                   f"present: {', '.join(sorted(map(str, present))) or '–'}")
+            frame = frame[frame[column].isin(values)]
+        kinds, keys = _PLOT_ROWS[kind]
+        frame = frame[frame["task_kind"].isin(kinds)]
+        if frame.empty:
+            raise RunDataError(f"Results.plot: no rows of task kind {' or '.join(kinds)} "
+                               f"for a {kind!r} figure in this selection")
+        for column in keys:
+            present = list(dict.fromkeys(frame[column].dropna()))
+            if len(present) > 1:
+                raise RunDataError(f"Results.plot({kind!r}): the selection has several "
+                                   f"{column} values ({', '.join(map(str, present))}); "
+                                   f"choose one with {column}=...")
+        for _, fig in iter_figures(frame, self.meta, kinds=[kind]):
+            return fig
+        raise RunDataError(f"Results.plot({kind!r}): nothing to draw in this selection "
+                           "(e.g. no verified solution for margins, no solved sweep)")
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: the run's identity and, per (robot, variant, task, timing
+        mode), rows, verified % and median time (µs); at most 50 groups."""
+        import html
+
+        meta = self.meta
+        head = f"<b>Results</b>: {len(self)} rows"
+        if meta:
+            facts = [("experiment", meta.get("experiment")), ("status", meta.get("status")),
+                     ("date (UTC)", meta.get("date_utc")),
+                     ("git commit", str(meta.get("git_commit", ""))[:12] or None)]
+            head += " · " + " · ".join(f"{k} {html.escape(str(v))}" for k, v in facts
+                                        if v is not None)
+        if not len(self):
+            return f"<p>{head}</p>"
+        keys = ["robot", "variant", "task", "timing_mode"]
+        frame = self.frame.assign(_v=self.frame["verified"].fillna(False).astype(bool),
+                                  _t=self.frame["time_ns"].astype(float) / 1e3)
+        table = frame.groupby(keys, sort=False, dropna=False).agg(
+            rows=("_v", "size"), verified_pct=("_v", "mean"), median_us=("_t", "median"))
+        table["verified_pct"] *= 100
+        more = len(table) - 50
+        body = table.head(50).to_html(float_format=lambda v: f"{v:.4g}", na_rep="–")
+        tail = f"<p>… {more} more groups (<code>results.summary()</code>)</p>" if more > 0 \
+            else ""
+        return f"<p>{head}</p>{body}{tail}"
 
     @classmethod
     def from_tables(cls, tables: Iterable[pa.Table], meta: dict | None = None) -> Results:
