@@ -2,8 +2,9 @@
 
 Public API: :func:`load_robot`, :class:`Robot`, :func:`random_reachable_targets`,
 :func:`verify`, :class:`Tolerance`; the runner's :func:`run`, :func:`load_results`,
-:func:`write_report` and :class:`Results` (:mod:`testbed.api`). Conventions are stated in
-:mod:`testbed.poses`.
+:func:`write_report` and :class:`Results` (:mod:`testbed.api`); ``testbed.report(results)``
+builds a report in memory (:mod:`testbed.report`, a callable module, imported on first use).
+Conventions are stated in :mod:`testbed.poses`.
 """
 
 from __future__ import annotations
@@ -25,9 +26,20 @@ __all__ = [
     "load_results",
     "load_robot",
     "random_reachable_targets",
+    "report",
     "robot_names",
     "run",
     "verify",
     "write_report",
 ]
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    """``testbed.report``: the report module (callable: ``testbed.report(results)``), imported
+    on first use."""
+    if name == "report":
+        import importlib
+
+        return importlib.import_module("testbed.report")
+    raise AttributeError(f"module 'testbed' has no attribute {name!r}")
