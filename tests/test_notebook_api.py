@@ -153,3 +153,22 @@ def test_report_module_is_callable_and_keeps_its_names(results):
     assert module.summarize is summarize and module.Report is Report
     with pytest.raises(TestbedError, match="time budget"):
         testbed.report(Results(results.frame))
+
+
+def test_the_notebook_example_runs(tmp_path):
+    """``examples/notebook.py`` top to bottom, its temporary files under tmp_path."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    env = {**os.environ, "TMPDIR": str(tmp_path), "MPLBACKEND": "Agg"}
+    done = subprocess.run([sys.executable, "examples/notebook.py"], cwd=root, env=env,
+                          capture_output=True, text=True, timeout=1800)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "several task values (circle, line)" in done.stdout
+    written = list(tmp_path.glob("ik-testbed-run-*/run/summary.md"))
+    assert len(written) == 1 and "notebook_demo" in written[0].read_text()
+    assert {"profile_random_poses.png", "summary.tex"} <= \
+        {p.name for p in written[0].parent.iterdir()}
