@@ -47,6 +47,7 @@ plugins:
             filters: ["!^_"]
             show_signature_annotations: true
             separate_signature: true
+            show_attribute_values: false
 
 exclude_docs: |
   hooks/
@@ -83,6 +84,7 @@ nav:
       - reference/index.md
       - testbed: reference/testbed.md
       - Results and the trial schema: reference/results.md
+      - Columns: reference/columns.md
       - Reports and figures: reference/report.md
       - Solvers: reference/solvers.md
       - arm_angle: reference/arm-angle.md

@@ -4,7 +4,8 @@
   an overview (``results/index.md``), generated at build time from the committed files — the
   run's ``summary.md`` and other Markdown tables, every JSON file rendered as tables, and the
   images — so no figure of a results page is copied by hand. :func:`result_pages` is the
-  generator; the pages go into the nav after ``results/index.md``.
+  generator; the pages go into the nav after ``results/index.md``. ``reference/columns.md``
+  (:func:`columns_page`) lists the trial and summary columns from the code.
 * Optional pages (:data:`OPTIONAL_PAGES`): a nav entry naming one of them is left out, with an
   INFO line, when the file is not in ``docs/``; every other missing nav file stays an error.
 * Docstrings: the Sphinx roles of the code's docstrings (``:func:`x```, ``:class:`~a.B```)
@@ -197,6 +198,32 @@ def result_pages(results_dir: Path) -> dict[str, tuple[str, list[Path]]]:
     return pages
 
 
+# ------------------------------------------------------------------ generated reference
+COLUMNS_PAGE = "reference/columns.md"
+
+
+def columns_page() -> str:
+    """The columns of the trial table (:data:`testbed.results.COLUMNS`: Arrow type, unit,
+    meaning) and of the report's summary (:data:`testbed.report.SUMMARY_GLOSSARY`), from the
+    code that defines them."""
+    from testbed.report import SUMMARY_GLOSSARY
+    from testbed.results import COLUMNS
+
+    lines = ["# Columns", "",
+             "Generated from `testbed.results.COLUMNS` and `testbed.report.SUMMARY_GLOSSARY` "
+             "when the site is built.", "",
+             "## The trial table (`trials.parquet`, `Results.frame`)", "",
+             "One row per solve. Columns a task kind does not use hold nulls.", "",
+             "| column | Arrow type | unit | meaning |", "|---|---|---|---|"]
+    lines += [f"| `{c.name}` | `{c.type}` | {c.unit or '–'} | {c.doc} |" for c in COLUMNS]
+    lines += ["", "## The summary (`summary.csv`, `Results.summary()`, `Report.summary`)", "",
+              "One row per (robot, variant, task, timing mode); each task kind fills its own "
+              "columns.", "", "| column | unit | meaning |", "|---|---|---|"]
+    lines += [f"| `{name}` | {unit or '–'} | {doc} |"
+              for name, (unit, doc) in SUMMARY_GLOSSARY.items()]
+    return "\n".join([*lines, ""])
+
+
 # ------------------------------------------------------------------ nav
 def _prune(nav: list, docs_dir: Path) -> list:
     """``nav`` without the entries of optional pages missing from ``docs_dir``."""
@@ -249,6 +276,7 @@ def on_files(files, config):
     """Add the generated results pages and their images to the site's files."""
     from mkdocs.structure.files import File
 
+    files.append(File.generated(config, COLUMNS_PAGE, content=columns_page()))
     for path, (markdown, images) in _PAGES.items():
         files.append(File.generated(config, path, content=markdown))
         folder = path.rsplit("/", 1)[0]
