@@ -50,6 +50,27 @@ REGENERATE = {
 
 
 # ------------------------------------------------------------------ generated results pages
+WHAT = {
+    "bench_overhead_iiwa14": "each peer's wrapper against its bare library call, on iiwa14",
+    "bench_scaling": "serial against Dask workers: the machine's ceiling, 10⁶ arm_angle "
+                     "solves, a config of every solver; wall time and peak memory",
+    "bench_tracking": "trajectory tracking: arm_angle's continuity modes beside DLS and mink",
+    "feasible_psi": "the joints of NERO against ψ with the feasible set shaded",
+    "fuzz": "hostile targets and seeds against every solver: refusals, claims, verifications",
+    "simulate": "renders of a null-space sweep and of a replayed trajectory",
+    "viewer": "the browser viewer: a screenshot and the latency of a target move",
+}
+"""What a results directory without a run's metadata holds (the overview's "what")."""
+
+
+def _what(name: str, meta: dict[str, Any], limit: int = 110) -> str:
+    """One line for the overview: the run's description, cut at a word near ``limit``."""
+    text = " ".join(str(meta.get("description", "")).split()) or WHAT.get(name, "–")
+    if len(text) > limit:
+        text = text[:limit].rsplit(" ", 1)[0].rstrip(",;:") + " …"
+    return text.replace("|", "\\|")
+
+
 def _number(value: Any) -> str:
     """A JSON leaf for a table cell: floats to 4 significant figures."""
     if isinstance(value, bool) or value is None:
@@ -183,8 +204,8 @@ def result_pages(results_dir: Path) -> dict[str, tuple[str, list[Path]]]:
             continue
         pages[f"results/{directory.name}/index.md"] = result_page(directory, root)
         meta = _metadata(directory)
-        what = str(meta.get("description", "")).strip().split(". ")[0].replace("\n", " ")
-        rows.append(f"| [{directory.name}]({directory.name}/index.md) | {what or '–'} | "
+        rows.append(f"| [{directory.name}]({directory.name}/index.md) | "
+                    f"{_what(directory.name, meta)} | "
                     f"{str(meta.get('date_utc', '–'))[:16]} | "
                     f"{str(meta.get('git_commit', '–'))[:10]} | {meta.get('status', '–')} |")
     overview = ["# Measured results", "",
