@@ -155,8 +155,9 @@ def _metadata(directory: Path) -> dict[str, Any]:
 
 
 def result_page(directory: Path, root: Path) -> tuple[str, list[Path]]:
-    """The Markdown page of one results directory and the image files it shows (to be
-    copied beside it). ``root``: the repository (for the regeneration command)."""
+    """The Markdown page of one results directory and its image files (every one, to be
+    copied beside it, so other pages can show them too). ``root``: the repository (for the
+    regeneration command)."""
     name = directory.name
     summary = directory / "summary.md"
     lines = [f"# {name}", "",
@@ -187,9 +188,8 @@ def result_page(directory: Path, root: Path) -> tuple[str, list[Path]]:
                if p.suffix.lower() in IMAGE_SUFFIXES and p.name not in shown]
     if unshown and not summary.exists():
         lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in unshown] + [""]
-    images = [directory / s for s in sorted(shown) if (directory / s).exists()]
-    if not summary.exists():
-        images += unshown
+    # every image is copied, shown or not, so that other pages can show any committed figure
+    images = [p for p in sorted(directory.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES]
     return "\n".join(lines), images
 
 
