@@ -3,12 +3,13 @@
 Public API: :func:`load_robot`, :class:`Robot`, :func:`random_reachable_targets`,
 :func:`verify`, :class:`Tolerance`; the runner's :func:`run`, :func:`load_results`,
 :func:`write_report` and :class:`Results` (:mod:`testbed.api`); ``testbed.report(results)``
-builds a report in memory (:mod:`testbed.report`, a callable module, imported on first use).
+builds a report in memory (:mod:`testbed.report` is a callable module).
 Conventions are stated in :mod:`testbed.poses`.
 """
 
 from __future__ import annotations
 
+from testbed import report
 from testbed.api import load_results, run, write_report
 from testbed.errors import TestbedError
 from testbed.results import Results
@@ -33,13 +34,3 @@ __all__ = [
     "write_report",
 ]
 __version__ = "0.1.0"
-
-
-def __getattr__(name: str):
-    """``testbed.report``: the report module (callable: ``testbed.report(results)``), imported
-    on first use."""
-    if name == "report":
-        import importlib
-
-        return importlib.import_module("testbed.report")
-    raise AttributeError(f"module 'testbed' has no attribute {name!r}")
