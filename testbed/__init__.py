@@ -2,12 +2,14 @@
 
 Public API: :func:`load_robot`, :class:`Robot`, :func:`random_reachable_targets`,
 :func:`verify`, :class:`Tolerance`; the runner's :func:`run`, :func:`load_results`,
-:func:`write_report` and :class:`Results` (:mod:`testbed.api`). Conventions are stated in
-:mod:`testbed.poses`.
+:func:`write_report` and :class:`Results` (:mod:`testbed.api`); ``testbed.report(results)``
+builds a report in memory (:mod:`testbed.report` is a callable module).
+Conventions are stated in :mod:`testbed.poses`.
 """
 
 from __future__ import annotations
 
+from testbed import report
 from testbed.api import load_results, run, write_report
 from testbed.errors import TestbedError
 from testbed.results import Results
@@ -25,6 +27,7 @@ __all__ = [
     "load_results",
     "load_robot",
     "random_reachable_targets",
+    "report",
     "robot_names",
     "run",
     "verify",
