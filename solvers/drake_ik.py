@@ -46,6 +46,7 @@ from numpy.typing import NDArray
 
 from solvers.base import IKResult, Solver, Status, option
 from solvers.peer_support import (
+    base_named_world,
     check_library_limits,
     check_library_model,
     import_peer,
@@ -86,6 +87,16 @@ class DrakeSolver(Solver):
     @classmethod
     def skip(cls) -> str | None:
         return missing_module(PACKAGE, MODULE)
+
+    @classmethod
+    def check_robot(cls, robot: Robot) -> None:
+        """Drake's parser takes a link named ``world`` for its own world body, so a chain based
+        there cannot be welded to the world (Drake: "would connect body world to itself")."""
+        if base_named_world(robot):
+            raise SolverError(f"drake reserves the link name 'world' for its world body, and "
+                              f"the chain of {robot.name} starts at a link named 'world'; give "
+                              "the robot the next link as its base (e.g. base = "
+                              "\"base_link\")")
 
     def __init__(self, robot: Robot, options: DrakeOptions | None = None) -> None:
         super().__init__(robot, options)

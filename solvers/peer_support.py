@@ -14,6 +14,9 @@
   robot's, for the peers that hold their answers to their own copy of the limits.
 - :func:`missing_module` / :func:`import_peer`: availability without importing (several peers
   take seconds to import), then the import when a solver is built.
+- :func:`frames_named_like_tip`, :func:`base_named_world`: robot properties some libraries
+  cannot handle, for their ``check_robot`` (a refusal with the reason when the solver is
+  built, instead of an error on every solve).
 """
 
 from __future__ import annotations
@@ -112,3 +115,32 @@ def import_peer(pip_name: str, module: str) -> ModuleType:
             return importlib.import_module(module)
     except ImportError as exc:
         raise SolverUnavailableError(f"package {pip_name} failed to import: {exc}") from exc
+
+
+def frames_named_like_tip(robot: Robot) -> list[str]:
+    """Kinds of the Pinocchio frames that share the tip link's name (empty or one entry: the
+    name is unique). A URDF whose fixed joint is named like its child link (Sawyer's
+    ``right_hand``) gives a JOINT frame and a BODY frame of one name."""
+    import pinocchio as pin
+
+    kinds = {pin.FrameType.OP_FRAME: "operational frame", pin.FrameType.JOINT: "joint",
+             pin.FrameType.FIXED_JOINT: "fixed joint", pin.FrameType.BODY: "link",
+             pin.FrameType.SENSOR: "sensor"}
+    return [kinds.get(f.type, str(f.type)) for f in robot.model.frames if f.name == robot.tip]
+
+
+def check_tip_name_unique(name: str, robot: Robot) -> None:
+    """:class:`SolverError` if frames other than the tip link share its name, for libraries
+    that look frames up by name only (``name``: the solver)."""
+    kinds = frames_named_like_tip(robot)
+    if len(kinds) > 1:
+        raise SolverError(f"{name} looks frames up by name, and {robot.name} has "
+                          f"{len(kinds)} frames named {robot.tip!r} ({', '.join(kinds)}: a "
+                          "joint is named like the tip link); rename the joint in the URDF or "
+                          "choose another tip link")
+
+
+def base_named_world(robot: Robot) -> bool:
+    """Whether the chain's base link is named ``world`` (several libraries reserve the name
+    for their own fixed world body)."""
+    return robot.base == "world"

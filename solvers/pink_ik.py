@@ -22,7 +22,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from solvers.base import IKResult, Solver, Status, option
-from solvers.peer_support import import_peer, missing_module
+from solvers.peer_support import check_tip_name_unique, import_peer, missing_module
 from testbed.robots import Robot
 
 PACKAGE, MODULE = "pin-pink", "pink"  # optional extra "peers"
@@ -72,6 +72,12 @@ class PinkSolver(Solver):
         if not _QP_SOLVERS:
             return "no supported qpsolvers backend installed (daqp, osqp, proxqp, quadprog)"
         return None
+
+    @classmethod
+    def check_robot(cls, robot: Robot) -> None:
+        """Pink's ``FrameTask`` names its frame, and Pink refuses a name several frames share
+        ("Several frames match the filter"), which would fail every solve."""
+        check_tip_name_unique(cls.name, robot)
 
     def __init__(self, robot: Robot, options: PinkOptions | None = None) -> None:
         super().__init__(robot, options)

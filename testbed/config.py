@@ -54,6 +54,7 @@ from pydantic import (
     ValidationError,
     ValidationInfo,
     field_validator,
+    model_validator,
 )
 
 from testbed.errors import ConfigError, SolverError, TestbedError
@@ -124,6 +125,70 @@ class SolverSpec(_Strict):
         return out
 
 
+class RobotSpec(_Strict):
+    """A robot given as a table: a URDF file (or a built-in robot) with the chain's links, a
+    name and the S-R-S tolerance."""
+
+    urdf: str | None = Field(None, description="URDF file, relative to the config file's "
+                             "folder (or absolute)")
+    builtin: str | None = Field(None, description="instead of urdf: a built-in robot whose "
+                                "links are changed")
+    name: Name | None = Field(None, description="robot id in the run's tables (default: the "
+                              "built-in name or the file's stem, told apart automatically)")
+    base: str | None = Field(None, description="base link (default: the file's root link)")
+    tip: str | None = Field(None, description="tip link (default: the file's only leaf link)")
+    axis_tolerance: float | None = Field(
+        None, gt=0.0, le=0.1, description="m and rad; S-R-S tolerance of this robot, given "
+        "to every solver with an axis_tolerance option (arm_angle and its baselines) unless "
+        "the solver entry sets it, and used for the reachability of trajectory targets")
+
+    @model_validator(mode="after")
+    def _one_source(self) -> RobotSpec:
+        if (self.urdf is None) == (self.builtin is None):
+            raise ValueError("give exactly one of urdf (a file) or builtin (a built-in name)")
+        return self
+
+
+RobotEntry = Annotated[str | RobotSpec, Field(union_mode="left_to_right")]
+
+
+def robot_refs(robots: list[str | RobotSpec], config_dir: Path | None = None,
+               check_files: bool = True) -> list[Any]:
+    """The :class:`~testbed.robots.identity.RobotRef` of every robot entry, ids unique
+    (:func:`testbed.robots.identity.assign_ids`); relative URDF paths are resolved against
+    ``config_dir`` (default: the working directory), and (``check_files``) must be files.
+    ValueError naming the entry otherwise."""
+    from testbed.robots import robot_names
+    from testbed.robots.identity import RobotIdentityError, assign_ids, make_ref
+
+    refs = []
+    for i, entry in enumerate(robots):
+        spec = RobotSpec(builtin=entry) if isinstance(entry, str) and entry in robot_names() \
+            else RobotSpec(urdf=entry) if isinstance(entry, str) else entry
+        shown = entry if isinstance(entry, str) else (spec.urdf or spec.builtin)
+        path = None
+        if spec.urdf is not None:
+            path = Path(spec.urdf).expanduser()
+            if not path.is_absolute() and config_dir is not None:
+                path = config_dir / path
+            if check_files and not _is_file(str(path)):
+                short = shown if len(shown) <= 60 else shown[:57] + "..."
+                where = f" (paths are relative to the config's folder {config_dir})" \
+                    if config_dir is not None and not Path(spec.urdf).is_absolute() else ""
+                raise ValueError(f"[{i}]: unknown robot {short!r} (not a built-in name nor a "
+                                 f"URDF file{where}); built-in: {', '.join(robot_names())}")
+        try:
+            refs.append(make_ref(i, shown, builtin=spec.builtin, urdf=path, name=spec.name,
+                                 base=spec.base, tip=spec.tip,
+                                 axis_tolerance=spec.axis_tolerance))
+        except TestbedError as exc:
+            raise ValueError(f"[{i}]: {exc}") from None
+    try:
+        return assign_ids(refs)
+    except RobotIdentityError as exc:
+        raise ValueError(str(exc)) from None
+
+
 RandomPosesTask = RandomPosesSpec
 TrajectoryTask = TrajectorySpec
 SelfMotionTask = SelfMotionSpec
@@ -145,7 +210,9 @@ class ExperimentConfig(_Strict):
 
     name: Name = Field(description="experiment name (default output results/<name>)")
     description: str = Field("", description="free text, printed in the report")
-    robots: list[str] = Field(min_length=1, description="built-in robot names or URDF paths")
+    robots: list[RobotEntry] = Field(
+        min_length=1, description="built-in robot names, URDF paths (relative to the config "
+        "file) or tables `{ urdf, builtin, name, base, tip, axis_tolerance }` (below)")
     solvers: list[SolverSpec] = Field(min_length=1, description="`[[solvers]]` tables")
     tasks: list[Task] = Field(min_length=1, description="`[[tasks]]` tables, by `kind`")
     tolerance: str = Field("default", description="verification profile: default (1e-5 m, "
@@ -175,17 +242,26 @@ class ExperimentConfig(_Strict):
 
     @field_validator("robots")
     @classmethod
-    def _known_robots(cls, robots: list[str]) -> list[str]:
-        from testbed.robots import robot_names
-
-        for name in robots:
-            if name not in robot_names() and not _is_file(name):
-                shown = name if len(name) <= 60 else name[:57] + "..."
-                raise ValueError(f"unknown robot {shown!r} (not a built-in name nor a URDF "
-                                 f"file); built-in: {', '.join(robot_names())}")
-        if len(set(robots)) != len(robots):
-            raise ValueError(f"robots are listed twice: {robots}")
-        return robots
+    def _known_robots(cls, robots: list[str | RobotSpec], info: ValidationInfo
+                      ) -> list[str | RobotSpec]:
+        """Every entry a built-in name or an existing file, the ids unique; relative paths
+        become absolute (resolved against ``context["config_dir"]``, default the working
+        directory), so the config means the same robots from any directory."""
+        context = info.context or {}
+        if context.get("remote"):
+            return robots  # a worker: the robots' files travel with the shards
+        config_dir = context.get("config_dir")
+        refs = robot_refs(robots, config_dir)
+        out: list[str | RobotSpec] = []
+        for entry, ref in zip(robots, refs):
+            if ref.builtin is not None and isinstance(entry, str):
+                out.append(entry)
+            elif isinstance(entry, str):
+                out.append(ref.path)
+            else:
+                out.append(entry if entry.urdf is None else
+                           entry.model_copy(update={"urdf": ref.path}))
+        return out
 
     @field_validator("tolerance")
     @classmethod
@@ -207,15 +283,34 @@ class ExperimentConfig(_Strict):
     @field_validator("tasks")
     @classmethod
     def _unique_tasks(cls, tasks: list[Any], info: ValidationInfo) -> list[Any]:
-        for robot in info.data.get("robots") or [None]:
-            names = [t.name for t in tasks if robot is None or not getattr(t, "robots", None)
+        """A task's ``robots`` name robots of the config (by id, built-in name or path,
+        relative to the config file) and become their ids; task names are unique per robot."""
+        robots = info.data.get("robots")
+        refs = robot_refs(robots, check_files=False) if robots else []
+        config_dir = (info.context or {}).get("config_dir")
+        out = []
+        for t, task in enumerate(tasks):
+            given = getattr(task, "robots", None)
+            if given and refs:
+                ids = []
+                for name in given:
+                    found = [r.id for r in refs if name in (r.id, r.entry, r.builtin)
+                             or _same_file(name, r.path, config_dir)]
+                    if not found:
+                        raise ValueError(f"[{t}].robots: {name!r} is not one of the config's "
+                                         f"robots (ids: {', '.join(r.id for r in refs)})")
+                    ids += [i for i in found if i not in ids]
+                task = task.model_copy(update={"robots": ids})
+            out.append(task)
+        for robot in [r.id for r in refs] or [None]:
+            names = [t.name for t in out if robot is None or not getattr(t, "robots", None)
                      or robot in t.robots]
             if len(set(names)) != len(names):
                 twice = sorted({n for n in names if names.count(n) > 1})
                 where = f" of robot {robot!r}" if robot is not None else ""
                 raise ValueError(f"task names{where} are not unique: {twice} appear twice; "
                                  "give tasks a name")
-        return tasks
+        return out
 
     @field_validator("baseline")
     @classmethod
@@ -231,6 +326,34 @@ class ExperimentConfig(_Strict):
     def variants(self) -> list[tuple[str, str, dict[str, Any]]]:
         """(variant name, solver name, options) of every solver variant."""
         return [(v, s.name, o) for s in self.solvers for v, o in s.variants()]
+
+    def robot_refs(self) -> list[Any]:
+        """Every robot as a :class:`~testbed.robots.identity.RobotRef` with its unique id."""
+        return robot_refs(self.robots, check_files=False)
+
+    def robot_ids(self) -> list[str]:
+        """The robots' unique ids, in config order."""
+        return [r.id for r in self.robot_refs()]
+
+    def task_robots(self, task: Any) -> list[str]:
+        """Ids of the robots ``task`` runs on (its ``robots``, given as ids or as the
+        config's entries; default all)."""
+        refs = self.robot_refs()
+        if not getattr(task, "robots", None):
+            return [r.id for r in refs]
+        return [r.id for r in refs if r.id in task.robots or r.entry in task.robots
+                or r.path in task.robots]
+
+
+def _same_file(name: str, path: str, config_dir: Path | None) -> bool:
+    """Whether ``name`` (a path, relative to ``config_dir``) is the file ``path``."""
+    try:
+        given = Path(name).expanduser()
+        if not given.is_absolute() and config_dir is not None:
+            given = config_dir / given
+        return given.resolve() == Path(path)
+    except (OSError, ValueError):
+        return False
 
 
 def _is_file(name: str) -> bool:
@@ -253,6 +376,9 @@ def _describe(error: ValidationError) -> str:
                 key += f".{part}" if key else str(part)
         key = key or "(top level)"
         message = item["msg"].removeprefix("Value error, ")
+        if message.startswith("[") and "]: " in message:  # an entry of a list, e.g. robots[1]
+            index, message = message.split(": ", 1)
+            key += index
         if item["type"] == "extra_forbidden":
             message = "unknown key"
         elif item["type"] == "literal_error" and "expected" in item.get("ctx", {}):
@@ -271,20 +397,15 @@ def _describe(error: ValidationError) -> str:
 def validate_for_robots(config: ExperimentConfig) -> None:
     """The checks of a config against each of its robots (module docstring); raises
     :class:`ConfigError` naming the key."""
-    from testbed.robots import load_robot
+    from testbed.robots.identity import load_ref
 
-    for t, task in enumerate(config.tasks):
-        for name in getattr(task, "robots", None) or []:
-            if name not in config.robots:
-                raise ConfigError(f"config key 'tasks[{t}].robots': {name!r} is not one of the "
-                                  f"config's robots {config.robots}")
-    for r, robot_name in enumerate(config.robots):
+    for ref in config.robot_refs():
         try:
-            robot = load_robot(robot_name)
+            robot = load_ref(ref)
         except TestbedError as exc:
-            raise ConfigError(f"config key 'robots[{r}]': {exc}") from None
+            raise ConfigError(f"config key 'robots[{ref.index}]': {exc}") from None
         for t, task in enumerate(config.tasks):
-            if task.robots and robot_name not in task.robots:
+            if ref.id not in config.task_robots(task):
                 continue
             task_kind(task.kind).validate_for_robot(robot, task, f"config key 'tasks[{t}]",
                                                     config.seed)
@@ -310,7 +431,8 @@ def load_config(path: str | Path, check_robots: bool = True
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
     try:
-        config = ExperimentConfig.model_validate(raw)
+        config = ExperimentConfig.model_validate(
+            raw, context={"config_dir": path.resolve().parent})
     except ValidationError as exc:
         raise ConfigError(f"{path}: {_describe(exc)}") from None
     if check_robots:

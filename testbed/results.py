@@ -44,7 +44,8 @@ class Column:
 _VEC = pa.list_(pa.float64())
 
 COLUMNS: tuple[Column, ...] = (
-    Column("robot", pa.string(), "", "robot name (built-in name or URDF file stem)"),
+    Column("robot", pa.string(), "", "robot id, unique within the run (built-in name, URDF "
+           "file stem or the config's name; testbed.robots.identity)"),
     Column("variant", pa.string(), "", "solver variant: label or name, with its grid options"),
     Column("solver", pa.string(), "", "registered solver name"),
     Column("task", pa.string(), "", "task name in the config"),
@@ -94,6 +95,11 @@ COLUMNS: tuple[Column, ...] = (
     Column("claimed_discontinuity", pa.bool_(), "", "the solver reported the step as an "
            "unavoidable jump"),
     Column("min_step", pa.float64(), "rad", "arm_angle greedy: the smallest possible step"),
+    Column("reachability", pa.string(), "", "the target, known before any solver ran: "
+           "reachable (a configuration within the limits reaches it), unreachable (none does: "
+           "S-R-S geometry) or unknown (testbed.tasks.reachability)"),
+    Column("deadline_hit", pa.bool_(), "", "the solve stopped at the time budget's deadline "
+           "(the solver's info['deadline_hit'])"),
     Column("host", pa.string(), "", "host name of the process that ran the shard"),
     Column("message", pa.string(), "", "the solver's message or the harness's reason"),
 )
@@ -105,9 +111,11 @@ BY_NAME: dict[str, Column] = {c.name: c for c in COLUMNS}
 DICTIONARY_COLUMNS = [c.name for c in COLUMNS if pa.types.is_string(c.type)]
 """Columns written dictionary-encoded (few distinct strings); the float and list columns are
 not (dictionary pages of unique floats cost time and space: 3× faster writes without)."""
+LATER_COLUMNS = ("reachability", "deadline_hit")
+"""Columns added after the first runs were committed; a table without them reads with nulls."""
 KEY = ("robot", "variant", "task", "timing_mode", "repetition", "index", "sample")
 """Columns that identify a row (a run holds each key once)."""
-TIME_COLUMNS = ("time_ns", "within_budget", "host", "shard")
+TIME_COLUMNS = ("time_ns", "within_budget", "host", "shard", "deadline_hit")
 """Columns that differ between two runs of one config (all others are reproducible for
 deterministic solvers)."""
 
@@ -233,6 +241,9 @@ class Results:
     """
 
     def __init__(self, frame: pd.DataFrame, meta: dict[str, Any] | None = None) -> None:
+        for name in LATER_COLUMNS:  # runs written before these columns existed: unknown
+            if name not in frame.columns:
+                frame = frame.assign(**{name: None})
         missing = [c.name for c in COLUMNS if c.name not in frame.columns]
         if missing:
             raise RunDataError(f"trial table lacks columns {missing} (not a trial table of "

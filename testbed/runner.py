@@ -24,9 +24,10 @@ Every metric comes from the returned q and the robot model (:mod:`testbed.tasks.
 
 from __future__ import annotations
 
-import functools
+import dataclasses
 import hashlib
 import json
+import shutil
 import signal
 import socket
 import time
@@ -43,11 +44,20 @@ from threadpoolctl import threadpool_info, threadpool_limits
 import solvers
 from testbed.config import ExperimentConfig
 from testbed.errors import TestbedError
-from testbed.metadata import system_metadata
+from testbed.metadata import host_load, system_metadata
 from testbed.results import SCHEMA, Results, make_table
-from testbed.robots import Robot, load_robot
+from testbed.robots import Robot
+from testbed.robots.identity import (
+    ROBOTS_DIR,
+    RobotIdentityError,
+    RobotRef,
+    load_ref,
+    robot_record,
+    sha256_hex,
+)
 from testbed.shards import (
     RunDirectoryError,
+    atomic_write_bytes,
     clear_run_dir,
     finished_shards,
     is_empty_run_dir,
@@ -80,7 +90,7 @@ class Shard:
 
     id: str
     robot: str
-    """The robot as the config names it (built-in name or URDF path)."""
+    """The robot's id, unique within the run (:mod:`testbed.robots.identity`)."""
     task: int
     """Index of the task in ``config.tasks``."""
     mode: str
@@ -92,14 +102,10 @@ class Shard:
     """Solves in the shard (for progress and ETA)."""
 
 
-def _robot_label(name: str) -> str:
-    return Path(name).stem if name.endswith(".urdf") else name
-
-
 def _shard_id(robot: str, task: str, mode: str, rep: int, start: int, stop: int,
               variant: str | None) -> str:
     chunk = f"{start:07d}-{stop:07d}" if stop >= 0 else "path"
-    text = f"{_robot_label(robot)}__{task}__{mode}__r{rep}__{chunk}"
+    text = f"{robot}__{task}__{mode}__r{rep}__{chunk}"
     if variant is not None:
         text += f"__{variant}"
     sid = safe_id(text)
@@ -111,9 +117,11 @@ def _shard_id(robot: str, task: str, mode: str, rep: int, start: int, stop: int,
 def selected(config: ExperimentConfig, robots: Iterable[str] | None = None,
              variants: Iterable[str] | None = None, tasks: Iterable[str] | None = None
              ) -> tuple[list[str], list[str], list[str]]:
-    """The robots, variants and task names of ``config`` a run is limited to (all by default;
-    TestbedError naming an unknown one)."""
-    names = {"robot": config.robots, "solver": [v for v, _, _ in config.variants()],
+    """The robot ids, variants and task names of ``config`` a run is limited to (all by
+    default; a robot may be given by id or as the config names it; TestbedError naming an
+    unknown one)."""
+    refs = config.robot_refs()
+    names = {"robot": [r.id for r in refs], "solver": [v for v, _, _ in config.variants()],
              "task": list(dict.fromkeys(t.name for t in config.tasks))}
     chosen = {}
     for key, given in (("robot", robots), ("solver", variants), ("task", tasks)):
@@ -125,6 +133,10 @@ def selected(config: ExperimentConfig, robots: Iterable[str] | None = None,
             solver_of = {v: s for v, s, _ in config.variants()}
             picked = [v for v in names[key] if v in given or solver_of[v] in given]
             unknown = [g for g in given if g not in names[key] and g not in solver_of.values()]
+        elif key == "robot":  # an id, or the entry as the config gives it
+            aliases = {r.id: {r.id, r.entry, r.path, r.builtin} for r in refs}
+            picked = [n for n in names[key] if aliases[n] & set(given)]
+            unknown = [g for g in given if not any(g in a for a in aliases.values())]
         else:
             picked = [n for n in names[key] if n in given]
             unknown = [g for g in given if g not in names[key]]
@@ -149,7 +161,7 @@ def plan_shards(config: ExperimentConfig, robots: list[str] | None = None,
             order = variants[rep % len(variants):] + variants[:rep % len(variants)] \
                 if variants else []
             for t, spec in enumerate(config.tasks):
-                if spec.name not in tasks or (spec.robots and robot not in spec.robots):
+                if spec.name not in tasks or robot not in config.task_robots(spec):
                     continue
                 plugin = task_kind(spec.kind)
                 for span in plugin.chunks(spec, config.chunk_size):
@@ -176,30 +188,79 @@ def _solves(spec: Any, span: tuple[int, int]) -> int:
 
 
 # ------------------------------------------------------------------ one shard (any process)
-@functools.lru_cache(maxsize=8)
-def _robot(name: str) -> Robot:
-    return load_robot(name)
+@dataclass(frozen=True)
+class RobotSource:
+    """A robot of the run as a shard needs it: its ref and the bytes of its URDF file, read
+    once when the run starts (and stored in ``DIR/robots/``); they travel to Dask workers with
+    each shard, so workers need neither the file nor a shared file system."""
+
+    ref: RobotRef
+    data: bytes
+    sha256: str
+
+    @property
+    def key(self) -> tuple:
+        """Everything that makes the robot what it is: id, file content, links, tolerance."""
+        return (self.ref.id, self.sha256, self.ref.links(), self.ref.axis_tolerance)
 
 
+def robot_sources(config: ExperimentConfig, ids: Iterable[str] | None = None
+                  ) -> dict[str, RobotSource]:
+    """The :class:`RobotSource` of every robot of ``config`` (or of the given ids)."""
+    wanted = None if ids is None else set(ids)
+    out = {}
+    for ref in config.robot_refs():
+        if wanted is None or ref.id in wanted:
+            data = ref.read_bytes()
+            out[ref.id] = RobotSource(ref, data, sha256_hex(data))
+    return out
+
+
+_ROBOTS: dict[tuple, Robot] = {}
 _INSTANCES: dict[tuple, TaskInstance] = {}
 _SOLVERS: dict[tuple, tuple[Any, float | str]] = {}
 
 
-def _instance(config: ExperimentConfig, robot: Robot, task: int, rep: int) -> TaskInstance:
+def _robot(source: RobotSource) -> Robot:
+    if source.key not in _ROBOTS:
+        if len(_ROBOTS) > 8:
+            _ROBOTS.clear()
+        _ROBOTS[source.key] = load_ref(source.ref, source.data)
+    return _ROBOTS[source.key]
+
+
+def _instance(config: ExperimentConfig, source: RobotSource, task: int, rep: int
+              ) -> TaskInstance:
     spec = config.tasks[task]
-    key = (robot.name, spec.model_dump_json(), config.seed, rep if config.resample else 0)
+    key = (source.key, spec.model_dump_json(), config.seed, rep if config.resample else 0)
     if key not in _INSTANCES:
         if len(_INSTANCES) > 8:
             _INSTANCES.clear()
-        seed = task_seed(config.seed, robot.name, spec.name, key[3])
-        _INSTANCES[key] = task_kind(spec.kind).build(robot, spec, seed)
+        seed = task_seed(config.seed, source.ref.id, spec.name, key[3])
+        _INSTANCES[key] = task_kind(spec.kind).build(_robot(source), spec, seed)
     return _INSTANCES[key]
 
 
-def _solver(config: ExperimentConfig, robot: Robot, variant: str) -> tuple[Any, float | str]:
-    """(solver or refusal text, set-up seconds); one solver per (robot, variant) per process."""
+def variant_options(config: ExperimentConfig, robot: Robot, variant: str
+                    ) -> tuple[str, dict[str, Any]]:
+    """(solver name, options) of ``variant`` for ``robot``: the config's options, plus the
+    robot's ``axis_tolerance`` for a solver with that option the variant does not set."""
     name, options = next((s, o) for v, s, o in config.variants() if v == variant)
-    key = (robot.name, variant, name, json.dumps(options, sort_keys=True, default=str))
+    if robot.axis_tolerance is not None and "axis_tolerance" not in options:
+        from solvers.registry import solver_class
+
+        fields = {f.name for f in dataclasses.fields(solver_class(name).Options)}
+        if "axis_tolerance" in fields:
+            options = {**options, "axis_tolerance": robot.axis_tolerance}
+    return name, options
+
+
+def _solver(config: ExperimentConfig, source: RobotSource, variant: str
+            ) -> tuple[Any, float | str]:
+    """(solver or refusal text, set-up seconds); one solver per (robot, variant) per process."""
+    robot = _robot(source)
+    name, options = variant_options(config, robot, variant)
+    key = (source.key, variant, name, json.dumps(options, sort_keys=True, default=str))
     if key not in _SOLVERS:
         start = time.perf_counter()
         try:
@@ -234,6 +295,8 @@ def _finish(cols: dict[str, Any], robot: Robot, inst: TaskInstance, span: tuple[
     n = len(index)
     cols.update(verify_columns(robot, targets, cols["q"], ctx.tolerance))
     cols.setdefault("index", index)
+    if inst.reachability is not None:
+        cols.setdefault("reachability", inst.reachability[index])
     if "time_ns" in cols:
         cols["within_budget"] = np.asarray(cols["time_ns"], dtype=np.int64) <= \
             ctx.time_budget * 1e9
@@ -243,21 +306,35 @@ def _finish(cols: dict[str, Any], robot: Robot, inst: TaskInstance, span: tuple[
     return make_table(cols, n)
 
 
-def run_shard(config: ExperimentConfig, shard: Shard) -> tuple[pa.Table, dict[str, Any]]:
-    """Run one shard in this process: (its trial table, its info: host, seconds, set-up)."""
+def clock_facts(solver: Any, budget: float) -> dict[str, bool]:
+    """Whether ``solver``'s answers depend on the wall clock with the run's ``budget``
+    (``clock_limited``: a search that may stop on a clock; ``deterministic``: equal inputs
+    give equal answers, :meth:`solvers.base.Solver.is_deterministic`)."""
+    try:
+        return {"clock_limited": bool(solver.clock_limited(budget)),
+                "deterministic": bool(solver.is_deterministic(budget))}
+    except Exception:  # a plugin solver without the base class's methods
+        return {}
+
+
+def run_shard(config: ExperimentConfig, shard: Shard, source: RobotSource | None = None
+              ) -> tuple[pa.Table, dict[str, Any]]:
+    """Run one shard in this process: (its trial table, its info: host, seconds, set-up,
+    host load). ``source`` is the shard's robot (default: read from the config's file)."""
     started = time.perf_counter()
+    source = source or robot_sources(config, [shard.robot])[shard.robot]
     with threadpool_limits(1):
-        robot = _robot(shard.robot)
+        robot = _robot(source)
         spec = config.tasks[shard.task]
         plugin = task_kind(spec.kind)
-        inst = _instance(config, robot, shard.task, shard.repetition)
+        inst = _instance(config, source, shard.task, shard.repetition)
         span = (shard.start, len(inst.targets) if shard.stop < 0 else shard.stop)
         ctx = RunContext(TOLERANCES[config.tolerance], config.time_budget)
         setup: dict[str, float | str] = {}
         made, tables = [], []
         solver_names = {v: s for v, s, _ in config.variants()}
         for variant in shard.variants:
-            solver, cost = _solver(config, robot, variant)
+            solver, cost = _solver(config, source, variant)
             setup[variant] = cost
             if isinstance(solver, str):
                 if shard.start == 0:
@@ -265,6 +342,7 @@ def run_shard(config: ExperimentConfig, shard: Shard) -> tuple[pa.Table, dict[st
                                                       spec, shard, solver), 1))
                 continue
             made.append((variant, solver))
+        about = {v: clock_facts(solver, config.time_budget) for v, solver in made}
         try:
             if shard.mode == "interleaved" and len(made) > 0:
                 per = plugin.run_interleaved(made, inst, span, ctx)
@@ -282,15 +360,19 @@ def run_shard(config: ExperimentConfig, shard: Shard) -> tuple[pa.Table, dict[st
                       for v, _ in made]
     table = pa.concat_tables(tables) if tables else SCHEMA.empty_table()
     info = {"rows": table.num_rows, "seconds": round(time.perf_counter() - started, 3),
-            "host": socket.gethostname(), "setup_seconds": setup}
+            "host": socket.gethostname(), "setup_seconds": setup, "variants": about,
+            "load": host_load()}
     return table, info
 
 
-def _run_shard_remote(config_json: str, shard: dict[str, Any]) -> tuple[bytes, dict]:
-    """A Dask task: one shard, its table as Arrow IPC bytes (nothing written on the worker)."""
-    config = ExperimentConfig.model_validate_json(config_json)
+def _run_shard_remote(config_json: str, shard: dict[str, Any], robot: dict[str, Any]
+                      ) -> tuple[bytes, dict]:
+    """A Dask task: one shard, its table as Arrow IPC bytes (nothing written on the worker);
+    ``robot`` carries the robot's ref and URDF bytes (no file is read on the worker)."""
+    config = ExperimentConfig.model_validate_json(config_json, context={"remote": True})
     shard_obj = Shard(**{**shard, "variants": tuple(shard["variants"])})
-    table, info = run_shard(config, shard_obj)
+    source = RobotSource(RobotRef(**robot["ref"]), robot["data"], robot["sha256"])
+    table, info = run_shard(config, shard_obj, source)
     sink = pa.BufferOutputStream()
     with pa.ipc.new_stream(sink, table.schema) as writer:
         writer.write_table(table)
@@ -322,6 +404,31 @@ class _Eta:
 
 def _fmt_seconds(s: float) -> str:
     return f"{s:.0f} s" if s < 120 else f"{s / 60:.0f} min" if s < 7200 else f"{s / 3600:.1f} h"
+
+
+def store_robots(out_dir: Path, sources: dict[str, RobotSource],
+                 previous: dict[str, Any] | None) -> dict[str, dict[str, Any]]:
+    """Copy every robot's URDF into ``DIR/robots/<id>.urdf`` and return their records
+    (:func:`testbed.robots.identity.robot_record`). ``previous`` (a resumed run's records):
+    a robot whose file or chain differs from what the run was started with is refused
+    (:class:`RobotIdentityError` naming it and both sha256), since the run holds rows of it."""
+    records = {}
+    for rid, source in sources.items():
+        robot = _robot(source)
+        record = robot_record(source.ref, robot, source.sha256)
+        before = (previous or {}).get(rid)
+        if previous is not None and before is not None:
+            changed = [k for k in ("sha256", "base", "tip", "axis_tolerance")
+                       if before.get(k) != record[k]]
+            if changed:
+                what = ", ".join(f"{k} {str(before.get(k))[:16]} → {str(record[k])[:16]}"
+                                 for k in changed)
+                raise RobotIdentityError(
+                    f"robot {rid!r} ({source.ref.path}) is not the robot the run in {out_dir} "
+                    f"was started with ({what}); restore it, or start again with --force")
+        atomic_write_bytes(out_dir / record["copy"], source.data)
+        records[rid] = record
+    return records
 
 
 def run_experiment(config: ExperimentConfig, out_dir: Path, config_text: str, config_hash: str,
@@ -356,6 +463,9 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, config_text: str, co
             raise RunDirectoryError(f"{out_dir}: no metadata.json of a run to resume")
         if force:
             clear_run_dir(out_dir)
+            shutil.rmtree(out_dir / ROBOTS_DIR, ignore_errors=True)
+        sources = robot_sources(config, {s.robot for s in plan})
+        records = store_robots(out_dir, sources, old.get("robots") if resume else None)
         done = finished_shards(out_dir) if resume else set()
         todo = [s for s in plan if s.id not in done]
         meta = old or system_metadata()
@@ -375,7 +485,11 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, config_text: str, co
             "threadpools": threadpool_info(), "status": "running",
             "planned_shards": [s.id for s in plan],
             "shards": {k: v for k, v in meta.get("shards", {}).items() if k in done},
+            "robots": {**meta.get("robots", {}), **records},
         })
+        meta.setdefault("variants", {})
+        sessions = meta.setdefault("host_load", [])
+        sessions.append({"start": host_load()})
         meta.setdefault("setup_seconds", {})
         meta.setdefault("wall_seconds_previous", 0.0)
         if resume and old:
@@ -390,16 +504,19 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, config_text: str, co
         def saved(shard: Shard, table: pa.Table, info: dict[str, Any]) -> None:
             write_shard(out_dir, shard.id, table)
             meta["shards"][shard.id] = info
-            robot_setup = meta["setup_seconds"].setdefault(_robot_label(shard.robot), {})
+            robot_setup = meta["setup_seconds"].setdefault(shard.robot, {})
             for variant, cost in info["setup_seconds"].items():
                 robot_setup.setdefault(variant, cost)
+            for variant, about in info.get("variants", {}).items():
+                meta["variants"].setdefault(variant, {})[shard.robot] = about
             meta["wall_seconds"] = round(meta["wall_seconds_previous"] + time.time() - started,
                                          1)
             write_metadata(out_dir, meta)
             if on_shard is not None:
                 on_shard(shard)
 
-        interrupted = _execute(config, todo, saved, progress, workers, scheduler)
+        interrupted = _execute(config, todo, sources, saved, progress, workers, scheduler)
+        sessions[-1]["end"] = host_load()
         meta["wall_seconds"] = round(meta["wall_seconds_previous"] + time.time() - started, 1)
         meta["status"] = "interrupted" if interrupted else "complete"
         write_metadata(out_dir, meta)
@@ -435,8 +552,8 @@ class _Stop:
             signal.signal(signal.SIGINT, self.previous)
 
 
-def _execute(config: ExperimentConfig, todo: list[Shard], saved: Callable, progress: bool,
-             workers: int, scheduler: str | None) -> bool:
+def _execute(config: ExperimentConfig, todo: list[Shard], sources: dict[str, RobotSource],
+             saved: Callable, progress: bool, workers: int, scheduler: str | None) -> bool:
     """Run ``todo`` serially or on Dask, calling ``saved`` per finished shard; True if
     interrupted."""
     from tqdm import tqdm
@@ -458,23 +575,24 @@ def _execute(config: ExperimentConfig, todo: list[Shard], saved: Callable, progr
     with _Stop() as stop:
         try:
             if workers or scheduler:
-                _execute_dask(config, todo, done, bar, stop, workers, scheduler)
+                _execute_dask(config, todo, sources, done, bar, stop, workers, scheduler)
             else:
                 for shard in todo:
                     if stop.flag:
                         break
-                    bar.set_description(f"{_robot_label(shard.robot)} "
+                    bar.set_description(f"{shard.robot} "
                                         f"{config.tasks[shard.task].name} "
                                         f"{'+'.join(shard.variants)[:40]}")
-                    table, info = run_shard(config, shard)
+                    table, info = run_shard(config, shard, sources[shard.robot])
                     done(shard, table, info)
         finally:
             bar.close()
         return stop.flag
 
 
-def _execute_dask(config: ExperimentConfig, todo: list[Shard], done: Callable, bar: Any,
-                  stop: _Stop, workers: int, scheduler: str | None) -> None:
+def _execute_dask(config: ExperimentConfig, todo: list[Shard], sources: dict[str, RobotSource],
+                  done: Callable, bar: Any, stop: _Stop, workers: int, scheduler: str | None
+                  ) -> None:
     """Shards as Dask tasks; the tables come back to this process, which writes them."""
     try:
         from dask.distributed import Client, LocalCluster, as_completed
@@ -499,9 +617,12 @@ def _execute_dask(config: ExperimentConfig, todo: list[Shard], done: Callable, b
         config_json = config.model_dump_json(exclude_unset=True)
         by_key = {}
         futures = []
+        robots = {rid: client.scatter({"ref": asdict(src.ref), "data": src.data,
+                                       "sha256": src.sha256})
+                  for rid, src in sources.items() if any(s.robot == rid for s in todo)}
         for shard in todo:
-            future = client.submit(_run_shard_remote, config_json, asdict(shard), pure=False,
-                                   key=f"shard-{shard.id}")
+            future = client.submit(_run_shard_remote, config_json, asdict(shard),
+                                   robots[shard.robot], pure=False, key=f"shard-{shard.id}")
             by_key[future.key] = shard
             futures.append(future)
         queue = as_completed(futures)

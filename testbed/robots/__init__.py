@@ -32,14 +32,16 @@ def robot_names() -> list[str]:
 
 
 def load_robot(name_or_urdf_path: str | Path, base: str | None = None,
-               tip: str | None = None, continuous_range: float = math.pi) -> Robot:
+               tip: str | None = None, continuous_range: float = math.pi,
+               name: str | None = None) -> Robot:
     """Load a built-in robot by name, or the chain ``base → tip`` of a URDF file.
 
     For a built-in name, ``base`` and ``tip`` override the catalogue's links. For a path, they
     default to the URDF's root and only leaf. Continuous joints become revolute joints limited
     to ``±continuous_range`` (rad, ≥ π): their angles are represented in that range, by default
     (−π, π]; ``Robot.continuous`` marks them, and the limits never bind them (any finite angle
-    is valid, see :class:`Robot`). Raises :class:`RobotModelError` with the reason (unknown
+    is valid, see :class:`Robot`). ``name`` names the robot (default: the built-in name or the
+    URDF's robot name). Raises :class:`RobotModelError` with the reason (unknown
     name, missing or malformed file, no unique serial chain, unsupported joint type, more than
     :data:`MAX_MOVABLE_JOINTS` movable joints; see :mod:`testbed.robots.chain`).
     """
@@ -48,7 +50,7 @@ def load_robot(name_or_urdf_path: str | Path, base: str | None = None,
         entry = ENTRIES[key]
         chain = extract_chain(entry.urdf_path(), base or entry.base, tip or entry.tip,
                               continuous_range)
-        return Robot(entry.name, chain)
+        return Robot(name or entry.name, chain)
     path = Path(key).expanduser()
     try:
         is_file = path.is_file()
@@ -59,4 +61,4 @@ def load_robot(name_or_urdf_path: str | Path, base: str | None = None,
             f"unknown robot {key!r}: not a built-in name ({', '.join(ENTRIES)}) nor a URDF file"
         )
     chain = extract_chain(path, base, tip, continuous_range)
-    return Robot(chain.robot_name, chain)
+    return Robot(name or chain.robot_name, chain)

@@ -32,11 +32,14 @@ class Robot:
         model, data: Pinocchio model and data of the chain (root = base link).
         tip_frame_id: Pinocchio frame index of the tip link (its BODY frame: a joint may
             share the link's name, e.g. Sawyer's fixed joint ``right_hand``).
+        axis_tolerance: the S-R-S tolerance (m, rad) a config gives this robot, or None (each
+            solver's own default); see :mod:`testbed.robots.identity`.
     """
 
     def __init__(self, name: str, chain: SerialChain) -> None:
         self.name = name
         self.chain = chain
+        self.axis_tolerance: float | None = None
         try:
             self.model = pin.buildModelFromXML(chain.urdf)
         except (ValueError, RuntimeError) as exc:  # validated before: should not happen

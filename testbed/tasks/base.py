@@ -70,6 +70,9 @@ class TaskInstance:
     seeds: NDArray[np.float64] | None = None  # one initial guess per target
     start: NDArray[np.float64] | None = None  # trajectories: the first seed
     extra: dict[str, Any] = field(default_factory=dict)
+    reachability: NDArray[np.str_] | None = None
+    """Per target: "reachable", "unreachable" or "unknown" (:mod:`testbed.tasks.
+    reachability`); None: not classified."""
 
 
 @dataclass(frozen=True)

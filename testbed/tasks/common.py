@@ -16,7 +16,7 @@ from testbed.verify import Tolerance
 def result_columns(nq: int, results: Sequence[Any], errors: Sequence[str],
                    times_ns: Sequence[int]) -> dict[str, Any]:
     """Columns of the solver's own answers: q (n, nq; NaN rows: none), status,
-    claimed_success, iterations, time_ns, message."""
+    claimed_success, iterations, time_ns, message, deadline_hit."""
     from solvers.base import Status
 
     solved = Status.SOLVED
@@ -24,6 +24,7 @@ def result_columns(nq: int, results: Sequence[Any], errors: Sequence[str],
     q = np.full((n, nq), np.nan)
     status, message = [""] * n, [""] * n
     claimed, iterations = np.zeros(n, bool), np.zeros(n, np.int64)
+    deadline = np.zeros(n, bool)
     for i, result in enumerate(results):
         if result is None:
             status[i], message[i] = "error", errors[i]
@@ -34,8 +35,10 @@ def result_columns(nq: int, results: Sequence[Any], errors: Sequence[str],
         claimed[i] = result.status is solved  # = result.success
         iterations[i] = result.iterations
         message[i] = result.message
+        deadline[i] = bool((result.info or {}).get("deadline_hit", False))
     return {"q": q, "status": status, "claimed_success": claimed, "iterations": iterations,
-            "time_ns": np.asarray(times_ns, dtype=np.int64), "message": message}
+            "time_ns": np.asarray(times_ns, dtype=np.int64), "message": message,
+            "deadline_hit": deadline}
 
 
 def limit_margins(robot: Robot, qs: NDArray[np.float64]) -> tuple[NDArray, NDArray]:

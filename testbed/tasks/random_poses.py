@@ -23,6 +23,7 @@ from testbed.tasks.base import (
     timed_call,
 )
 from testbed.tasks.common import result_columns, success_stats, time_stats
+from testbed.tasks.reachability import all_reachable
 
 
 class RandomPosesSpec(TaskSpec):
@@ -60,7 +61,8 @@ class RandomPoses(TaskKind):
             seeds = robot.random_q(rng, spec.n)
         else:
             seeds = np.clip(qs + rng.normal(0.0, spec.sigma, qs.shape), robot.lower, robot.upper)
-        return TaskInstance(spec.name, self.kind, targets, seed, seeds=seeds)
+        return TaskInstance(spec.name, self.kind, targets, seed, seeds=seeds,
+                            reachability=all_reachable(spec.n))
 
     def run(self, solver: Any, inst: TaskInstance, span: tuple[int, int], ctx: RunContext
             ) -> dict[str, Any]:

@@ -21,6 +21,7 @@ from testbed.tasks.base import (
     TaskKind,
     TaskSpec,
 )
+from testbed.tasks.reachability import all_reachable
 
 
 class SelfMotionSpec(TaskSpec):
@@ -54,7 +55,8 @@ class SelfMotion(TaskKind):
     def build(self, robot: Robot, spec: Any, seed: int) -> TaskInstance:
         targets, _ = random_reachable_targets(robot, spec.n, seed)
         return TaskInstance(spec.name, self.kind, targets, seed,
-                            extra={"psis": np.linspace(-np.pi, np.pi, spec.n_psi)})
+                            extra={"psis": np.linspace(-np.pi, np.pi, spec.n_psi)},
+                            reachability=all_reachable(spec.n))
 
     def chunks(self, spec: Any, chunk_size: int) -> list[tuple[int, int]]:
         per = max(1, chunk_size // spec.n_psi)  # chunk_size counts sweep points

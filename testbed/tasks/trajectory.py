@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import functools
 import time
+import warnings
 from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
@@ -29,6 +29,14 @@ from testbed.tasks.base import (
     timed_call,
 )
 from testbed.tasks.common import result_columns, success_stats, time_stats
+from testbed.tasks.reachability import (
+    UNREACHABLE,
+    classify_generated,
+    classify_poses,
+    counts,
+    first_unreachable,
+    srs_solver,
+)
 
 _POSE_PATHS = ("circle", "line", "arc")
 PATH_KEYS: dict[str, tuple[str, ...]] = {
@@ -65,7 +73,8 @@ class TrajectorySpec(TaskSpec):
     n: Annotated[int, Field(ge=2, le=MAX_TARGETS)] = Field(200, description="poses on the path")
     start_q: list[float] | None = Field(None, min_length=1, max_length=64,
                                         description="rad; start configuration (default: a "
-                                        "seeded random q halfway to mid-range)")
+                                        "seeded random q halfway to mid-range, away from "
+                                        "singularities)")
     radius: float = Field(0.05, gt=0.0, le=100.0, description="m; circle radius")
     plane: Literal["xy", "yz", "xz"] = Field("yz", description="circle plane (base frame)")
     displacement: Vector3 = Field(default_factory=lambda: [0.0, 0.1, 0.0],
@@ -130,15 +139,98 @@ class TrajectorySpec(TaskSpec):
         return self
 
 
-@functools.lru_cache(maxsize=16)
 def _helper_for(robot: Robot):
-    """A geometric arm-angle evaluator for S-R-S robots (None otherwise)."""
-    import solvers
+    """A geometric arm-angle evaluator for S-R-S robots (None otherwise; with the robot's
+    ``axis_tolerance``, :func:`testbed.tasks.reachability.srs_solver`)."""
+    return srs_solver(robot)
 
-    try:
-        return solvers.make("arm_angle", robot)
-    except TestbedError:
-        return None
+
+SINGULAR_MARGIN = 0.35
+"""rad: a default start keeps the middle joint of each spherical triple this far from
+aligning its outer axes, and the elbow this far from straight or folded (S-R-S arms)."""
+REACH_MARGIN = 0.01
+"""m: a default start keeps the wrist centre this much farther inside the elbow's reach than
+the path moves it (S-R-S arms)."""
+CONDITION_MIN = 0.05
+"""Other arms: a default start's Jacobian has σ_min / σ_max at least this."""
+
+
+def _wrist_distance(helper: Any, q: Any) -> float:
+    """|SW| (m): shoulder centre to wrist centre at ``q`` (:class:`solvers.arm_angle.
+    geometry.SRSGeometry` constants)."""
+    geo = helper.geometry
+    pose = helper.robot.fk(q)
+    return float(np.linalg.norm(pose[:3, :3] @ geo.wrist_in_tip + pose[:3, 3] - geo.shoulder))
+
+
+def _reach(helper: Any) -> tuple[float, float]:
+    """(smallest, largest) |SW| the elbow makes within joint 4's limits (m): the elbow law
+    |SW|² = K − 2|s⊥||w⊥|cos(q4 + β) grows towards the straight elbow q4_straight."""
+    robot, geo = helper.robot, helper.geometry
+    lo, hi = float(robot.lower[3]), float(robot.upper[3])
+    candidates = [lo, hi] + [v for v in (geo.q4_straight, geo.q4_straight + np.pi,
+                                         geo.q4_straight - np.pi) if lo <= v <= hi]
+    distances = []
+    for q4 in candidates:
+        q = np.array(robot.neutral)
+        q[3] = q4
+        distances.append(_wrist_distance(helper, q))
+    return min(distances), max(distances)
+
+
+def singularity_distance(robot: Robot, q: Any, clearance: float = 0.0) -> float:
+    """How far ``q`` is from a singular configuration, scaled so that below 1 is too close.
+
+    S-R-S arms: the smallest of |sin(q_mid + φ)| of the shoulder and wrist triples (their outer
+    axes aligned at q_mid = −φ; :class:`solvers.arm_angle.geometry.SRSGeometry`) and
+    |sin(q4 − q4_straight)| (straight or folded elbow), over sin(:data:`SINGULAR_MARGIN`),
+    and the wrist centre's room inside the elbow's reach (:func:`_reach`: the path moves the
+    wrist by up to ``clearance`` m, with the tip's orientation held) over ``clearance`` +
+    :data:`REACH_MARGIN`. Other arms: σ_min / σ_max of the tip's 6 × nq Jacobian (base frame)
+    over :data:`CONDITION_MIN`."""
+    helper = srs_solver(robot)
+    if helper is not None:
+        geo = helper.geometry
+        angles = (q[1] + geo.phi[0], q[5] + geo.phi[1], q[3] - geo.q4_straight)
+        turn = min(abs(np.sin(v)) for v in angles) / np.sin(SINGULAR_MARGIN)
+        near, far = _reach(helper)
+        distance = _wrist_distance(helper, q)
+        room = min(distance - near, far - distance) / (clearance + REACH_MARGIN)
+        return float(min(turn, room))
+    import pinocchio as pin
+
+    data = robot.model.createData()
+    jac = pin.computeFrameJacobian(robot.model, data, np.asarray(q, dtype=np.float64),
+                                   robot.tip_frame_id, pin.LOCAL_WORLD_ALIGNED)
+    sigma = np.linalg.svd(jac, compute_uv=False)
+    return float(sigma[-1] / sigma[0]) / CONDITION_MIN if sigma[0] > 0 else 0.0
+
+
+def default_start(robot: Robot, rng: np.random.Generator, clearance: float = 0.0,
+                  tries: int = 200) -> Any:
+    """The default start of a pose path: a seeded random configuration halfway to mid-range,
+    ``q = (q_random + q_mid) / 2``, redrawn until it keeps away from singularities
+    (:func:`singularity_distance` ≥ 1 with ``clearance``, the distance in m the path moves
+    the tip from the start); after ``tries`` draws the farthest one."""
+    best, best_distance = None, -np.inf
+    for _ in range(tries):
+        q = robot.random_q(rng) * 0.5 + robot.neutral * 0.5
+        distance = singularity_distance(robot, q, clearance)
+        if distance >= 1.0:
+            return q
+        if distance > best_distance:
+            best, best_distance = q, distance
+    return best
+
+
+def _clearance(spec: Any) -> float:
+    """m: how far a pose path moves the tip from its start pose (circle: its radius; line:
+    its displacement; an arc's points are given, so 0)."""
+    if spec.path == "circle":
+        return float(spec.radius)
+    if spec.path == "line":
+        return float(np.linalg.norm(spec.displacement))
+    return 0.0
 
 
 def check_joints_for(q: Any, robot: Robot, key: str, within_limits: bool = True) -> None:
@@ -163,6 +255,46 @@ def check_joints_for(q: Any, robot: Robot, key: str, within_limits: bool = True)
         j = int(outside[0])
         raise ConfigError(f"{key}[{j}]': {arr[j]:g} is beyond joint {j + 1}'s limits "
                           f"[{robot.lower[j]:.4g}, {robot.upper[j]:.4g}] of {robot.name}")
+
+
+CHECK_ALL_MAX = 20_000
+"""Pose paths of at most this many points are classified point by point when the config is
+checked (longer ones when the run builds them)."""
+
+
+def path_fix(spec: Any) -> str:
+    """What to change in a pose path whose points are not reachable."""
+    seed = "" if spec.start_q is not None else ", or another seed (the default start is a " \
+        "seeded random configuration)"
+    if spec.path == "circle":
+        return (f"choose start_q (the circle is centred on its tip position), a radius "
+                f"smaller than {spec.radius:g} m or another plane{seed}")
+    if spec.path == "line":
+        return f"choose start_q or a shorter displacement{seed}"
+    return "choose points within reach (the arc goes through them) or other rotations"
+
+
+def _feasible_text(intervals: Any) -> str:
+    if not intervals:
+        return "none on this branch"
+    return ", ".join(f"[{lo:.3g}, {hi:.3g}]" for lo, hi in intervals[:3])
+
+
+def _warn_unreachable(robot: Robot, spec: Any, inst: TaskInstance, key: str) -> None:
+    """Say (a UserWarning) how many points of the path are unreachable, and the fix; they
+    are a normal result of the run, counted in their own column."""
+    found = counts(inst.reachability)
+    if not found[UNREACHABLE]:
+        return
+    index, reason = first_unreachable(robot, inst.targets, inst.reachability)
+    warnings.warn(f"{key}': {found[UNREACHABLE]} of {len(inst.targets)} points of trajectory "
+                  f"'{spec.name}' are unreachable on {robot.name} (the first: point {index}, "
+                  f"{reason}); they are counted as unreachable, not as failures; to avoid "
+                  f"them {path_fix(spec)}", ReachabilityWarning, stacklevel=2)
+
+
+class ReachabilityWarning(UserWarning):
+    """A configured path holds targets no configuration within the limits reaches."""
 
 
 class Trajectory(TaskKind):
@@ -190,9 +322,10 @@ class Trajectory(TaskKind):
             targets = np.stack([robot.fk(q) for q in reference[1:]])
             return TaskInstance(spec.name, self.kind, targets, seed, start=reference[0],
                                 extra={"reference": reference[1:],
-                                       "jump_threshold": spec.jump_threshold})
+                                       "jump_threshold": spec.jump_threshold},
+                                reachability=classify_generated(robot, reference[1:], targets))
         start_q = robot.check_q(spec.start_q, "start_q") if spec.start_q is not None else \
-            robot.random_q(rng) * 0.5 + robot.neutral * 0.5
+            default_start(robot, rng, _clearance(spec))
         start_pose = robot.fk(start_q)
         if spec.path == "circle":
             targets = circle_path(start_pose, spec.radius, spec.plane, spec.n)
@@ -213,7 +346,8 @@ class Trajectory(TaskKind):
                 helper.branch_of(start_q)
             start = dict(helper.branches(targets[0], spec.initial_psi, labels=True))[branch]
         return TaskInstance(spec.name, self.kind, targets, seed, start=start,
-                            extra={"jump_threshold": spec.jump_threshold})
+                            extra={"jump_threshold": spec.jump_threshold},
+                            reachability=classify_poses(robot, targets))
 
     def size(self, spec: Any) -> int:
         return spec.n if spec.path not in ("joints", "random_joints") else -1  # once built
@@ -251,9 +385,10 @@ class Trajectory(TaskKind):
             return
         from testbed.runner import task_seed
 
+        seed = task_seed(config_seed, robot.name, spec.name, 0)
         try:
             probe = spec.model_copy(update={"n": 2, "initial_psi": None})
-            inst = self.build(robot, probe, task_seed(config_seed, robot.name, spec.name, 0))
+            inst = self.build(robot, probe, seed)
         except TestbedError as exc:
             raise ConfigError(f"{key}': {exc}") from None
         start, first = inst.start, inst.targets[0]
@@ -262,14 +397,19 @@ class Trajectory(TaskKind):
             why = "out of reach" if not feasible else "beyond the joint limits on every branch"
             raise ConfigError(f"{key}': the first point of trajectory '{spec.name}' is {why} "
                               f"of {robot.name} (position {np.round(first[:3, 3], 4).tolist()}"
-                              " m)")
+                              f" m); {path_fix(spec)}")
+        if spec.n <= CHECK_ALL_MAX:
+            _warn_unreachable(robot, spec, self.build(robot, spec.model_copy(
+                update={"initial_psi": None}), seed), key)
         if spec.initial_psi is not None:
             branch = tuple(spec.initial_branch) if spec.initial_branch else \
                 helper.branch_of(start)
             if not dict(helper.branches(first, spec.initial_psi, labels=True)).get(branch) \
                     is not None:
                 raise ConfigError(f"{key}.initial_psi': no closed-form solution of the first "
-                                  f"point on branch {branch} at ψ = {spec.initial_psi:g}")
+                                  f"point on branch {branch} at ψ = {spec.initial_psi:g}; "
+                                  "choose another initial_psi (a feasible one: "
+                                  f"{_feasible_text(feasible.get(branch))}) or initial_branch")
 
     def run(self, solver: Any, inst: TaskInstance, span: tuple[int, int], ctx: RunContext
             ) -> dict[str, Any]:
