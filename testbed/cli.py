@@ -98,12 +98,12 @@ def _writable_file(path: str | Path, argument: str) -> Path:
     return out
 
 
-def _load_robot(name: str) -> Any:
-    """The robot ``--robot`` names (errors name the argument)."""
+def _load_robot(name: str, base: str | None = None, tip: str | None = None) -> Any:
+    """The robot ``--robot`` names, cut at ``--base``/``--tip`` (errors name the argument)."""
     from testbed import load_robot
 
     try:
-        return load_robot(name)
+        return load_robot(name, base=base, tip=tip)
     except TestbedError as exc:
         shown = name if len(name) <= 60 else f"{name[:40]}... ({len(name)} characters)"
         raise UsageError(f"--robot: {str(exc).replace(name, shown)}") from None
@@ -132,16 +132,27 @@ def _run_dir(path: str, argument: str = "RUN_DIR") -> Path:
     return run_dir
 
 
+def _run_robot(run_dir: str, robot_id: str) -> Any:
+    """The robot ``robot_id`` of a run, rebuilt from the URDF copy the run stored."""
+    from testbed.reverify import run_robots
+    from testbed.shards import read_metadata
+
+    robots, _ = run_robots(run_dir, read_metadata(Path(run_dir)), {robot_id})
+    return robots[robot_id]
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     import solvers
     from solvers.registry import solver_class
     from testbed.robots.catalog import ENTRIES
 
+    if (args.base or args.tip) and not args.robot:
+        raise UsageError("--base/--tip cut the chain of --robot: give --robot too")
     if getattr(args, "robot", None):
         from solvers.arm_angle.geometry import srs_summary
-        from testbed import load_robot
 
-        print(srs_summary(load_robot(args.robot)))  # S-R-S exactly, near (within what), or not
+        robot = _load_robot(args.robot, args.base, args.tip)
+        print(srs_summary(robot))  # S-R-S exactly, near (within what), or not
         return 0
     print("robots:")
     for entry in ENTRIES.values():
@@ -177,17 +188,17 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     verify_columns`)."""
     import solvers
     from testbed.tasks import RandomPoses, RandomPosesSpec, RunContext
-    from testbed.tasks.common import verify_columns
+    from testbed.tasks.common import failure_reasons, verify_columns
     from testbed.verify import TOLERANCES
 
-    robot = _load_robot(args.robot)
+    robot = _load_robot(args.robot, args.base, args.tip)
     task = RandomPoses()
     inst = task.build(robot, RandomPosesSpec(kind="random_poses", n=args.n), args.seed)
     ctx = RunContext(TOLERANCES["default"], time_budget=0.05)
     print(f"{args.n} random reachable {robot.name} targets, seed = mid-range configuration; "
           "success verified by Pinocchio FK (1e-5 m, 1e-4 rad) and joint limits; time budget "
           f"{ctx.time_budget} s per solve")
-    print(f"{'solver':<16}{'verified':>10}{'median time':>14}{'errors':>8}")
+    print(f"{'solver':<16}{'verified':>10}{'median time':>14}  why the others failed")
     for name in solvers.available():
         try:
             solver = solvers.make(name, robot)
@@ -197,10 +208,16 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         solver.warmup()
         cols = task.run(solver, inst, (0, args.n), ctx)
         verdict = verify_columns(robot, inst.targets, cols["q"], ctx.tolerance)
-        ok = int(np.sum(verdict["verified"]))
-        errors = [m for st, m in zip(cols["status"], cols["message"]) if st == "error"]
-        print(f"{name:<16}{ok:>6}/{args.n:<3}{np.median(cols['time_ns']) / 1e3:>11.1f} µs"
-              f"{len(errors):>8}" + (f"  first error: {errors[0][:100]}" if errors else ""))
+        over = np.asarray(cols["time_ns"]) > ctx.time_budget * 1e9
+        ok = int(np.sum(np.asarray(verdict["verified"]) & ~over))
+        why = failure_reasons(cols["status"], cols["message"], cols["claimed_success"],
+                              verdict["verified"], verdict["limit_violation"],
+                              cols["time_ns"], ctx.time_budget)
+        text = ", ".join(f"{count} {reason}" for reason, count in why.items())
+        print(f"{name:<16}{ok:>6}/{args.n:<3}{np.median(cols['time_ns']) / 1e3:>11.1f} µs  "
+              f"{text or '–'}")
+    print("(verified: pose within tolerance, joints within limits, within the time budget; "
+          "over budget: verified but slower than it)")
     return 0
 
 
@@ -208,7 +225,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from testbed.config import load_config
     from testbed.runner import RunInterrupted, run_experiment
 
-    config, text, digest = load_config(args.config)
+    config, text, digest = load_config(args.config, check_robots=not (args.base or args.tip))
+    if args.base or args.tip:
+        from testbed.config import validate_for_robots, with_links
+
+        if not args.robot or len(args.robot) != 1:
+            raise UsageError("--base/--tip change the chain of one robot: give exactly one "
+                             "--robot of the config with them")
+        config = with_links(config, args.robot[0], args.base, args.tip)
+        try:
+            validate_for_robots(config)
+        except TestbedError as exc:
+            raise UsageError(f"{args.config}: {exc}") from None
     out = _writable_dir(args.out if args.out else Path("results") / config.name, "--out")
     if args.workers and args.scheduler:
         raise UsageError("--workers and --scheduler exclude each other (--workers starts a "
@@ -254,7 +282,10 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     from testbed.reverify import reverify
 
     run_dir = _run_dir(args.run_dir)
-    mismatches, checked = reverify(run_dir)
+    notes: list[str] = []
+    mismatches, checked = reverify(run_dir, notes)
+    for note in notes:
+        print(f"note: {note}")
     if mismatches.empty:
         print(f"{checked} rows re-verified from their stored targets and q with a fresh "
               "model: every verdict reproduced")
@@ -309,7 +340,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from testbed import load_robot, random_reachable_targets
+    from testbed import random_reachable_targets
     from testbed.simulate import render_path, trajectory_path
 
     if args.self_motion:
@@ -327,7 +358,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             raise UsageError("give a run directory (RUN_DIR) or --self-motion")
         robot_name, variant, task, path = trajectory_path(_run_dir(args.run_dir), args.variant,
                                                           args.task)
-        robot = load_robot(robot_name)
+        robot = _run_robot(args.run_dir, robot_name)
         name, title = f"{robot_name}_{task}_{variant}", f"{robot_name} {task} {variant}"
     safe = "".join(c if c.isalnum() or c in "._-" else "_" for c in name)
     out = _writable_dir(args.out, "--out")
@@ -337,13 +368,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_bag(args: argparse.Namespace) -> int:
-    from testbed import load_robot
     from testbed.bag import export_bag
     from testbed.simulate import trajectory_path
 
     robot_name, variant, task, path = trajectory_path(_run_dir(args.run_dir), args.variant,
                                                       args.task)
-    robot = load_robot(robot_name)
+    robot = _run_robot(args.run_dir, robot_name)
     out = _writable_file(args.out, "OUT")
     folder = export_bag(out, list(robot.joint_names), path, args.period, robot.base)
     print(f"wrote {folder} ({robot_name} {task} {variant}, topic /joint_states)")
@@ -395,6 +425,14 @@ def _cmd_viewer(args: argparse.Namespace) -> int:
                       args.seed)
 
 
+def _chain_arguments(parser: argparse.ArgumentParser, which: str = "of --robot") -> None:
+    """``--base`` and ``--tip``: the links that cut the robot's chain (a URDF with several
+    roots or leaves, e.g. a gripper, needs them)."""
+    parser.add_argument("--base", help=f"base link {which} (default: the URDF's root link)")
+    parser.add_argument("--tip", help=f"tip link {which} (default: the URDF's only leaf "
+                        "link)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``ik-testbed``."""
     common = argparse.ArgumentParser(add_help=False)
@@ -414,10 +452,12 @@ def build_parser() -> argparse.ArgumentParser:
                          help="also each solver's options: default, meaning and bounds")
     listing.add_argument("--robot", help="instead: whether this robot (name or URDF) is S-R-S")
     listing.add_argument("--solver", help="only this solver, with its options")
+    _chain_arguments(listing)
     demo = command("demo", "solve a few NERO targets with every solver", _cmd_demo)
     demo.add_argument("--robot", default="nero", help="built-in robot name or URDF path")
     demo.add_argument("-n", type=_int_in(1, 10_000), default=20, help="number of targets")
     demo.add_argument("--seed", type=_SEED, default=0, help="seed of the random targets")
+    _chain_arguments(demo)
     run = command("run", "run an experiment config (TOML)", _cmd_run)
     run.add_argument("config", help="experiment config (TOML; keys: docs/configs.md, "
                      "`ik-testbed config --schema`)")
@@ -437,6 +477,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "(repeatable)")
     run.add_argument("--task", action="append", help="run only this task (repeatable)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _chain_arguments(run, "of the one --robot given (it keeps its id)")
     check = command("verify", "re-verify every stored row of a run with a fresh model",
                     _cmd_verify)
     check.add_argument("run_dir", help="run directory (trials.parquet, metadata.json)")

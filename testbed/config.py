@@ -394,6 +394,26 @@ def _describe(error: ValidationError) -> str:
     return "; ".join(lines).replace("\n", " ")
 
 
+def with_links(config: ExperimentConfig, robot: str, base: str | None, tip: str | None
+               ) -> ExperimentConfig:
+    """``config`` with the chain of ``robot`` (an id or entry of the config) cut at ``base`` /
+    ``tip`` instead (the CLI's ``run --robot R --base B --tip T``); the robot keeps its id.
+    ConfigError when the config has no such robot."""
+    refs = config.robot_refs()
+    match = [r for r in refs if robot in (r.id, r.entry, r.builtin, r.path)]
+    if not match:
+        raise ConfigError(f"--robot {robot[:60]!r}: not a robot of the config; its robots: "
+                          f"{', '.join(r.id for r in refs)}")
+    ref = match[0]
+    entries = list(config.robots)
+    old = entries[ref.index]
+    given = old if isinstance(old, RobotSpec) else RobotSpec(
+        builtin=ref.builtin, urdf=None if ref.builtin else ref.path)
+    entries[ref.index] = given.model_copy(update={"name": ref.id, "base": base or given.base,
+                                                  "tip": tip or given.tip})
+    return config.model_copy(update={"robots": entries})
+
+
 def validate_for_robots(config: ExperimentConfig) -> None:
     """The checks of a config against each of its robots (module docstring); raises
     :class:`ConfigError` naming the key."""

@@ -2,12 +2,15 @@
 
 Each row's stored target (position + quaternion) and returned q are checked again with a
 freshly loaded robot model and the run's tolerance profile; a row whose verdict differs from
-the stored ``verified`` is a mismatch. Rows with no target (refusals) are skipped.
+the stored ``verified`` is a mismatch. Rows with no target (refusals) are skipped. A run's
+robots are rebuilt from the URDF copies it stored (:func:`run_robots`), so this works from
+any directory and against a file that has changed since.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -17,27 +20,44 @@ from testbed.results import Results, targets_of
 from testbed.verify import TOLERANCES
 
 
-def _robots_by_name(meta: dict, names: set[str]) -> dict:
-    """A fresh model of every robot named in the rows (via the run's config entries)."""
+def run_robots(run_dir: str | Path, meta: dict, names: set[str]
+               ) -> tuple[dict[str, Any], list[str]]:
+    """(a fresh model of every robot named in the rows, notes). A run that stored its robots
+    (``metadata.json`` → ``robots``, :func:`testbed.robots.identity.robot_record`) is read from
+    its own URDF copies, so it re-verifies from any directory; a note says when an original
+    file has changed since the run. Older runs load the config's robot entries here."""
     from testbed.robots import load_robot
+    from testbed.robots.identity import load_run_robot
 
-    entries = meta.get("config_resolved", {}).get("robots") or sorted(names)
-    robots = {}
-    for entry in entries:
+    robots, notes = {}, []
+    records = meta.get("robots") or {}
+    for rid, record in records.items():
         try:
-            robot = load_robot(entry)
+            robot, note = load_run_robot(run_dir, record)
         except TestbedError as exc:
-            raise RunDataError(f"robot {entry!r} of the run cannot be loaded here: {exc}") \
-                from None
-        robots[robot.name] = robot
+            raise RunDataError(str(exc)) from None
+        robots[rid] = robot
+        if note:
+            notes.append(note)
+    if not records:
+        entries = meta.get("config_resolved", {}).get("robots") or sorted(names)
+        for entry in entries:
+            try:
+                robot = load_robot(entry)
+            except TestbedError as exc:
+                raise RunDataError(f"robot {entry!r} of the run cannot be loaded here: {exc} "
+                                   "(the run predates stored robot copies)") from None
+            robots[robot.name] = robot
     missing = names - set(robots)
     if missing:
-        raise RunDataError(f"rows name robots {sorted(missing)} the run's config does not list")
-    return robots
+        raise RunDataError(f"rows name robots {sorted(missing)} the run's metadata does not "
+                           "list")
+    return robots, notes
 
 
-def reverify(run_dir: str | Path) -> tuple[pd.DataFrame, int]:
-    """(mismatching rows with both verdicts and errors, number of rows checked)."""
+def reverify(run_dir: str | Path, notes: list[str] | None = None) -> tuple[pd.DataFrame, int]:
+    """(mismatching rows with both verdicts and errors, number of rows checked); ``notes``
+    (a list) receives a sentence per robot whose original file changed since the run."""
     from testbed.tasks.common import verify_columns
 
     results = Results.read(run_dir)
@@ -47,7 +67,9 @@ def reverify(run_dir: str | Path) -> tuple[pd.DataFrame, int]:
     if tol is None:
         raise RunDataError(f"unknown tolerance profile {tol_name!r} in the run's metadata")
     rows = frame[(frame["index"] >= 0) & frame["qw"].notna()]
-    robots = _robots_by_name(meta, set(rows["robot"]))
+    robots, found = run_robots(run_dir, meta, set(rows["robot"]))
+    if notes is not None:
+        notes.extend(found)
     out = []
     for name, group in rows.groupby("robot", sort=False):
         robot = robots[name]

@@ -109,3 +109,34 @@ def success_stats(group: Any, budget: float) -> dict[str, Any]:
             "false_pose": int((false & ~limit_cause).sum()),
             "false_limits": int(limit_cause.sum()),
             "errors": int((group["status"] == "error").sum())}
+
+
+def failure_reasons(status: Sequence[str], message: Sequence[str], claimed: Any,
+                    verified: Any, limit_violation: Any, time_ns: Any, budget: float
+                    ) -> dict[str, int]:
+    """Why each solve that does not count as verified failed, counted by reason (largest
+    first): ``over budget`` (verified, slower than the budget), ``claimed, beyond limits`` /
+    ``claimed, pose off`` (a false success), ``stopped at the budget`` (the deadline),
+    ``not converged: <message>``, ``error: <exception type>``, or the solver's status
+    (``unreachable``, ``joint_limits``, ``singular``...)."""
+    out: dict[str, int] = {}
+    over = np.asarray(time_ns, dtype=float) > budget * 1e9
+    for i, state in enumerate(status):
+        if verified[i] and not over[i]:
+            continue
+        if verified[i]:
+            reason = "over budget"
+        elif claimed[i]:
+            limits = float(limit_violation[i])
+            reason = "claimed, beyond limits" if np.isfinite(limits) and limits > 0 \
+                else "claimed, pose off"
+        elif state == "error":
+            reason = "error: " + (str(message[i]).split(":", 1)[0] or "?")
+        elif state == "not_converged":
+            text = str(message[i])
+            reason = "stopped at the budget" if "budget" in text else \
+                f"not converged: {text[:40]}"
+        else:
+            reason = state
+        out[reason] = out.get(reason, 0) + 1
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
