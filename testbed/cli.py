@@ -299,7 +299,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from testbed.compare import compare_runs, print_comparison
 
     a, b = _run_dir(args.run_a, "DIR_A"), _run_dir(args.run_b, "DIR_B")
-    flagged = print_comparison(compare_runs(a, b, args.time_tolerance, args.step_tolerance))
+    flagged = print_comparison(compare_runs(a, b, args.time_tolerance, args.step_tolerance,
+                                            args.alpha))
     return 1 if flagged else 0
 
 
@@ -481,8 +482,8 @@ def build_parser() -> argparse.ArgumentParser:
     check = command("verify", "re-verify every stored row of a run with a fresh model",
                     _cmd_verify)
     check.add_argument("run_dir", help="run directory (trials.parquet, metadata.json)")
-    comp = command("compare", "differences between two runs, flagged beyond the spread "
-                   "(exit 1 when flagged)", _cmd_compare)
+    comp = command("compare", "differences between two runs, tested and flagged beyond the "
+                   "noise (exit 1 when flagged)", _cmd_compare)
     comp.add_argument("run_a", help="the reference run directory")
     comp.add_argument("run_b", help="the run directory compared with it")
     comp.add_argument("--time-tolerance", type=_float_in(0.0, 100.0), default=0.5,
@@ -490,6 +491,9 @@ def build_parser() -> argparse.ArgumentParser:
                       "(default 0.5)")
     comp.add_argument("--step-tolerance", type=_float_in(0.0, 100.0), default=0.05,
                       help="relative growth of the largest trajectory step that is flagged")
+    comp.add_argument("--alpha", type=_float_in(0.0, 0.5), default=1e-3,
+                      help="significance level of the verified-%% test (Fisher's exact test; "
+                      "default 0.001)")
     conf = command("config", "document the experiment config format", _cmd_config)
     conf.add_argument("--schema", action="store_true",
                       help="every key with its type, default, unit and meaning (Markdown)")

@@ -15,7 +15,8 @@ per solve; extra columns are ignored):
   b up to the config's budget, as an annotated table-like heat map;
 * ``trajectory_<robot>_<task>``: per variant the joint path (rad against sample, repetition 0)
   and the per-step joint jump (L∞, rad, log axis) with the generating path's steps dotted, the
-  jump threshold dashed, failed steps marked × and steps above the threshold or reported as
+  jump threshold dashed, failed steps marked × (on reachable or unclassified targets),
+  unreachable targets as grey bands, and steps above the threshold or reported as
   discontinuous by the solver marked;
 * ``self_motion_<robot>_<task>_<variant>``: end-effector position (m) and rotation (rad) drift
   along each null-space sweep against the arm angle ψ (rad).
@@ -500,6 +501,26 @@ def _joint_path(values) -> np.ndarray:
                      for v in rows], dtype=float).reshape(len(rows), width)
 
 
+def _unreachable(group: pd.DataFrame) -> np.ndarray:
+    """Rows whose target is classified unreachable (:mod:`testbed.tasks.reachability`)."""
+    if "reachability" not in group:
+        return np.zeros(len(group), dtype=bool)
+    return group["reachability"].astype(object).to_numpy() == "unreachable"
+
+
+def _runs(steps: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
+    """(first, last) step of each run of consecutive True entries of ``mask``."""
+    out: list[tuple[float, float]] = []
+    for step, on in zip(steps, mask):
+        if not on:
+            continue
+        if out and step == out[-1][1] + 1:
+            out[-1] = (out[-1][0], step)
+        else:
+            out.append((step, step))
+    return out
+
+
 def _trajectory_figure(plt, group, robot, task, threshold, colours):
     from matplotlib.lines import Line2D
 
@@ -509,7 +530,8 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
     fig, axes = plt.subplots(len(variants), 2, figsize=(11, 1.9 * len(variants) + 1.0),
                              squeeze=False, sharex=True, layout="constrained")
     nq = 0
-    seen = {"failed": False, "over": False, "reported": False, "reference": False}
+    seen = {"failed": False, "over": False, "reported": False, "reference": False,
+            "unreachable": False}
     for ax_row, variant in zip(axes, variants):
         g = group[(group["variant"] == variant) & (group["repetition"] == 0)]
         g = g.sort_values("index")
@@ -534,11 +556,14 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
                            color="black")
             seen["reference"] = True
         right.axhline(threshold, color="#d62728", lw=0.8, ls="--")
-        failed = ~_verified(g)
+        unreachable = _unreachable(g)
+        failed = ~_verified(g) & ~unreachable
         over = _flag(g, "jump_exceeds")
         reported = _flag(g, "claimed_discontinuity")
         for ax in (left, right):
             top = ax.get_xaxis_transform()  # x in data, y in axes fraction
+            for lo, hi in _runs(steps, unreachable):  # unreachable targets: a grey band
+                ax.axvspan(lo - 0.5, hi + 0.5, color="0.85", lw=0, zorder=0)
             if over.any():  # one collection, however many steps
                 ax.vlines(steps[over], 0, 1, transform=top, color="#d62728", lw=0.6,
                           alpha=0.5, zorder=0)
@@ -551,6 +576,7 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
         if over.any():
             right.plot(steps[over], jump[over], "o", color="#d62728", ms=3)
         seen["failed"] |= bool(failed.any())
+        seen["unreachable"] |= bool(unreachable.any())
         seen["over"] |= bool(over.any())
         seen["reported"] |= bool(reported.any())
         if failed.any() or reported.any():  # an empty band at the top for the marks
@@ -567,8 +593,10 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
         n_fail, n_over = int(failed.sum()), int(over.sum())
         left.set_ylabel("q (rad)", fontsize=8)
         right.set_ylabel("joint step, L∞ (rad)", fontsize=8)
-        left.set_title(f"{variant}: {n_fail} failed, {n_over} step{'s' * (n_over != 1)} > "
-                       f"{threshold:g} rad",
+        n_out = int(unreachable.sum())
+        left.set_title(f"{variant}: {n_fail} failed" + (f" (+ {n_out} unreachable)" if n_out
+                                                         else "")
+                       + f", {n_over} step{'s' * (n_over != 1)} > {threshold:g} rad",
                        fontsize=8, loc="left")
         for ax in (left, right):
             ax.tick_params(labelsize=7)
@@ -590,6 +618,11 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
     if seen["failed"]:
         handles.append(Line2D([], [], ls="", marker="x", color="black", ms=5, mew=1.2))
         labels.append("failed (not verified)")
+    if seen["unreachable"]:
+        from matplotlib.patches import Patch
+
+        handles.append(Patch(color="0.85"))
+        labels.append("unreachable target\n(no in-limit solution)")
     if seen["reported"]:
         handles.append(Line2D([], [], ls="", marker="v", mfc="none", mec="#ff7f0e", ms=5,
                               mew=1.2))

@@ -26,15 +26,29 @@ import numpy as np
 import pandas as pd
 
 from testbed.errors import TestbedError
+from testbed.group_stats import (
+    CLOCK_MARK,
+    clock_marks,
+    group_target_hash,
+    spread_text,
+    target_hashes,
+    verified_by_repetition,
+)
+from testbed.metadata import load_warning
 from testbed.results import Results
 from testbed.shards import atomic_write_text
 from testbed.tasks import task_kind, task_kinds
 
 
-def summarize(frame: pd.DataFrame, budget: float, baseline: str | None) -> pd.DataFrame:
+def summarize(frame: pd.DataFrame, budget: float, baseline: str | None,
+              meta: dict | None = None) -> pd.DataFrame:
     """One row per (robot, variant, task, timing mode): the task kind's aggregates
-    (:meth:`testbed.tasks.base.TaskKind.summarize`), refusals as a ``note``, and the speed
-    ratio to the baseline variant on the same robot, task and timing mode."""
+    (:meth:`testbed.tasks.base.TaskKind.summarize`), refusals as a ``note``, the speed
+    ratio to the baseline variant on the same robot, task and timing mode, and per group
+    ``clock`` (whether a clock may end the variant's solves: :func:`testbed.group_stats.
+    clock_marks`, from ``meta``), ``verified_spread`` (min-max of the repetitions' verified %)
+    and ``deadline_hits`` (solves stopped at the time budget)."""
+    clocks = clock_marks(meta or {})
     out = []
     keys = ["robot", "variant", "task", "timing_mode"]
     for (robot, variant, task, mode), group in frame.groupby(keys, sort=False, dropna=False):
@@ -43,7 +57,7 @@ def summarize(frame: pd.DataFrame, budget: float, baseline: str | None) -> pd.Da
                "kind": kind}
         status = group["status"].iloc[0]
         if status in ("refused", "not_supported"):
-            row["note"] = status + ": " + str(group["message"].iloc[0])[:120]
+            row["note"] = status + ": " + str(group["message"].iloc[0])[:400]
             out.append(row)
             continue
         try:
@@ -53,6 +67,10 @@ def summarize(frame: pd.DataFrame, budget: float, baseline: str | None) -> pd.Da
             out.append(row)
             continue
         row.update(plugin.summarize(group, budget))
+        row["clock"] = clocks.get((robot, variant), "?")
+        row["verified_spread"] = spread_text(verified_by_repetition(group, budget))
+        if "deadline_hit" in group:
+            row["deadline_hits"] = int(group["deadline_hit"].fillna(False).astype(bool).sum())
         out.append(row)
     summary = pd.DataFrame(out)
     if baseline and "sgm_us" in summary:
@@ -86,7 +104,8 @@ SUMMARY_GLOSSARY: dict[str, tuple[str, str]] = {
     "n": ("", "solves (self-motion: targets swept)"),
     "claimed_pct": ("%", "solves the solver claimed solved"),
     "verified_pct": ("%", "solves the harness verified (FK within tolerance, limits) within "
-                     "the time budget"),
+                     "the time budget (trajectories: over the targets not known to be "
+                     "unreachable)"),
     "false_successes": ("", "claimed solved but not verified (false_pose: pose beyond the "
                         "tolerance; false_limits: beyond a joint limit)"),
     "over_budget": ("", "verified, but slower than the time budget (not counted verified)"),
@@ -101,7 +120,7 @@ SUMMARY_GLOSSARY: dict[str, tuple[str, str]] = {
     "margin_median": ("rad", "median joint-limit margin of verified solutions (distance of "
                       "the closest joint to its nearer limit)"),
     "margin_min": ("rad", "smallest joint-limit margin of verified solutions"),
-    "failures": ("", "trajectory samples not verified"),
+    "failures": ("", "trajectory samples not verified (unreachable targets not counted)"),
     "jump_max": ("rad", "largest per-step joint jump along the path (L∞)"),
     "reference_jump_max": ("rad", "largest step of the generating joint path (joint-space "
                            "paths: a continuous solution exists with steps this small)"),
@@ -117,6 +136,20 @@ SUMMARY_GLOSSARY: dict[str, tuple[str, str]] = {
     "sweep_us": ("µs", "self-motion: median time of one whole sweep"),
     "timing_mode": ("", "blocked (a variant's solves back to back) or interleaved (variants "
                     "take turns per target)"),
+    "clock": ("", "yes: a clock can end the variant's solves with the run's time budget (a "
+              "deadline it honours or its own timeout), so its verified % depends on the "
+              "host's speed and load (marked ⏱ and † elsewhere); no: it cannot; ?: not recorded"),
+    "verified_spread": ("%", "min-max of the repetitions' verified % (several repetitions)"),
+    "deadline_hits": ("", "solves the time budget's deadline stopped"),
+    "unreachable": ("", "trajectory targets no configuration within the joint limits reaches "
+                    "(exact S-R-S geometry), not counted in verified_pct"),
+    "unknown": ("", "trajectory targets whose reachability is not known (not an S-R-S robot, "
+                "no witness); counted in verified_pct"),
+    "verified_all_pct": ("%", "trajectories: verified within the budget over all targets, "
+                         "unreachable ones included"),
+    "verified_unreachable": ("", "answers verified (within the tolerance) on targets "
+                             "classified unreachable: the exact pose lies just beyond reach"),
+    "targets_sha256": ("", "hash of the task's targets on the robot (compare checks it)"),
 }
 """Meaning and unit of every summary column (written into each summary.md)."""
 
@@ -136,11 +169,14 @@ def write_report(run_dir: Path, baseline: str | None = None) -> Path:
     results = Results.read(run_dir)
     frame, meta = results.frame, results.meta
     baseline = baseline or meta.get("baseline")
-    summary = summarize(frame, meta["time_budget_s"], baseline)
+    summary = summarize(frame, meta["time_budget_s"], baseline, meta)
+    hashes = target_hashes(frame)
+    summary["targets_sha256"] = [group_target_hash(hashes, r, t)
+                                 for r, t in zip(summary["robot"], summary["task"])]
     summary.to_csv(run_dir / "summary.csv", index=False)
     from testbed.latex import latex_summary
 
-    (run_dir / "summary.tex").write_text(latex_summary(summary, meta["experiment"]))
+    (run_dir / "summary.tex").write_text(_latex(summary, meta["experiment"], latex_summary))
     figures = _figures(frame, run_dir, meta)
 
     tol = meta["tolerance"]
@@ -164,11 +200,29 @@ def write_report(run_dir: Path, baseline: str | None = None) -> Path:
                    f"{len(meta.get('planned_shards', [])) or '?'} shards"),
         ("wall time", f"{meta['wall_seconds']} s"), ("baseline", baseline or "–"),
     ]
+    header += robot_lines(meta, run_dir)
+    header += host_lines(meta)
     if meta.get("modes_not_supported"):
         header.append(("modes not run", ", ".join(meta["modes_not_supported"])
                        + " (the task kind has no interleaved mode)"))
     lines = [f"# {meta['experiment']}", "", meta.get("description", ""), "",
              "| | |", "|---|---|"] + [f"| {k} | {v} |" for k, v in header]
+    warning = load_warning(meta)
+    if warning:
+        lines += ["", f"**Warning: {warning}.**"]
+    clocked = sorted({v for v, c in zip(summary["variant"], summary.get("clock", []))
+                      if c == "yes"})
+    if clocked:
+        lines += ["", f"**Clock-limited** ({CLOCK_MARK}, column `clock`): "
+                  f"{', '.join(clocked)} — a clock can end their solves (the time budget as a "
+                  "deadline, or the solver's own timeout), so their verified % depends on the "
+                  "host's speed and load; `verified_spread` gives its range over the "
+                  "repetitions, `deadline_hits` the solves the deadline stopped."]
+    if "unreachable" in summary and summary["unreachable"].fillna(0).sum() > 0:
+        lines += ["", "**Unreachable targets** (column `unreachable`: no configuration within "
+                  "the joint limits reaches them, by the S-R-S geometry) are not counted as "
+                  "failures: `verified_pct` is over the other targets, `verified_all_pct` over "
+                  "all; `unknown` targets could not be classified and count in both."]
     lines += ["", f"**Timing rule.** {meta['timing_rule']}", "",
               "Success is verified by the harness (Pinocchio FK of the returned q and the "
               "joint limits), never taken from the solver. Times are µs; `sgm_us` is the "
@@ -218,6 +272,51 @@ def write_report(run_dir: Path, baseline: str | None = None) -> Path:
     return path
 
 
+def robot_lines(meta: dict, run_dir: Path) -> list[tuple[str, str]]:
+    """Header rows: each robot of the run with its source, chain and file hash (and a note
+    when its original file has changed since the run)."""
+    from testbed.robots.identity import changed_note
+
+    out = []
+    for rid, record in (meta.get("robots") or {}).items():
+        source = record.get("builtin") or record.get("path")
+        note = changed_note(record)
+        out.append((f"robot {rid}", f"{source}, {record.get('base')} → {record.get('tip')}, "
+                    f"{record.get('nq')} joints, sha256 {str(record.get('sha256'))[:12]} "
+                    f"(copy: {record.get('copy')})" + (f"; **{note}**" if note else "")))
+    return out
+
+
+def host_lines(meta: dict) -> list[tuple[str, str]]:
+    """Header rows: the host's load average and CPU frequencies at the start and end of each
+    session of the run (:func:`testbed.metadata.host_load`)."""
+    out = []
+    for k, session in enumerate(meta.get("host_load") or []):
+        parts = []
+        for when in ("start", "end"):
+            sample = session.get(when)
+            if not sample:
+                continue
+            load = "/".join(f"{v:g}" for v in sample.get("load_avg") or []) or "?"
+            mhz = sample.get("cpu_mhz")
+            freq = f", {min(mhz)}-{max(mhz)} MHz" if mhz else ""
+            parts.append(f"{when} {load} on {sample.get('cpus_usable')} CPUs{freq}")
+        name = "host load" + (f" (session {k + 1})" if len(meta["host_load"]) > 1 else "")
+        out.append((name, "; ".join(parts) + " (load average 1/5/15 min)"))
+    return out
+
+
+def _latex(summary: pd.DataFrame, experiment: str, render) -> str:
+    """``summary.tex`` with clock-limited variants marked † and a note saying so."""
+    if "clock" not in summary or not (summary["clock"] == "yes").any():
+        return render(summary, experiment)
+    marked = summary.assign(variant=[f"{v} †" if c == "yes" else v
+                                     for v, c in zip(summary["variant"], summary["clock"])])
+    return render(marked, experiment) + ("\\noindent † clock-limited: a clock can end these "
+                                         "solvers' solves, so their success rate depends on "
+                                         "the host's speed and load.\n")
+
+
 def continuity_side_by_side(summary: pd.DataFrame) -> list[str]:
     """Markdown lines: per (robot, trajectory) and solver variant, the largest joint step (rad)
     with the failures in brackets, the generating path's largest step where the path was
@@ -228,14 +327,17 @@ def continuity_side_by_side(summary: pd.DataFrame) -> list[str]:
     if part.empty or part["variant"].nunique() < 2:
         return []
     variants = list(dict.fromkeys(part["variant"]))
-    head = ["robot", "path", "generating", *variants]
+    clocked = set(part.loc[part.get("clock", pd.Series(dtype=str)) == "yes", "variant"]) \
+        if "clock" in part else set()
+    head = ["robot", "path", "generating",
+            *[f"{v} {CLOCK_MARK}" if v in clocked else v for v in variants]]
     lines = ["## Continuity side by side", "",
              "Largest joint step along the path (rad, L∞), failures in brackets; "
              "`generating`: the largest step of the joint path the targets were made from "
              "(a continuous solution exists with steps that small).", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     times = ["", "Time per step (µs, the whole `solve_trajectory` call / n):", "",
-             "| " + " | ".join(["robot", "path", *variants]) + " |",
+             "| " + " | ".join(["robot", "path", *head[3:]]) + " |",
              "|" + "---|" * (len(variants) + 2)]
     for (robot, task), group in part.groupby(["robot", "task"], sort=False):
         by = group.set_index("variant")

@@ -174,3 +174,17 @@ class TaskKind(ABC):
     @abstractmethod
     def summarize(self, group: pd.DataFrame, budget: float) -> dict[str, Any]:
         """Aggregates of one (robot, variant, task, timing mode) group."""
+
+    def verified_counts(self, group: pd.DataFrame, budget: float) -> tuple[int, int]:
+        """(solves that count as verified, solves counted) of a group: the kind's
+        ``verified_pct`` is 100 k / n, and ``compare`` tests exactly these counts. Default:
+        verified within the time budget (``time_ns`` ≤ ``budget``), over every solve."""
+        ok = verified_within_budget(group, budget)
+        return int(ok.sum()), len(group)
+
+
+def verified_within_budget(group: pd.DataFrame, budget: float) -> NDArray[np.bool_]:
+    """Per row: the harness verified the answer and the solve took at most ``budget`` s."""
+    verified = group["verified"].fillna(False).to_numpy(dtype=bool)
+    t = group["time_ns"].to_numpy(dtype=float)
+    return verified & ~(t > budget * 1e9)

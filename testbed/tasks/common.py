@@ -96,15 +96,17 @@ def success_stats(group: Any, budget: float) -> dict[str, Any]:
     """Claimed vs verified success side by side (qpbenchmark's success rate vs correct rate),
     over-budget successes, and false successes by cause (position/rotation beyond the
     tolerance, limits exceeded)."""
+    from testbed.tasks.base import verified_within_budget
+
     claimed = group["claimed_success"].to_numpy(dtype=bool)
     verified = group["verified"].to_numpy(dtype=bool)
-    t = group["time_ns"].to_numpy(dtype=float) / 1e9
-    over = verified & (t > budget)
+    within = verified_within_budget(group, budget)
+    over = verified & ~within
     false = claimed & ~verified
     limits = group["limit_violation"].to_numpy(dtype=float)
     limit_cause = false & (limits > 0) & np.isfinite(limits)
     return {"n": len(group), "claimed_pct": 100 * claimed.mean(),
-            "verified_pct": 100 * (verified & ~over).mean(),
+            "verified_pct": 100 * within.mean(),
             "over_budget": int(over.sum()), "false_successes": int(false.sum()),
             "false_pose": int((false & ~limit_cause).sum()),
             "false_limits": int(limit_cause.sum()),
@@ -140,3 +142,22 @@ def failure_reasons(status: Sequence[str], message: Sequence[str], claimed: Any,
             reason = state
         out[reason] = out.get(reason, 0) + 1
     return dict(sorted(out.items(), key=lambda kv: -kv[1]))
+
+
+def reachability_stats(group: Any, budget: float) -> dict[str, Any]:
+    """Targets by reachability class (:mod:`testbed.tasks.reachability`; rows of runs that
+    predate the column count as unknown): ``unreachable`` and ``unknown`` counts,
+    ``verified_pct`` over the targets not known to be unreachable, ``verified_all_pct`` over
+    all, and ``verified_unreachable``: answers verified (within the tolerance) on targets
+    classified unreachable — an exact pose beyond the boundary by less than the tolerance."""
+    from testbed.tasks.base import verified_within_budget
+
+    classes = group["reachability"].astype(object).where(group["reachability"].notna(),
+                                                         "unknown").to_numpy()
+    within = verified_within_budget(group, budget)
+    unreachable = classes == "unreachable"
+    counted = ~unreachable
+    return {"unreachable": int(unreachable.sum()), "unknown": int((classes == "unknown").sum()),
+            "verified_pct": 100 * within[counted].mean() if counted.any() else np.nan,
+            "verified_all_pct": 100 * within.mean() if len(within) else np.nan,
+            "verified_unreachable": int((within & unreachable).sum())}

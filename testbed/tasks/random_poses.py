@@ -48,9 +48,9 @@ class RandomPoses(TaskKind):
     title = "Random reachable poses"
     interleavable = True
     summary_columns: ClassVar[list[str]] = [
-        "robot", "variant", "task", "timing_mode", "n", "claimed_pct", "verified_pct",
-        "false_successes", "over_budget", "median_us", "p95_us", "p99_us", "spread_us",
-        "sgm_us", "ratio_vs_baseline", "margin_median", "margin_min"]
+        "robot", "variant", "clock", "task", "timing_mode", "n", "claimed_pct", "verified_pct",
+        "verified_spread", "false_successes", "over_budget", "median_us", "p95_us", "p99_us",
+        "spread_us", "sgm_us", "ratio_vs_baseline", "margin_median", "margin_min"]
 
     def build(self, robot: Robot, spec: Any, seed: int) -> TaskInstance:
         targets, qs = random_reachable_targets(robot, spec.n, seed)

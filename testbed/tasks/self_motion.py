@@ -49,7 +49,7 @@ class SelfMotion(TaskKind):
     Spec = SelfMotionSpec
     title = "Self-motion (null-space sweeps)"
     summary_columns: ClassVar[list[str]] = [
-        "robot", "variant", "task", "n", "feasible_pct", "verified_pct", "drift_max_m",
+        "robot", "variant", "clock", "task", "n", "feasible_pct", "verified_pct", "drift_max_m",
         "drift_rot_max_rad", "max_step_rad", "sweep_us"]
 
     def build(self, robot: Robot, spec: Any, seed: int) -> TaskInstance:
@@ -91,6 +91,12 @@ class SelfMotion(TaskKind):
                 "status": np.where(feasible, "solved", "infeasible_psi").tolist(),
                 "claimed_success": feasible, "time_ns": np.repeat(np.asarray(times) // m, m),
                 "step_jump": steps, "message": [""] * len(q), "_targets": index}
+
+    def verified_counts(self, group: pd.DataFrame, budget: float) -> tuple[int, int]:
+        """Verified ψ samples over the feasible ones (no time budget: a sweep is one call)."""
+        feasible = (group["status"] == "solved").to_numpy()
+        verified = group["verified"].fillna(False).to_numpy(dtype=bool)
+        return int((verified & feasible).sum()), int(feasible.sum())
 
     def summarize(self, group: pd.DataFrame, budget: float) -> dict[str, Any]:
         feasible = (group["status"] == "solved").to_numpy()

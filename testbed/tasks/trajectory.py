@@ -27,8 +27,14 @@ from testbed.tasks.base import (
     budget_kwargs,
     gc_paused,
     timed_call,
+    verified_within_budget,
 )
-from testbed.tasks.common import result_columns, success_stats, time_stats
+from testbed.tasks.common import (
+    reachability_stats,
+    result_columns,
+    success_stats,
+    time_stats,
+)
 from testbed.tasks.reachability import (
     UNREACHABLE,
     classify_generated,
@@ -306,7 +312,8 @@ class Trajectory(TaskKind):
     Spec = TrajectorySpec
     title = "Trajectories"
     summary_columns: ClassVar[list[str]] = [
-        "robot", "variant", "task", "n", "verified_pct", "failures", "false_successes",
+        "robot", "variant", "clock", "task", "n", "unreachable", "unknown", "verified_pct",
+        "verified_spread", "failures", "false_successes",
         "median_us", "jump_max", "reference_jump_max", "jump_ratio", "jumps_over",
         "jumps_reported", "elbow_step_max_mm", "psi_step_max", "margin_min"]
 
@@ -448,8 +455,15 @@ class Trajectory(TaskKind):
         cols["min_step"] = np.array([float(i.get("min_step", np.nan)) for i in infos])
         return cols
 
+    def verified_counts(self, group: pd.DataFrame, budget: float) -> tuple[int, int]:
+        """Verified within the budget, over the targets not known to be unreachable."""
+        counted = group["reachability"].astype(object).to_numpy() != "unreachable"
+        ok = verified_within_budget(group, budget) & counted
+        return int(ok.sum()), int(counted.sum())
+
     def summarize(self, group: pd.DataFrame, budget: float) -> dict[str, Any]:
         row = success_stats(group, budget)
+        row.update(reachability_stats(group, budget))
         row.update(time_stats(group, budget))
         verified = group["verified"].to_numpy(dtype=bool)
         margins = group.loc[verified, "margin"]
@@ -458,7 +472,8 @@ class Trajectory(TaskKind):
                    jumps_over=int(group["jump_exceeds"].fillna(False).astype(bool).sum()),
                    elbow_step_max_mm=1e3 * group["elbow_step"].max(),
                    psi_step_max=group["psi_step"].abs().max(),
-                   failures=int((~verified).sum()),
+                   failures=int((~verified & (group["reachability"].astype(object)
+                                               .to_numpy() != "unreachable")).sum()),
                    jumps_reported=int(group["claimed_discontinuity"].fillna(False)
                                       .astype(bool).sum()))
         if group["reference_step"].notna().any():
