@@ -3,14 +3,16 @@ the pydantic models themselves, so it cannot drift from what the loader accepts.
 
 from __future__ import annotations
 
-from typing import Any
+import types
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
 
 EXAMPLE = '''name = "random_poses"            # names result files: letters, digits, ._-
 description = "what the run is for"
-robots = ["nero", "iiwa14"]      # built-in names or URDF paths
+robots = ["nero", "iiwa14",      # built-in names, URDF paths (relative to this file) or tables
+          { urdf = "arms/sawyer.urdf", base = "base", tip = "right_hand", name = "sawyer" }]
 tolerance = "default"            # 1e-5 m, 1e-4 rad, limits ±1e-9 rad
 time_budget = 0.05               # s per solve, a deadline for every solver that takes one
 repetitions = 3
@@ -43,8 +45,29 @@ n = 200
 
 
 def _type_name(annotation: Any) -> str:
-    text = str(annotation).replace("typing.", "").replace("<class '", "").replace("'>", "")
-    return text.replace("Annotated[", "").replace("NoneType", "None")
+    """A type as a reader writes it: ``list[float]``, ``str | None``, ``'xy' | 'yz'``,
+    ``table`` for a nested model (``Annotated`` constraints are shown in the meaning)."""
+    origin, args = get_origin(annotation), get_args(annotation)
+    if origin is Annotated:
+        return _type_name(args[0])
+    if origin is Union or origin is types.UnionType:
+        names = [_type_name(a) for a in args if a is not type(None)]
+        if all(isinstance(a, type) and issubclass(a, BaseModel) for a in args):
+            return "table (by `kind`)"
+        return " | ".join(dict.fromkeys(names)) + (" | None" if type(None) in args else "")
+    if origin is Literal:
+        return " | ".join(repr(a) for a in args)
+    if origin in (list, tuple, set):
+        return f"{origin.__name__}[{', '.join(_type_name(a) for a in args)}]"
+    if origin is dict:
+        return f"dict[{', '.join(_type_name(a) for a in args)}]"
+    if annotation is Any:
+        return "any"
+    if annotation is type(None):
+        return "None"
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return "table"
+    return getattr(annotation, "__name__", str(annotation))
 
 
 def _default(field: Any) -> str:
@@ -60,8 +83,6 @@ def model_table(model: type[BaseModel]) -> list[str]:
     rows = ["| key | type | default | meaning |", "|---|---|---|---|"]
     for name, field in model.model_fields.items():
         kind = _type_name(field.annotation)
-        if len(kind) > 60:
-            kind = kind[:57] + "..."
         meaning = (field.description or "").replace("|", "\\|")
         signs = {"Ge": ("≥", "ge"), "Gt": (">", "gt"), "Le": ("≤", "le"), "Lt": ("<", "lt")}
         bounds = [f"{signs[type(m).__name__][0]} {getattr(m, signs[type(m).__name__][1]):g}"
@@ -75,7 +96,7 @@ def model_table(model: type[BaseModel]) -> list[str]:
 
 def config_reference() -> str:
     """The whole reference as Markdown."""
-    from testbed.config import ExperimentConfig, SolverSpec
+    from testbed.config import ExperimentConfig, RobotSpec, SolverSpec
     from testbed.tasks import task_kinds
 
     lines = ["# Experiment configs", "",
@@ -88,6 +109,13 @@ def config_reference() -> str:
     lines += ["", "## `[[solvers]]`", "", "Options are each solver's own: `ik-testbed list "
               "--solver NAME` shows them with defaults and bounds.", ""]
     lines += model_table(SolverSpec)
+    lines += ["", "## Robots as tables", "", "An entry of `robots` is a built-in name, a URDF "
+              "path, or a table with these keys (a URDF with a gripper or several leaf links "
+              "needs its `tip`). Every robot gets a unique id, the `robot` column of its rows: "
+              "the `name`, else the built-in name or the file's stem; equal ids are told apart "
+              "(the file's folder in front, then its tip behind) or refused naming both "
+              "(`docs/runs.md`).", ""]
+    lines += model_table(RobotSpec)
     for kind, plugin in task_kinds().items():
         doc = " ".join((plugin.Spec.__doc__ or "").split())
         lines += ["", f"## `[[tasks]]` with `kind = \"{kind}\"`", "", doc, ""]

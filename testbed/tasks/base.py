@@ -56,7 +56,8 @@ class TaskSpec(Strict):
 
     name: Name
     robots: list[str] | None = Field(None, min_length=1,
-                                     description="robots the task is for (default: all)")
+                                     description="robots the task is for, by id or as "
+                                     "`robots` names them (default: all)")
 
 
 @dataclass
