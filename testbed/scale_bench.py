@@ -10,15 +10,14 @@ Three measurements, each in fresh processes:
 3. a config of every solver (default ``experiments/random_poses.toml`` limited to one robot,
    one repetition and the blocked mode): serial and with N workers.
 
-Peak RSS is the largest resident set of any process of the run (``ru_maxrss`` of the waited-for
-descendants), not a sum over processes.
+Peak RSS is each run's own: the largest resident set of the run's process or of any process it
+waited for (``ru_maxrss`` that ``os.wait4`` returns for that child), not a sum over processes.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -53,18 +52,30 @@ def ceiling(processes: int, loops: int = 20_000_000) -> dict[str, float]:
     return {"one_s": one, "many_s": many, "speedup": processes * one / many}
 
 
+def child_usage(command: list[str], env: dict[str, str] | None = None
+                ) -> tuple[float, float, int, str]:
+    """(wall s, peak RSS MB, exit code, stderr) of one child process. The peak is the child's
+    own ``ru_maxrss`` from ``os.wait4``: the largest resident set of the child or of any
+    descendant it waited for (e.g. Dask workers), not ``RUSAGE_CHILDREN``, which keeps the
+    largest child this process ever waited for."""
+    with tempfile.TemporaryFile() as err:
+        start = time.perf_counter()
+        proc = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=err)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - start
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        text = err.read().decode(errors="replace")
+    return wall, usage.ru_maxrss / 1024, proc.returncode, text
+
+
 def _timed_run(args: list[str]) -> dict[str, Any]:
-    """Wall time and peak RSS (MB) of ``ik-testbed ARGS`` in a child process."""
+    """Wall time and peak RSS (MB, :func:`child_usage`) of ``ik-testbed ARGS``."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    start = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "testbed", *args], env=env,
-                          capture_output=True, text=True)
-    wall = time.perf_counter() - start
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    if proc.returncode != 0:
-        raise TestbedError(f"ik-testbed {' '.join(args)} failed: {proc.stderr[-800:]}")
-    return {"wall_s": wall, "peak_rss_mb": max(peak, before) / 1024}
+    wall, peak, code, err = child_usage([sys.executable, "-m", "testbed", *args], env)
+    if code != 0:
+        raise TestbedError(f"ik-testbed {' '.join(args)} failed: {err[-800:]}")
+    return {"wall_s": wall, "peak_rss_mb": peak}
 
 
 def bare_arm_angle(n: int) -> float:
