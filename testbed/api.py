@@ -29,12 +29,13 @@ def run(config: str | Path | Any, out: str | Path, *, workers: int = 0,
     ``config`` is a TOML path, an :class:`~testbed.config.ExperimentConfig` or a dict of the
     same keys. ``out`` is the run directory (refused if non-empty unless ``resume`` or
     ``force``). ``workers`` > 0 runs on a local Dask cluster of that many processes,
-    ``scheduler`` on an existing one. ``robots`` / ``solvers`` (solver or variant names) /
-    ``tasks`` limit the run to a subset of the config. Errors are
+    ``scheduler`` on an existing one. ``robots`` (ids or the config's entries) / ``solvers``
+    (variants, solver names or labels: those select all their variants) / ``tasks`` limit the
+    run to a subset of the config. Errors are
     :class:`~testbed.errors.TestbedError` subclasses naming the key or argument.
     """
     from testbed.config import ExperimentConfig, load_config, validate_for_robots
-    from testbed.runner import run_experiment
+    from testbed.runner import run_experiment, selected
 
     if isinstance(config, (str, Path)):
         cfg, text, digest = load_config(config)
@@ -44,6 +45,7 @@ def run(config: str | Path | Any, out: str | Path, *, workers: int = 0,
         validate_for_robots(cfg)
         text = cfg.model_dump_json(indent=1)
         digest = hashlib.sha256(text.encode()).hexdigest()
+    selected(cfg, robots, solvers, tasks, ("robots=", "solvers=", "tasks="))  # names checked
     run_experiment(cfg, Path(out), text, digest, progress=progress, resume=resume,
                    force=force, workers=workers, scheduler=scheduler, robots=robots,
                    variants=solvers, tasks=tasks)

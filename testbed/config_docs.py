@@ -20,7 +20,7 @@ resample = false                 # repetitions time the same targets again
 timing = ["blocked", "interleaved"]
 chunk_size = 1000                # targets per shard (saved / resumed / distributed unit)
 seed = 2026
-baseline = "dls"
+baseline = "dls[restarts=0]"     # a variant (a list of options names each)
 
 [[solvers]]
 name = "arm_angle"

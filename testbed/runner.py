@@ -115,33 +115,34 @@ def _shard_id(robot: str, task: str, mode: str, rep: int, start: int, stop: int,
 
 
 def selected(config: ExperimentConfig, robots: Iterable[str] | None = None,
-             variants: Iterable[str] | None = None, tasks: Iterable[str] | None = None
+             variants: Iterable[str] | None = None, tasks: Iterable[str] | None = None,
+             arguments: tuple[str, str, str] = ("--robot", "--solver", "--task")
              ) -> tuple[list[str], list[str], list[str]]:
     """The robot ids, variants and task names of ``config`` a run is limited to (all by
-    default; a robot may be given by id or as the config names it; TestbedError naming an
-    unknown one)."""
+    default). A robot may be given by id or as the config names it; a solver by variant, by
+    solver name or by its ``label`` (both select all its variants). TestbedError naming the
+    argument (``arguments``: how the caller calls them) and an unknown value."""
     refs = config.robot_refs()
     names = {"robot": [r.id for r in refs], "solver": [v for v, _, _ in config.variants()],
              "task": list(dict.fromkeys(t.name for t in config.tasks))}
     chosen = {}
-    for key, given in (("robot", robots), ("solver", variants), ("task", tasks)):
+    for key, given, argument in zip(("robot", "solver", "task"), (robots, variants, tasks),
+                                    arguments):
         if not given:
             chosen[key] = names[key]
             continue
         given = list(given)
-        if key == "solver":  # a solver name selects all its variants
-            solver_of = {v: s for v, s, _ in config.variants()}
-            picked = [v for v in names[key] if v in given or solver_of[v] in given]
-            unknown = [g for g in given if g not in names[key] and g not in solver_of.values()]
+        if key == "solver":  # a solver name or label selects all its variants
+            aliases = {v: {v, spec.name, spec.label or spec.name}
+                       for spec in config.solvers for v, _ in spec.variants()}
         elif key == "robot":  # an id, or the entry as the config gives it
             aliases = {r.id: {r.id, r.entry, r.path, r.builtin} for r in refs}
-            picked = [n for n in names[key] if aliases[n] & set(given)]
-            unknown = [g for g in given if not any(g in a for a in aliases.values())]
         else:
-            picked = [n for n in names[key] if n in given]
-            unknown = [g for g in given if g not in names[key]]
+            aliases = {n: {n} for n in names[key]}
+        picked = [n for n in names[key] if aliases[n] & set(given)]
+        unknown = [g for g in given if not any(g in a for a in aliases.values())]
         if unknown:
-            raise TestbedError(f"--{key} {unknown[0]!r}: not in the config; its {key}s: "
+            raise TestbedError(f"{argument} {unknown[0]!r}: not in the config; its {key}s: "
                                f"{', '.join(names[key])}")
         chosen[key] = picked
     return chosen["robot"], chosen["solver"], chosen["task"]

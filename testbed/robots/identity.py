@@ -121,15 +121,12 @@ def assign_ids(refs: list[RobotRef]) -> list[RobotRef]:
     ids = [r.id for r in refs]
     for step in ("folder", "tip"):
         for where in _collisions(ids).values():
-            for i in where:
-                ref = refs[i]
-                if ref.named or (ref.builtin is not None and step == "folder"):
-                    continue
-                if step == "folder":
-                    folder = Path(ref.path).parent.name
-                    ids[i] = safe_name(f"{folder}-{ids[i]}") if folder else ids[i]
-                else:
-                    ids[i] = safe_name(f"{ids[i]}-{ref.links()[1] or 'tip'}")
+            changed = {i: _told_apart(refs[i], ids[i], step) for i in where
+                       if not refs[i].named and not (refs[i].builtin and step == "folder")}
+            after = [changed.get(i, ids[i]) for i in where]
+            if len(set(after)) > len({ids[i] for i in where}):  # only if it tells them apart
+                for i, new in changed.items():
+                    ids[i] = new
     clashes = _collisions(ids)
     if clashes:
         rid, where = next(iter(clashes.items()))
@@ -138,6 +135,14 @@ def assign_ids(refs: list[RobotRef]) -> list[RobotRef]:
             f"{first.label} and {second.label} have the same robot id {rid!r}; give one a "
             "name, e.g. { urdf = \"...\", name = \"other\" }")
     return [replace(r, id=i) for r, i in zip(refs, ids)]
+
+
+def _told_apart(ref: RobotRef, rid: str, step: str) -> str:
+    """``rid`` with the file's folder in front (``step`` "folder") or its tip link behind."""
+    if step == "folder":
+        folder = Path(ref.path).parent.name
+        return safe_name(f"{folder}-{rid}") if folder else rid
+    return safe_name(f"{rid}-{ref.links()[1] or 'tip'}")
 
 
 def make_ref(index: int, entry: str, *, builtin: str | None = None, urdf: str | Path | None

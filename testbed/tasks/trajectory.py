@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import time
 import warnings
 from typing import Annotated, Any, ClassVar, Literal
@@ -169,6 +170,7 @@ def _wrist_distance(helper: Any, q: Any) -> float:
     return float(np.linalg.norm(pose[:3, :3] @ geo.wrist_in_tip + pose[:3, 3] - geo.shoulder))
 
 
+@functools.lru_cache(maxsize=16)
 def _reach(helper: Any) -> tuple[float, float]:
     """(smallest, largest) |SW| the elbow makes within joint 4's limits (m): the elbow law
     |SW|² = K − 2|s⊥||w⊥|cos(q4 + β) grows towards the straight elbow q4_straight."""
