@@ -103,7 +103,9 @@ class _Run:
     def __init__(self, path: str | Path) -> None:
         results = Results.read(path)
         self.frame, self.meta = results.frame, results.meta
-        self.budget = float(self.meta.get("time_budget_s", np.inf))
+        given = self.meta.get("time_budget_s")
+        self.budget: float | None = float(given) if given is not None else None
+        """The run's time budget (s); None when its metadata does not say (a bare table)."""
         self.resample = bool(self.meta.get("resample", False))
         self.times = _per_repetition_times(self.frame)
         self.hashes = target_hashes(self.frame)
@@ -144,8 +146,10 @@ def compare_runs(dir_a: str | Path, dir_b: str | Path, time_tolerance: float = 0
 def _verified_flags(row: dict[str, Any], a: _Run, b: _Run, key: tuple, alpha: float
                     ) -> list[str]:
     """Fill the verified columns of ``row``; the flags of the verified % (module docstring)."""
-    reps_a = verified_by_repetition(a.groups[key], a.budget)
-    reps_b = verified_by_repetition(b.groups[key], b.budget)
+    fallback = a.budget if a.budget is not None else b.budget
+    fallback = np.inf if fallback is None else fallback  # neither run says: no budget
+    reps_a = verified_by_repetition(a.groups[key], fallback if a.budget is None else a.budget)
+    reps_b = verified_by_repetition(b.groups[key], fallback if b.budget is None else b.budget)
     (k_a, n_a), (k_b, n_b) = _pooled(reps_a, a.resample), _pooled(reps_b, b.resample)
     if not n_a or not n_b:
         return []
@@ -160,7 +164,7 @@ def _verified_flags(row: dict[str, Any], a: _Run, b: _Run, key: tuple, alpha: fl
         what = "drop" if vb < va else "gain"
         flags.append(f"verified {what} {va:.2f}% → {vb:.2f}% (p = {p:.2g} < {alpha:g}, "
                      f"beyond A's repetition spread {spread:.2f})")
-    if a.budget != b.budget:
+    if a.budget is not None and b.budget is not None and a.budget != b.budget:
         flags.append(f"time budget differs ({a.budget:g} → {b.budget:g} s)")
     return flags
 
