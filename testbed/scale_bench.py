@@ -10,8 +10,8 @@ Three measurements, each in fresh processes:
 3. a config of every solver (default ``experiments/random_poses.toml`` limited to one robot,
    one repetition and the blocked mode): serial and with N workers.
 
-Peak RSS is each run's own: the largest resident set of the run's process or of any process it
-waited for (``ru_maxrss`` that ``os.wait4`` returns for that child), not a sum over processes.
+Peak RSS is each run's own: the largest peak resident set (``VmHWM``) of the run's process or
+of any process below it, polled while it runs (:func:`child_usage`), not a sum over processes.
 """
 
 from __future__ import annotations
@@ -52,21 +52,67 @@ def ceiling(processes: int, loops: int = 20_000_000) -> dict[str, float]:
     return {"one_s": one, "many_s": many, "speedup": processes * one / many}
 
 
-def child_usage(command: list[str], env: dict[str, str] | None = None
+def _descendants(root: int) -> list[int]:
+    """``root`` and every process below it (from ``/proc/*/stat``)."""
+    parents: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        ppid = int(stat[stat.rindex(")") + 2:].split()[1])
+        parents.setdefault(ppid, []).append(int(entry.name))
+    out, todo = [], [root]
+    while todo:
+        pid = todo.pop()
+        out.append(pid)
+        todo += parents.get(pid, [])
+    return out
+
+
+def _high_water_kb(pid: int) -> int | None:
+    """``VmHWM`` of a process (kB): the peak resident set of its current program."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    except (OSError, ValueError):
+        return None
+    return None
+
+
+def child_usage(command: list[str], env: dict[str, str] | None = None, period: float = 0.05
                 ) -> tuple[float, float, int, str]:
-    """(wall s, peak RSS MB, exit code, stderr) of one child process. The peak is the child's
-    own ``ru_maxrss`` from ``os.wait4``: the largest resident set of the child or of any
-    descendant it waited for (e.g. Dask workers), not ``RUSAGE_CHILDREN``, which keeps the
-    largest child this process ever waited for."""
+    """(wall s, peak RSS MB, exit code, stderr) of one child process and its descendants.
+
+    The peak is the largest ``VmHWM`` (the peak resident set of a process's current program,
+    from ``/proc/<pid>/status``) of the child and of every process below it (Dask workers),
+    polled every ``period`` s until the child exits. Neither ``RUSAGE_CHILDREN`` (the largest
+    child this process ever waited for) nor the ``ru_maxrss`` of ``os.wait4`` (which starts
+    from the forking parent's own peak on Linux) is the child's own figure. Without ``/proc``
+    the ``os.wait4`` figure is returned."""
+    peaks: dict[int, int] = {}
     with tempfile.TemporaryFile() as err:
         start = time.perf_counter()
         proc = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=err)
-        _, status, usage = os.wait4(proc.pid, 0)
+        while True:
+            if Path("/proc").is_dir():
+                for pid in _descendants(proc.pid):
+                    value = _high_water_kb(pid)
+                    if value is not None:
+                        peaks[pid] = max(peaks.get(pid, 0), value)
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                break
+            time.sleep(period)
         wall = time.perf_counter() - start
         proc.returncode = os.waitstatus_to_exitcode(status)
         err.seek(0)
         text = err.read().decode(errors="replace")
-    return wall, usage.ru_maxrss / 1024, proc.returncode, text
+    peak_kb = max(peaks.values()) if peaks else usage.ru_maxrss
+    return wall, peak_kb / 1024, proc.returncode, text
 
 
 def _timed_run(args: list[str]) -> dict[str, Any]:
