@@ -106,7 +106,8 @@ def _load_robot(name: str, base: str | None = None, tip: str | None = None) -> A
         return load_robot(name, base=base, tip=tip)
     except TestbedError as exc:
         shown = name if len(name) <= 60 else f"{name[:40]}... ({len(name)} characters)"
-        raise UsageError(f"--robot: {str(exc).replace(name, shown)}") from None
+        which = "--robot" if base is None and tip is None else "--robot/--base/--tip"
+        raise UsageError(f"{which}: {str(exc).replace(name, shown)}") from None
 
 
 def _make(name: str, robot: Any, argument: str = "--robot", **options: Any) -> Any:

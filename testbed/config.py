@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import re
 import sys
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -173,10 +174,10 @@ def robot_refs(robots: list[str | RobotSpec], config_dir: Path | None = None,
                 path = config_dir / path
             if check_files and not _is_file(str(path)):
                 short = shown if len(shown) <= 60 else shown[:57] + "..."
-                where = f" (paths are relative to the config's folder {config_dir})" \
+                where = f"; paths are relative to the config's folder {config_dir}" \
                     if config_dir is not None and not Path(spec.urdf).is_absolute() else ""
-                raise ValueError(f"[{i}]: unknown robot {short!r} (not a built-in name nor a "
-                                 f"URDF file{where}); built-in: {', '.join(robot_names())}")
+                raise ValueError(f"[{i}]: unknown robot {short!r}: not a built-in name nor a "
+                                 f"URDF file{where}; built-in: {', '.join(robot_names())}")
         try:
             refs.append(make_ref(i, shown, builtin=spec.builtin, urdf=path, name=spec.name,
                                  base=spec.base, tip=spec.tip,
@@ -367,18 +368,24 @@ def _is_file(name: str) -> bool:
 def _describe(error: ValidationError) -> str:
     lines = []
     tags = set(task_kinds())
-    for item in error.errors():
+    items = error.errors()
+    for item in items:
+        loc = item["loc"]
+        if loc and loc[-1] == "str" and any(other["loc"][:len(loc) - 1] == loc[:-1]
+                                            and other["loc"] != loc for other in items):
+            continue  # a table entry's errors say more than "not a string" does
         key = ""
-        for part in item["loc"]:
+        for part in loc:
             if isinstance(part, int):
                 key += f"[{part}]"
             elif part not in tags and not str(part).startswith(("list[", "function-")):
                 key += f".{part}" if key else str(part)
         key = key or "(top level)"
         message = item["msg"].removeprefix("Value error, ")
-        if message.startswith("[") and "]: " in message:  # an entry of a list, e.g. robots[1]
-            index, message = message.split(": ", 1)
-            key += index
+        entry = re.match(r"^(\[\d+\][\w.]*): ", message)  # an entry of a list: robots[1]
+        if entry:
+            key += entry.group(1)
+            message = message[entry.end():]
         if item["type"] == "extra_forbidden":
             message = "unknown key"
         elif item["type"] == "literal_error" and "expected" in item.get("ctx", {}):
