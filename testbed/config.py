@@ -158,7 +158,8 @@ def robot_refs(robots: list[str | RobotSpec], config_dir: Path | None = None,
     """The :class:`~testbed.robots.identity.RobotRef` of every robot entry, ids unique
     (:func:`testbed.robots.identity.assign_ids`); relative URDF paths are resolved against
     ``config_dir`` (default: the working directory), and (``check_files``) must be files.
-    ValueError naming the entry otherwise."""
+    :class:`ConfigError` (a ValueError, so validators report it) naming the entry
+    otherwise."""
     from testbed.robots import robot_names
     from testbed.robots.identity import RobotIdentityError, assign_ids, make_ref
 
@@ -176,18 +177,18 @@ def robot_refs(robots: list[str | RobotSpec], config_dir: Path | None = None,
                 short = shown if len(shown) <= 60 else shown[:57] + "..."
                 where = f"; paths are relative to the config's folder {config_dir}" \
                     if config_dir is not None and not Path(spec.urdf).is_absolute() else ""
-                raise ValueError(f"[{i}]: unknown robot {short!r}: not a built-in name nor a "
+                raise ConfigError(f"[{i}]: unknown robot {short!r}: not a built-in name nor a "
                                  f"URDF file{where}; built-in: {', '.join(robot_names())}")
         try:
             refs.append(make_ref(i, shown, builtin=spec.builtin, urdf=path, name=spec.name,
                                  base=spec.base, tip=spec.tip,
                                  axis_tolerance=spec.axis_tolerance))
         except TestbedError as exc:
-            raise ValueError(f"[{i}]: {exc}") from None
+            raise ConfigError(f"[{i}]: {exc}") from None
     try:
         return assign_ids(refs)
     except RobotIdentityError as exc:
-        raise ValueError(str(exc)) from None
+        raise ConfigError(str(exc)) from None
 
 
 RandomPosesTask = RandomPosesSpec
