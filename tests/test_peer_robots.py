@@ -81,3 +81,9 @@ n = 5
     frame = testbed.run(config, out=tmp_path / "run").frame
     assert list(frame["status"]) == ["refused"]
     assert "frames named 'right_hand'" in frame["message"].iloc[0]
+
+
+def test_the_sawyer_like_fixture_is_current():
+    from tests.gripper_arm import PATH, urdf_text
+
+    assert PATH.read_text() == urdf_text(), "regenerate: python -m tests.gripper_arm"
