@@ -23,6 +23,7 @@ from testbed.tasks.base import (
     timed_call,
 )
 from testbed.tasks.common import result_columns, success_stats, time_stats
+from testbed.tasks.reachability import all_reachable
 
 
 class RandomPosesSpec(TaskSpec):
@@ -47,9 +48,9 @@ class RandomPoses(TaskKind):
     title = "Random reachable poses"
     interleavable = True
     summary_columns: ClassVar[list[str]] = [
-        "robot", "variant", "task", "timing_mode", "n", "claimed_pct", "verified_pct",
-        "false_successes", "over_budget", "median_us", "p95_us", "p99_us", "spread_us",
-        "sgm_us", "ratio_vs_baseline", "margin_median", "margin_min"]
+        "robot", "variant", "clock", "task", "timing_mode", "n", "claimed_pct", "verified_pct",
+        "verified_spread", "false_successes", "over_budget", "median_us", "p95_us", "p99_us",
+        "spread_us", "sgm_us", "ratio_vs_baseline", "margin_median", "margin_min"]
 
     def build(self, robot: Robot, spec: Any, seed: int) -> TaskInstance:
         targets, qs = random_reachable_targets(robot, spec.n, seed)
@@ -60,7 +61,8 @@ class RandomPoses(TaskKind):
             seeds = robot.random_q(rng, spec.n)
         else:
             seeds = np.clip(qs + rng.normal(0.0, spec.sigma, qs.shape), robot.lower, robot.upper)
-        return TaskInstance(spec.name, self.kind, targets, seed, seeds=seeds)
+        return TaskInstance(spec.name, self.kind, targets, seed, seeds=seeds,
+                            reachability=all_reachable(spec.n))
 
     def run(self, solver: Any, inst: TaskInstance, span: tuple[int, int], ctx: RunContext
             ) -> dict[str, Any]:

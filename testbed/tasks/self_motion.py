@@ -21,6 +21,7 @@ from testbed.tasks.base import (
     TaskKind,
     TaskSpec,
 )
+from testbed.tasks.reachability import all_reachable
 
 
 class SelfMotionSpec(TaskSpec):
@@ -48,13 +49,14 @@ class SelfMotion(TaskKind):
     Spec = SelfMotionSpec
     title = "Self-motion (null-space sweeps)"
     summary_columns: ClassVar[list[str]] = [
-        "robot", "variant", "task", "n", "feasible_pct", "verified_pct", "drift_max_m",
+        "robot", "variant", "clock", "task", "n", "feasible_pct", "verified_pct", "drift_max_m",
         "drift_rot_max_rad", "max_step_rad", "sweep_us"]
 
     def build(self, robot: Robot, spec: Any, seed: int) -> TaskInstance:
         targets, _ = random_reachable_targets(robot, spec.n, seed)
         return TaskInstance(spec.name, self.kind, targets, seed,
-                            extra={"psis": np.linspace(-np.pi, np.pi, spec.n_psi)})
+                            extra={"psis": np.linspace(-np.pi, np.pi, spec.n_psi)},
+                            reachability=all_reachable(spec.n))
 
     def chunks(self, spec: Any, chunk_size: int) -> list[tuple[int, int]]:
         per = max(1, chunk_size // spec.n_psi)  # chunk_size counts sweep points
@@ -89,6 +91,12 @@ class SelfMotion(TaskKind):
                 "status": np.where(feasible, "solved", "infeasible_psi").tolist(),
                 "claimed_success": feasible, "time_ns": np.repeat(np.asarray(times) // m, m),
                 "step_jump": steps, "message": [""] * len(q), "_targets": index}
+
+    def verified_counts(self, group: pd.DataFrame, budget: float) -> tuple[int, int]:
+        """Verified ψ samples over the feasible ones (no time budget: a sweep is one call)."""
+        feasible = (group["status"] == "solved").to_numpy()
+        verified = group["verified"].fillna(False).to_numpy(dtype=bool)
+        return int((verified & feasible).sum()), int(feasible.sum())
 
     def summarize(self, group: pd.DataFrame, budget: float) -> dict[str, Any]:
         feasible = (group["status"] == "solved").to_numpy()
