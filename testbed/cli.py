@@ -308,19 +308,28 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _self_motion_sweep(args: argparse.Namespace) -> tuple[Any, Any, Any]:
+    """(robot, target, joints (721, nq)) of ``--self-motion``: ψ swept over [−π, π] for a
+    random target of ``--robot`` (seed ``--seed``) on the branch of its sampled joints."""
+    from testbed import random_reachable_targets
+
+    if args.run_dir or args.variant or args.task:
+        raise UsageError("--self-motion sweeps a random target of --robot: give no RUN_DIR, "
+                         "--variant or --task with it")
+    robot = _load_robot(args.robot)
+    solver = _make("arm_angle", robot)
+    targets, qs = random_reachable_targets(robot, 1, seed=args.seed)
+    path = solver.self_motion(targets[0], np.linspace(-np.pi, np.pi, 721),
+                              solver.branch_of(qs[0]))
+    return robot, targets[0], path
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from testbed import load_robot, random_reachable_targets
+    from testbed import load_robot
     from testbed.simulate import render_path, trajectory_path
 
     if args.self_motion:
-        if args.run_dir or args.variant or args.task:
-            raise UsageError("--self-motion sweeps a random target of --robot: give no RUN_DIR, "
-                             "--variant or --task with it")
-        robot = _load_robot(args.robot)
-        solver = _make("arm_angle", robot)
-        targets, qs = random_reachable_targets(robot, 1, seed=args.seed)
-        path = solver.self_motion(targets[0], np.linspace(-np.pi, np.pi, 721),
-                                  solver.branch_of(qs[0]))
+        robot, _, path = _self_motion_sweep(args)
         name, title = f"{robot.name}_self_motion", f"{robot.name} null-space sweep (ψ)"
     else:
         if not args.run_dir:
@@ -337,16 +346,19 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_bag(args: argparse.Namespace) -> int:
-    from testbed import load_robot
-    from testbed.bag import export_bag
-    from testbed.simulate import trajectory_path
+    from testbed.bag import export_bag, run_track
 
-    robot_name, variant, task, path = trajectory_path(_run_dir(args.run_dir), args.variant,
-                                                      args.task)
-    robot = load_robot(robot_name)
+    if args.self_motion:
+        robot, target, path = _self_motion_sweep(args)
+        targets, what = np.repeat(target[None], len(path), axis=0), \
+            f"{robot.name} null-space sweep, seed {args.seed}"
+    else:
+        if not args.run_dir:
+            raise UsageError("give a run directory (RUN_DIR) or --self-motion")
+        robot, path, targets, what = run_track(_run_dir(args.run_dir), args.variant, args.task)
     out = _writable_file(args.out, "OUT")
-    folder = export_bag(out, list(robot.joint_names), path, args.period, robot.base)
-    print(f"wrote {folder} ({robot_name} {task} {variant}, topic /joint_states)")
+    summary = export_bag(out, robot, path, args.period, targets)
+    print(f"wrote {summary.folder} ({what}): {summary.describe()}")
     return 0
 
 
@@ -486,13 +498,17 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", default="results/simulate", help="output directory of the GIF")
     sim.add_argument("--renderer", choices=["auto", "mujoco", "matplotlib"], default="auto",
                      help="auto: MuJoCo when it can render here, else matplotlib")
-    bag = command("export-bag", "a run's joint path as a ROS 2 bag (MCAP)", _cmd_export_bag)
-    bag.add_argument("run_dir", help="run directory (trials.parquet, metadata.json)")
+    bag = command("export-bag", "a run's joint path or a null-space sweep as a ROS 2 bag (MCAP) "
+                  "with the robot, /tf and arm-angle markers (docs/ros.md)", _cmd_export_bag)
+    bag.add_argument("run_dir", nargs="?", help="run directory (trials.parquet, metadata.json)")
     bag.add_argument("out", help="OUT.mcap: writes the rosbag2 folder OUT/ with OUT.mcap")
     bag.add_argument("--variant", help="solver variant to export (default: first)")
-    bag.add_argument("--task", help="trajectory task to export (default: first)")
-    bag.add_argument("--period", type=_float_in(0.0, 3600.0), default=1e-3,
-                     help="s between messages")
+    bag.add_argument("--task", help="trajectory or self-motion task to export (default: first)")
+    bag.add_argument("--self-motion", action="store_true", help="sweep ψ for a random target")
+    bag.add_argument("--robot", default="nero", help="robot of --self-motion (name or URDF)")
+    bag.add_argument("--seed", type=_SEED, default=0, help="seed of the --self-motion target")
+    bag.add_argument("--period", type=_float_in(0.0, 3600.0), default=0.02,
+                     help="s between frames (default 0.02: a 721-frame sweep plays in 14 s)")
     ros = command("ros-node", "ROS 2 IK node (target_pose, arm_angle → joint_states)",
                   _cmd_ros_node)
     ros.add_argument("--robot", default="nero", help="built-in robot name or URDF path")

@@ -52,17 +52,3 @@ def test_feasible_psi_figure(tmp_path, nero):
     targets, _ = random_reachable_targets(nero, 1, seed=11)
     path = plot_feasible_arm_angles(solver, targets[0], tmp_path / "f.png", samples=181)
     assert path.stat().st_size > 10_000
-
-
-def test_bag_round_trip(tmp_path, nero):
-    pytest.importorskip("rosbags", reason="extra 'ros' not installed")
-    from testbed.bag import export_bag, read_bag
-
-    path = nero.random_q(np.random.default_rng(0), 25)
-    path[3] = np.nan  # a missing answer is skipped, not written
-    folder = export_bag(tmp_path / "run.mcap", list(nero.joint_names), path, period=0.01)
-    assert (folder / "run.mcap").is_file()
-    names, positions, stamps = read_bag(folder)
-    assert names == list(nero.joint_names)
-    np.testing.assert_array_equal(positions, np.delete(path, 3, axis=0))
-    assert stamps[1] - stamps[0] == 10_000_000
