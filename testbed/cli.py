@@ -383,7 +383,10 @@ def _cmd_ros_node(args: argparse.Namespace) -> int:
     except TestbedError as exc:
         raise UsageError(f"--solver: {exc}") from None
     _make(args.solver, robot, "--solver/--option", **options)  # refused before ROS starts
-    run_node(args.robot, args.solver, options)
+    parameters = {key: value for key, value in (
+        ("time_budget", args.time_budget), ("target_rate", args.target_rate),
+        ("publish_rate", args.publish_rate)) if value is not None}
+    run_node(args.robot, args.solver, options, parameters)
     return 0
 
 
@@ -509,11 +512,18 @@ def build_parser() -> argparse.ArgumentParser:
     bag.add_argument("--seed", type=_SEED, default=0, help="seed of the --self-motion target")
     bag.add_argument("--period", type=_float_in(0.0, 3600.0), default=0.02,
                      help="s between frames (default 0.02: a 721-frame sweep plays in 14 s)")
-    ros = command("ros-node", "ROS 2 IK node (target_pose, arm_angle → joint_states)",
-                  _cmd_ros_node)
+    ros = command("ros-node", "ROS 2 IK node (target_pose, arm_angle → joint_states, "
+                  "robot_description; docs/ros.md)", _cmd_ros_node)
     ros.add_argument("--robot", default="nero", help="built-in robot name or URDF path")
     ros.add_argument("--solver", default="arm_angle", help="registered solver name")
     ros.add_argument("--option", action="append", help="solver option KEY=VALUE (repeatable)")
+    ros.add_argument("--target-rate", type=_float_in(0.0, 1e6),
+                     help="expected target_pose rate, Hz (default 50); the time budget per "
+                          "solve is half its period unless --time-budget is given")
+    ros.add_argument("--time-budget", type=_float_in(0.0, 3600.0),
+                     help="seconds per solve (default 0.5 / target rate)")
+    ros.add_argument("--publish-rate", type=float,
+                     help="Hz of joint_states between answers (default 10; 0: on answers only)")
     feas = command("feasible-psi", "joints against ψ with the feasible set (figure)",
                    _cmd_feasible)
     feas.add_argument("--robot", default="nero", help="S-R-S robot (name or URDF)")

@@ -100,6 +100,15 @@ def compose(edges: list[tuple[str, str, NDArray[np.float64]]], base: str, tip: s
     raise KeyError(f"the transforms form a cycle above {tip!r}")
 
 
+def reach_bound(robot: Robot) -> float:
+    """An upper bound (m) on the tip's distance from the base origin over every q: the sum of
+    the lengths of the chain's joint offsets (each joint's origin translation in its parent
+    link; |Σ Rᵢ tᵢ| ≤ Σ |tᵢ| by the triangle inequality), plus 1e-6 m. A target farther away
+    is unreachable whatever the joints."""
+    root = ET.fromstring(robot.chain.urdf)
+    return sum(float(np.linalg.norm(_xyz(j.find("origin")))) for j in root.iter("joint")) + 1e-6
+
+
 # --------------------------------------------------------------------- robot_description
 LINK_RGBA = (0.62, 0.66, 0.72, 1.0)
 JOINT_RGBA = (0.95, 0.55, 0.15, 1.0)
