@@ -96,8 +96,9 @@ def _far_msgs(PoseStamped, base: str) -> list:
 
 
 def measure(solver: str, stream: str, domain: int, probe_period: float = 0.5,
-            log_dir: Path | None = None) -> dict:
-    """One node process with ``solver``; 8 probes during ``stream``; the counts."""
+            log_dir: Path | None = None, node_args: tuple[str, ...] = ()) -> dict:
+    """One node process with ``solver`` (and ``node_args`` of ``ros-node``); 8 probes during
+    ``stream``; the counts."""
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import JointState
@@ -114,7 +115,8 @@ def measure(solver: str, stream: str, domain: int, probe_period: float = 0.5,
            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     log = open(log_dir / f"{solver}_{stream}.log", "w") if log_dir else subprocess.DEVNULL
     node = subprocess.Popen([sys.executable, "-m", "testbed", "ros-node", "--robot", "nero",
-                             "--solver", solver], env=env, stdout=log, stderr=subprocess.STDOUT)
+                             "--solver", solver, *node_args], env=env, stdout=log,
+                            stderr=subprocess.STDOUT)
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     rclpy.init()
     client = rclpy.create_node("ros_bench_client")
@@ -134,29 +136,30 @@ def measure(solver: str, stream: str, domain: int, probe_period: float = 0.5,
         if not received:
             return {"solver": solver, "stream": stream, "answered": None,
                     "note": f"node did not start (exit {node.poll()})"}
+        while publisher.get_subscription_count() == 0 and time.perf_counter() < deadline:
+            executor.spin_once(timeout_sec=0.05)  # the node's subscription is matched too
         sent: list[float] = []
         period = 1.0 / HOSTILE_RATE
         start = time.perf_counter()
-        next_hostile, k = start, 0
+        clock = {"next": start, "k": 0}
+
+        def spin_until(moment: float) -> None:
+            """Spin, publishing the hostile stream on schedule (late messages are sent in a
+            burst, so the mean rate holds when this process is starved of CPU)."""
+            while (now := time.perf_counter()) < moment:
+                while hostile and now >= clock["next"]:
+                    publisher.publish(hostile[clock["k"] % len(hostile)])
+                    clock["k"] += 1
+                    clock["next"] += period
+                executor.spin_once(timeout_sec=max(0.0, min(clock["next"], moment) - now))
+
         for i, probe in enumerate(probes):
-            probe_at = start + (i + 0.5) * probe_period
-            while time.perf_counter() < probe_at:
-                now = time.perf_counter()
-                if hostile and now >= next_hostile:
-                    publisher.publish(hostile[k % len(hostile)])
-                    k += 1
-                    next_hostile += period
-                executor.spin_once(timeout_sec=min(period, max(0.0, probe_at - now)) / 2)
+            spin_until(start + (i + 0.5) * probe_period)
             publisher.publish(_pose_msg(PoseStamped, probe, robot.base))
             sent.append(time.perf_counter())
         end = time.perf_counter() + probe_period
-        while time.perf_counter() < end:
-            now = time.perf_counter()
-            if hostile and now >= next_hostile:
-                publisher.publish(hostile[k % len(hostile)])
-                k += 1
-                next_hostile += period
-            executor.spin_once(timeout_sec=period / 2)
+        spin_until(end)
+        k = clock["k"]
         latencies = []
         for i, (probe, at) in enumerate(zip(probes, sent)):
             until = sent[i + 1] if i + 1 < len(sent) else end
@@ -212,7 +215,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="hostile stream (repeatable; default all three)")
     parser.add_argument("--out", default="results/ros_hostile", help="output directory")
     parser.add_argument("--domain", type=int, default=61, help="first ROS_DOMAIN_ID to use")
+    parser.add_argument("--target-rate", help="ros-node --target-rate (default: the node's)")
     args = parser.parse_args(argv)
+    node_args = ("--target-rate", args.target_rate) if args.target_rate else ()
     names = args.solver or solvers.available()
     streams = args.stream or ["none", "far", "near"]
     out = Path(args.out)
@@ -221,13 +226,15 @@ def main(argv: list[str] | None = None) -> int:
     for i, name in enumerate(names):
         for j, stream in enumerate(streams):
             row = measure(name, stream, args.domain + (i * len(streams) + j) % 40,
-                          log_dir=out / "logs")
+                          log_dir=out / "logs", node_args=node_args)
             rows.append(row)
             print(f"{name:16s} {stream:5s} answered {row['answered']}/{row.get('probes', 8)} "
                   f"hostile {row.get('hostile_rate', 0):.0f} Hz {row['note']}", flush=True)
     load = os.getloadavg()
-    text = (f"# ROS node under a hostile stream\n\nGenerated by `python -m testbed.ros_bench` "
-            f"(load average at the end {load[0]:.1f}, {os.cpu_count()} cores). 8 probes 0.5 s "
+    command = "python -m testbed.ros_bench" + " ".join(["", *(argv or sys.argv[1:])])
+    text = (f"# ROS node under a hostile stream\n\nGenerated by `{command}` "
+            f"(load average at the end {load[0]:.1f}, {os.cpu_count()} cores; node options: "
+            f"{' '.join(node_args) or 'defaults'}). 8 probes 0.5 s "
             f"apart; hostile stream at {HOSTILE_RATE:.0f} Hz (module docstring of "
             f"`testbed/ros_bench.py`).\n\n{_table(rows, streams)}\n")
     (out / "summary.md").write_text(text)

@@ -61,13 +61,17 @@ from testbed.verify import verify
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
-DEFAULTS = {"target_rate": 50.0, "budget_fraction": 0.5, "time_budget": 0.0,
+DEFAULTS = {"target_rate": 10.0, "budget_fraction": 0.5, "time_budget": 0.0,
             "publish_rate": 10.0}
 """Node parameters with their defaults: ``target_rate`` (Hz, the expected rate of
 ``target_pose``), ``budget_fraction`` (of its period), ``time_budget`` (s; 0 = the fraction of
 the period), ``publish_rate`` (Hz of ``joint_states`` between answers; 0 = on answers only)."""
 
 
+TARGET_QUEUE = 100
+"""Depth of the ``target_pose`` subscription: deep, so that a burst cannot push a good target
+out of the middleware's queue before the (cheap) callback has checked it; stale targets are
+dropped by the node itself, after the check."""
 LOG_INTERVAL = 1.0
 """s; skipped messages of one topic are logged at most once per interval (with a count)."""
 
@@ -201,7 +205,7 @@ class IKNode:
         if tf_message and self.tree.fixed:
             static = self.node.create_publisher(tf_message, "/tf_static", latched)
             static.publish(self._tf.message(self.tree.static_transforms(), self._now()))
-        self.node.create_subscription(PoseStamped, "target_pose", self.on_target, 10)
+        self.node.create_subscription(PoseStamped, "target_pose", self.on_target, TARGET_QUEUE)
         self.node.create_subscription(Float64, "arm_angle", self.on_arm_angle, 10)
         self.log = self.node.get_logger()
         if rates["publish_rate"] > 0:
