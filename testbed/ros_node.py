@@ -185,7 +185,7 @@ class IKNode:
         self._pending: np.ndarray | None = None
         self._wake = threading.Event()
         self._stop = False
-        self._logged: dict[str, tuple[float, int]] = {}
+        self._logged: dict[tuple[str, str], tuple[float, int]] = {}
 
         latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                              reliability=ReliabilityPolicy.RELIABLE,
@@ -240,16 +240,18 @@ class IKNode:
                                                           self._now()))
 
     def _skip(self, topic: str, reason: str) -> None:
-        """Count a skipped message and log it; at most one line per second per topic, which
-        says how many were skipped without a line of their own since the last one."""
+        """Count a skipped message and log it; at most one line per second per topic and kind
+        of reason (its first words), which says how many of that kind were skipped without a
+        line of their own since the last one."""
         now = time.monotonic()
+        key = (topic, reason.split(":")[0].split("(")[0][:40])
         with self._lock:
             self.skipped += 1
-            last, quiet = self._logged.get(topic, (-math.inf, 0))
+            last, quiet = self._logged.get(key, (-math.inf, 0))
             if now - last < LOG_INTERVAL:
-                self._logged[topic] = (last, quiet + 1)
+                self._logged[key] = (last, quiet + 1)
                 return
-            self._logged[topic] = (now, 0)
+            self._logged[key] = (now, 0)
         more = f" (and {quiet} more skipped without a line in the last " \
                f"{now - last:.1f} s)" if quiet else ""
         self.log.warning(f"{topic} skipped: {reason}{more}")
@@ -259,7 +261,7 @@ class IKNode:
         """Check a target (cheap) and make it the pending one; the solver thread solves it."""
         try:
             target = pose_from_msg(msg, self.robot.base)
-            distance = float(np.linalg.norm(target[:3, 3]))
+            distance = math.hypot(*target[:3, 3])  # no overflow warning at 1e300
             if not distance <= self.reach:
                 raise InvalidPoseError(f"out of reach: {distance:.3g} m from the base, the "
                                        f"chain reaches at most {self.reach:.3f} m")
@@ -437,6 +439,10 @@ def run_node(robot: str, solver: str, options: dict[str, Any],
         rclpy.spin(node.node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGTERM shut the context down: spin then ends with an RCLError, a clean stop
     finally:
         if node is not None:
             node.close()

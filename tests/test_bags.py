@@ -156,3 +156,15 @@ def test_bad_arguments_are_one_line_errors(tmp_path):
     (tmp_path / "d").mkdir()
     with pytest.raises(TestbedError, match="exists"):
         export_bag(tmp_path / "d.mcap", nero, path)
+
+
+def test_the_documented_foxglove_layout_is_the_one_the_screenshot_uses():
+    import json
+
+    from testbed.foxglove_shot import layout_for
+
+    documented = json.loads((REPO / "docs" / "foxglove_layout.json").read_text())
+    assert documented == layout_for("base_link")
+    panel = documented["configById"][documented["layout"]]
+    assert panel["topics"]["/robot_description"]["visible"]
+    assert panel["topics"]["/arm_angle_markers"]["visible"]
