@@ -35,12 +35,14 @@ from testbed.errors import TestbedError
 PACKAGES = ("@foxglove/studio-base@1.48.0", "react@17.0.2", "react-dom@17.0.2")
 CACHE = Path.home() / ".cache" / "ik-testbed" / "foxglove"
 VIEWPORT = {"width": 1400, "height": 900}
+PANEL_LEFT = 421
+"""px; where the 3D panel starts right of the data-source sidebar in :data:`VIEWPORT`."""
 
 LAYOUT = {
     "configById": {"3D!ik": {
         "followTf": "base_link",
-        "cameraState": {"distance": 1.7, "perspective": True, "phi": 65, "thetaOffset": 35,
-                        "target": [0, 0, 0.35], "targetOffset": [0, 0, 0],
+        "cameraState": {"distance": 2.1, "perspective": True, "phi": 65, "thetaOffset": 35,
+                        "target": [0, 0, 0.42], "targetOffset": [0, 0, 0],
                         "targetOrientation": [0, 0, 0, 1], "fovy": 45, "near": 0.01,
                         "far": 500},
         "scene": {"transforms": {"showLabel": False, "axisScale": 0.35, "lineWidth": 2}},
@@ -73,7 +75,8 @@ _INDEX = """<!doctype html>
 
 # The app with an in-memory layout store holding one layout; the page's URL names the data
 # source and the layout (Foxglove's deep links: ds, ds.url, layoutId).
-_MAIN = """(function () {
+_MAIN = """(async function () {
+  await window.initI18n();
   const now = new Date().toISOString();
   const layout = {id: "ik-testbed", name: "ik-testbed", permission: "CREATOR_WRITE",
     baseline: {data: window.IK_LAYOUT, savedAt: now}, working: undefined, syncInfo: undefined};
@@ -212,11 +215,14 @@ def screenshot(bag: Path, out: Path, base: str, moments: tuple[float, ...] = (0.
                 browser.close()
         finally:
             server.shutdown()
+        # the first shot whole (the topic list), the others the 3D panel only
         images = [Image.open(s).convert("RGB") for s in shots]
-        w, h = images[0].size
-        sheet = Image.new("RGB", (w * len(images), h), "white")
-        for k, image in enumerate(images):
-            sheet.paste(image, (k * w, 0))
+        images[1:] = [image.crop((PANEL_LEFT, 0, *image.size)) for image in images[1:]]
+        sheet = Image.new("RGB", (sum(i.width for i in images), images[0].height), "white")
+        left = 0
+        for image in images:
+            sheet.paste(image, (left, 0))
+            left += image.width
         out.parent.mkdir(parents=True, exist_ok=True)
         sheet.resize((sheet.width * 2 // 3, sheet.height * 2 // 3)).save(out)
     return out

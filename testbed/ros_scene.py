@@ -262,7 +262,7 @@ def scene_markers(target: NDArray[np.float64] | None, scene: ArmAngleScene | Non
         out.append(MarkerSpec("shoulder_elbow_wrist", 0, "LINE_STRIP", sew,
                               (1.0, 0.85, 0.1, 1.0), (size / 4, 0, 0)))
         out.append(MarkerSpec("srs_points", 0, "SPHERE_LIST", sew, (1, 1, 1, 1),
-                              (size * 1.5,) * 3,
+                              (size * 3,) * 3,
                               np.array([[0.9, 0.1, 0.1, 1], [0.1, 0.8, 0.2, 1],
                                         [0.1, 0.3, 0.95, 1]])))
         anchor = scene.elbow + np.array([0.0, 0.0, 3 * size])
