@@ -26,7 +26,8 @@ call). A target that passes is *pending*; a separate solver thread solves the ne
 target from the last state with a time budget (parameter ``time_budget`` in seconds, default
 ``budget_fraction / target_rate``: a fraction of the expected message period), so targets
 that arrive while a solve runs replace each other and only the newest is solved (the others
-are counted in ``IKNode.stale``). An answer is published only if the harness verifies it
+are counted in ``IKNode.stale``; arm-angle moves, handled in the callback, take turns with it on
+the solver). An answer is published only if the harness verifies it
 (Pinocchio FK and limits). Malformed, unreachable or failed targets (``Status.ERROR``: a peer
 library's exception) and infeasible ψ are logged and counted in ``IKNode.skipped``; the node
 keeps its last good state and never dies (an unexpected exception in a callback is logged as
@@ -176,12 +177,12 @@ class IKNode:
         self.solver.warmup()
         self.reach = reach_bound(self.robot)
         self.tree = FrameTree(self.robot)
-        self._scene_solver = self.solver if hasattr(self.solver, "geometry") else \
-            arm_angle_solver(self.robot)[0]
+        self._scene_solver = arm_angle_solver(self.robot)[0]  # markers, whatever the solver
         self.q = self.robot.neutral.copy()
         self.target: np.ndarray | None = None
         self.branch = None
         self._lock = threading.Lock()  # q, target, branch, counts, pending
+        self._solver_lock = threading.Lock()  # the solvers' scratch buffers: one call at a time
         self._pending: np.ndarray | None = None
         self._wake = threading.Event()
         self._stop = False
@@ -290,7 +291,8 @@ class IKNode:
         if target is None:
             return False
         try:
-            self._answer(target, seed)
+            with self._solver_lock:
+                self._answer(target, seed)
         except Exception as exc:  # never let a solve kill the node
             self._skip("target_pose", f"internal error {type(exc).__name__}: {exc}")
         return True
@@ -330,7 +332,8 @@ class IKNode:
     def on_arm_angle(self, msg: Any) -> None:
         """Move in the null space to ψ = msg.data with the end effector held."""
         try:
-            self._on_arm_angle(msg)
+            with self._solver_lock:
+                self._on_arm_angle(msg)
         except Exception as exc:  # never let a callback kill the node
             self._skip("arm_angle", f"internal error {type(exc).__name__}: {exc}")
 
