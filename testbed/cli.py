@@ -518,7 +518,7 @@ def build_parser() -> argparse.ArgumentParser:
     ros.add_argument("--solver", default="arm_angle", help="registered solver name")
     ros.add_argument("--option", action="append", help="solver option KEY=VALUE (repeatable)")
     ros.add_argument("--target-rate", type=_float_in(0.0, 1e6),
-                     help="expected target_pose rate, Hz (default 10); the time budget per "
+                     help="expected target_pose rate, Hz (default 2); the time budget per "
                           "solve is half its period unless --time-budget is given")
     ros.add_argument("--time-budget", type=_float_in(0.0, 3600.0),
                      help="seconds per solve (default 0.5 / target rate)")

@@ -186,9 +186,10 @@ def measure(solver: str, stream: str, domain: int, probe_period: float = 0.5,
 
 
 def _table(rows: list[dict], streams: list[str]) -> str:
-    head = "| solver | " + " | ".join(f"answered, {s}" for s in streams) + \
-        " | latency ms during far (median / max) | latency ms during near (median / max) |"
-    lines = [head, "|" + "---|" * (len(streams) + 3)]
+    timed = [s for s in ("far", "near") if s in streams]
+    head = "| solver | " + " | ".join(f"answered, {s}" for s in streams) + " | " + \
+        " | ".join(f"latency ms during {s} (median / max)" for s in timed) + " |"
+    lines = [head, "|" + "---|" * (len(streams) + len(timed) + 1)]
     for solver in dict.fromkeys(r["solver"] for r in rows):
         mine = {r["stream"]: r for r in rows if r["solver"] == solver}
         cells = []
@@ -196,7 +197,7 @@ def _table(rows: list[dict], streams: list[str]) -> str:
             r = mine.get(s)
             cells.append("–" if r is None or r["answered"] is None else
                          f"{r['answered']}/{r['probes']}")
-        for s in ("far", "near"):
+        for s in [s for s in ("far", "near") if s in streams]:
             r = mine.get(s)
             cells.append("–" if r is None or not r.get("answered") else
                          f"{r['median_ms']:.1f} / {r['max_ms']:.1f}")

@@ -62,7 +62,7 @@ from testbed.verify import verify
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
-DEFAULTS = {"target_rate": 10.0, "budget_fraction": 0.5, "time_budget": 0.0,
+DEFAULTS = {"target_rate": 2.0, "budget_fraction": 0.5, "time_budget": 0.0,
             "publish_rate": 10.0}
 """Node parameters with their defaults: ``target_rate`` (Hz, the expected rate of
 ``target_pose``), ``budget_fraction`` (of its period), ``time_budget`` (s; 0 = the fraction of
