@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -216,9 +217,9 @@ class ArmAngleScene:
     psi: float
 
 
-def arm_angle_solver(robot: Robot):
-    """An :class:`~solvers.arm_angle.solver.ArmAngleSolver` for the markers, or ``(None,
-    reason)`` when the robot is not (near-)S-R-S: ``(solver, "")``."""
+def arm_angle_solver(robot: Robot) -> tuple[Any, str]:
+    """``(solver, "")``: an :class:`~solvers.arm_angle.solver.ArmAngleSolver` of ``robot`` for
+    the markers; ``(None, reason)`` when the robot is not (near-)S-R-S."""
     import solvers
     from testbed.errors import TestbedError
 
@@ -228,7 +229,7 @@ def arm_angle_solver(robot: Robot):
         return None, str(exc)
 
 
-def arm_angle_scene(solver, q: NDArray[np.float64], points: int = 97) -> ArmAngleScene:
+def arm_angle_scene(solver: Any, q: NDArray[np.float64], points: int = 97) -> ArmAngleScene:
     """S, E, W, the elbow circle and ψ of configuration ``q`` (``solver``: an arm-angle
     solver of the robot)."""
     from testbed.viewer.elbow import ELBOW_JOINT, elbow_circle, wrist_centre
