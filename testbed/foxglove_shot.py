@@ -1,5 +1,5 @@
-"""Screenshots of a bag in a real viewer: Foxglove Studio 1.48, the last open-source release of
-Foxglove's app (MPL-2.0; its core ships on npm as ``@foxglove/studio-base``, with a
+"""Screenshots of a bag in a real viewer: Foxglove Studio 1.48, an open-source release of
+Foxglove's app (MPL-2.0; the last published on npm, as ``@foxglove/studio-base``, with a
 self-contained web bundle), in headless Chromium driven by Playwright.
 
     python -m testbed.foxglove_shot BAG_FOLDER --out results/ros/foxglove_nero_sweep.png
