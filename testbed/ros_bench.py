@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from testbed.errors import TestbedError
+
 HOSTILE_RATE = 200.0
 """Hz of the hostile stream."""
 
@@ -56,7 +58,7 @@ def good_probe_targets(robot, count: int = 8, spread: float = 0.15, seed: int = 
             out.append(robot.fk(answer.q))
             if len(out) == count:
                 return out
-    raise RuntimeError(f"{robot.name}: fewer than {count} fixed-ψ probe targets found")
+    raise TestbedError(f"{robot.name}: fewer than {count} fixed-ψ probe targets found")
 
 
 def near_unreachable_targets(robot, count: int = 16, seed: int = 1) -> list[np.ndarray]:
@@ -244,4 +246,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(main())

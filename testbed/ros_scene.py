@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from testbed.errors import TestbedError
 from testbed.robots import Robot
 
 
@@ -88,17 +89,17 @@ def compose(edges: list[tuple[str, str, NDArray[np.float64]]], base: str, tip: s
             ) -> NDArray[np.float64]:
     """``transform_tip_to_base`` from ``(parent, child, transform_child_to_parent)`` edges
     (as read back from ``/tf`` and ``/tf_static``), walking from ``tip`` up to ``base``.
-    Raises ``KeyError`` naming the frame whose parent is missing."""
+    Raises :class:`TestbedError` naming the frame whose parent is missing."""
     parent_of = {child: (parent, t) for parent, child, t in edges}
     pose, frame = np.eye(4), tip
     for _ in range(len(parent_of) + 1):
         if frame == base:
             return pose
         if frame not in parent_of:
-            raise KeyError(f"frame {frame!r} has no parent in the transforms")
+            raise TestbedError(f"frame {frame!r} has no parent in the transforms")
         parent, t = parent_of[frame]
         pose, frame = t @ pose, parent
-    raise KeyError(f"the transforms form a cycle above {tip!r}")
+    raise TestbedError(f"the transforms form a cycle above {tip!r}")
 
 
 def reach_bound(robot: Robot) -> float:
@@ -221,7 +222,6 @@ def arm_angle_solver(robot: Robot) -> tuple[Any, str]:
     """``(solver, "")``: an :class:`~solvers.arm_angle.solver.ArmAngleSolver` of ``robot`` for
     the markers; ``(None, reason)`` when the robot is not (near-)S-R-S."""
     import solvers
-    from testbed.errors import TestbedError
 
     try:
         return solvers.make("arm_angle", robot), ""
