@@ -341,19 +341,27 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_simulate(args: argparse.Namespace) -> int:
+def _self_motion_sweep(args: argparse.Namespace) -> tuple[Any, Any, Any]:
+    """(robot, target, joints (721, nq)) of ``--self-motion``: ψ swept over [−π, π] for a
+    random target of ``--robot`` (seed ``--seed``) on the branch of its sampled joints."""
     from testbed import random_reachable_targets
+
+    if args.run_dir or args.variant or args.task:
+        raise UsageError("--self-motion sweeps a random target of --robot: give no RUN_DIR, "
+                         "--variant or --task with it")
+    robot = _load_robot(args.robot)
+    solver = _make("arm_angle", robot)
+    targets, qs = random_reachable_targets(robot, 1, seed=args.seed)
+    path = solver.self_motion(targets[0], np.linspace(-np.pi, np.pi, 721),
+                              solver.branch_of(qs[0]))
+    return robot, targets[0], path
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
     from testbed.simulate import render_path, trajectory_path
 
     if args.self_motion:
-        if args.run_dir or args.variant or args.task:
-            raise UsageError("--self-motion sweeps a random target of --robot: give no RUN_DIR, "
-                             "--variant or --task with it")
-        robot = _load_robot(args.robot)
-        solver = _make("arm_angle", robot)
-        targets, qs = random_reachable_targets(robot, 1, seed=args.seed)
-        path = solver.self_motion(targets[0], np.linspace(-np.pi, np.pi, 721),
-                                  solver.branch_of(qs[0]))
+        robot, _, path = _self_motion_sweep(args)
         name, title = f"{robot.name}_self_motion", f"{robot.name} null-space sweep (ψ)"
     else:
         if not args.run_dir:
@@ -370,15 +378,21 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_bag(args: argparse.Namespace) -> int:
-    from testbed.bag import export_bag
-    from testbed.simulate import trajectory_path
+    from testbed.bag import export_bag, run_track
 
-    robot_name, variant, task, path = trajectory_path(_run_dir(args.run_dir), args.variant,
-                                                      args.task)
-    robot = _run_robot(args.run_dir, robot_name)
+    if args.self_motion:
+        robot, target, path = _self_motion_sweep(args)
+        targets, what = np.repeat(target[None], len(path), axis=0), \
+            f"{robot.name} null-space sweep, seed {args.seed}"
+    else:
+        if not args.run_dir:
+            raise UsageError("give a run directory (RUN_DIR) or --self-motion")
+        run_dir = _run_dir(args.run_dir)
+        robot, path, targets, what = run_track(
+            run_dir, args.variant, args.task, lambda rid: _run_robot(args.run_dir, rid))
     out = _writable_file(args.out, "OUT")
-    folder = export_bag(out, list(robot.joint_names), path, args.period, robot.base)
-    print(f"wrote {folder} ({robot_name} {task} {variant}, topic /joint_states)")
+    summary = export_bag(out, robot, path, args.period, targets)
+    print(f"wrote {summary.folder} ({what}): {summary.describe()}")
     return 0
 
 
@@ -403,7 +417,10 @@ def _cmd_ros_node(args: argparse.Namespace) -> int:
     except TestbedError as exc:
         raise UsageError(f"--solver: {exc}") from None
     _make(args.solver, robot, "--solver/--option", **options)  # refused before ROS starts
-    run_node(args.robot, args.solver, options)
+    parameters = {key: value for key, value in (
+        ("time_budget", args.time_budget), ("target_rate", args.target_rate),
+        ("publish_rate", args.publish_rate)) if value is not None}
+    run_node(args.robot, args.solver, options, parameters)
     return 0
 
 
@@ -532,18 +549,29 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", default="results/simulate", help="output directory of the GIF")
     sim.add_argument("--renderer", choices=["auto", "mujoco", "matplotlib"], default="auto",
                      help="auto: MuJoCo when it can render here, else matplotlib")
-    bag = command("export-bag", "a run's joint path as a ROS 2 bag (MCAP)", _cmd_export_bag)
-    bag.add_argument("run_dir", help="run directory (trials.parquet, metadata.json)")
+    bag = command("export-bag", "a run's joint path or a null-space sweep as a ROS 2 bag (MCAP) "
+                  "with the robot, /tf and arm-angle markers (docs/ros.md)", _cmd_export_bag)
+    bag.add_argument("run_dir", nargs="?", help="run directory (trials.parquet, metadata.json)")
     bag.add_argument("out", help="OUT.mcap: writes the rosbag2 folder OUT/ with OUT.mcap")
     bag.add_argument("--variant", help="solver variant to export (default: first)")
-    bag.add_argument("--task", help="trajectory task to export (default: first)")
-    bag.add_argument("--period", type=_float_in(0.0, 3600.0), default=1e-3,
-                     help="s between messages")
-    ros = command("ros-node", "ROS 2 IK node (target_pose, arm_angle → joint_states)",
-                  _cmd_ros_node)
+    bag.add_argument("--task", help="trajectory or self-motion task to export (default: first)")
+    bag.add_argument("--self-motion", action="store_true", help="sweep ψ for a random target")
+    bag.add_argument("--robot", default="nero", help="robot of --self-motion (name or URDF)")
+    bag.add_argument("--seed", type=_SEED, default=0, help="seed of the --self-motion target")
+    bag.add_argument("--period", type=_float_in(0.0, 3600.0), default=0.02,
+                     help="s between frames (default 0.02: a 721-frame sweep plays in 14 s)")
+    ros = command("ros-node", "ROS 2 IK node (target_pose, arm_angle → joint_states, "
+                  "robot_description; docs/ros.md)", _cmd_ros_node)
     ros.add_argument("--robot", default="nero", help="built-in robot name or URDF path")
     ros.add_argument("--solver", default="arm_angle", help="registered solver name")
     ros.add_argument("--option", action="append", help="solver option KEY=VALUE (repeatable)")
+    ros.add_argument("--target-rate", type=_float_in(0.0, 1e6),
+                     help="expected target_pose rate, Hz (default 2); the time budget per "
+                          "solve is half its period unless --time-budget is given")
+    ros.add_argument("--time-budget", type=_float_in(0.0, 3600.0),
+                     help="seconds per solve (default 0.5 / target rate)")
+    ros.add_argument("--publish-rate", type=float,
+                     help="Hz of joint_states between answers (default 10; 0: on answers only)")
     feas = command("feasible-psi", "joints against ψ with the feasible set (figure)",
                    _cmd_feasible)
     feas.add_argument("--robot", default="nero", help="S-R-S robot (name or URDF)")

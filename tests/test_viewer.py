@@ -182,7 +182,7 @@ def test_replay_tracks(run_dir, nero):
     frame = pd.read_parquet(run_dir / "trials.parquet")
     rows = frame[(frame["variant"] == "arm_angle") & (frame["task"] == "circle")]
     circle = tracks["circle · arm_angle"]
-    assert circle.target_note == "targets rebuilt from the run's config"
+    assert circle.target_note == "targets stored in the run"
     np.testing.assert_array_equal(circle.verified, rows["verified"].to_numpy(bool))
     np.testing.assert_array_equal(circle.jump, rows["jump_exceeds"].to_numpy(bool))
     for k in (0, 17, 39):
@@ -193,6 +193,28 @@ def test_replay_tracks(run_dir, nero):
     assert len(sweep.failures) == 0
     with pytest.raises(TestbedError, match=r"no trials\.parquet"):
         load_tracks(run_dir.parent, nero)
+
+
+def test_replay_rebuilds_targets_of_a_table_without_them(run_dir, nero, tmp_path):
+    """A table written without stored targets: the replay rebuilds them from the run's config,
+    and they equal the targets the run stored."""
+    import shutil
+
+    import pandas as pd
+
+    from testbed.viewer.replay import load_tracks
+
+    old = tmp_path / "old_run"
+    shutil.copytree(run_dir, old)
+    frame = pd.read_parquet(old / "trials.parquet")
+    shutil.rmtree(old / "trials.parquet")
+    frame.drop(columns=["px", "py", "pz", "qw", "qx", "qy", "qz"]).to_parquet(
+        old / "trials.parquet")
+    stored = {t.label: t for t in load_tracks(run_dir, nero)}
+    rebuilt = {t.label: t for t in load_tracks(old, nero)}
+    circle = rebuilt["circle · arm_angle"]
+    assert circle.target_note == "targets rebuilt from the run's config"
+    np.testing.assert_allclose(circle.targets, stored["circle · arm_angle"].targets, atol=1e-12)
     with pytest.raises(TestbedError, match="it has nero"):
         load_tracks(run_dir, load_robot("iiwa14"))
 
