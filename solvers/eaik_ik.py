@@ -8,7 +8,9 @@ rotation ``R6T`` and EAIK's own joint locking (``fixed_axes = [(j, value)]``), i
 precision. EAIK remodels the reference points itself and flags least-squares solutions
 (``is_LS``): only the others are candidates, and EAIK's arrays (``Q``, ``is_LS``) go to the
 compiled candidate pick as they are (:func:`solvers.locked_joint.pick`). One EAIK robot is built
-per locked value and cached.
+per locked value and cached; its ``H``, ``P`` and ``R6T`` do not depend on the locked value and
+are converted once per solver, so a new locked value costs only EAIK's own constructor (about
+as long as one of its solves; measured in ``docs/performance.md``).
 """
 
 from __future__ import annotations
@@ -20,17 +22,24 @@ from numpy.typing import NDArray
 
 from solvers.arm_angle.geometry import axes_at_zero
 from solvers.base import missing_package, optional_import
-from solvers.locked_joint import LockedJointSolver, full_offsets
+from solvers.locked_joint import LockedJointSolver, LockedOptions, full_offsets
 from testbed.robots import Robot
 
 _eaik, _IMPORT_ERROR = optional_import("eaik.pybindings.EAIK")  # optional extra "peers"
 
 
-def _eaik_robot(axes: NDArray, points: NDArray, home: NDArray, locked: int, value: float) -> Any:
-    """EAIK's robot for the 7R arm (axes, points at q = 0, tip pose) with joint ``locked``
-    (0-based) fixed at ``value``."""
-    return _eaik.Robot(np.ascontiguousarray(axes.T), np.ascontiguousarray(
-        full_offsets(points, home).T), home[:3, :3], [(locked, value)], True)
+def eaik_arrays(axes: NDArray, points: NDArray, home: NDArray
+                ) -> tuple[NDArray, NDArray, NDArray]:
+    """EAIK's ``H`` (3, n), ``P`` (3, n + 1) and ``R6T`` (3, 3) of the whole arm from its axes
+    and points at q = 0 (n, 3) and tip pose (4, 4); independent of any locked value."""
+    return (np.ascontiguousarray(axes.T), np.ascontiguousarray(full_offsets(points, home).T),
+            np.ascontiguousarray(home[:3, :3]))
+
+
+def _eaik_robot(arrays: tuple[NDArray, NDArray, NDArray], locked: int, value: float) -> Any:
+    """EAIK's robot for the arm of :func:`eaik_arrays` with joint ``locked`` (0-based) fixed at
+    ``value`` (rad)."""
+    return _eaik.Robot(*arrays, [(locked, value)], True)
 
 
 class EAIKSolver(LockedJointSolver):
@@ -45,18 +54,22 @@ class EAIKSolver(LockedJointSolver):
 
     @classmethod
     def decomposition_problem(cls, robot: Robot, locked: int) -> str | None:
-        axes, points, home = axes_at_zero(robot)
+        arrays = eaik_arrays(*axes_at_zero(robot))
         lower, upper = robot.lower[locked], robot.upper[locked]
         for value in (0.5 * (lower + upper), lower + 0.3 * (upper - lower)):
-            library = _eaik_robot(axes, points, home, locked, float(value))
+            library = _eaik_robot(arrays, locked, float(value))
             if not library.has_known_decomposition():
                 return (f"EAIK knows no geometric decomposition of the remaining 6R arm "
                         f"(kinematic family {library.get_kinematic_family()!r}); it would "
                         f"raise at solve time")
         return None
 
+    def __init__(self, robot: Robot, options: LockedOptions | None = None) -> None:
+        super().__init__(robot, options)
+        self._arrays = eaik_arrays(self._axes, self._points, self._home)
+
     def _build(self, value: float) -> Any:
-        return _eaik_robot(self._axes, self._points, self._home, self._locked, value)
+        return _eaik_robot(self._arrays, self._locked, value)
 
     def _candidates(self, library: Any, target: NDArray[np.float64]
                     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:

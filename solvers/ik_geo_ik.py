@@ -3,18 +3,19 @@ decomposition", Mechanism and Machine Theory 2025; Rust, Python bindings) on a 7
 joint locked; see :mod:`solvers.locked_joint` for the conventions and the lock policy.
 
 ik-geo has no joint locking, so the 6R arm left at each locked value is built here (Rodrigues
-rotation of the later axes, :meth:`LockedJointSolver.locked_chain`) and cached per value. For an
-S-R-S arm with joint 1, 2 or 3 locked the chain is "spherical wrist, first two axes
+rotation of the later axes in one compiled call, :func:`solvers.locked_joint.locked_chain_into`)
+and cached per value. ik-geo's bindings read nested lists or tuples faster than numpy arrays
+(measured in one process: its factory 3× as fast, ``get_ik`` 1.7×), so both are given those. For
+an S-R-S arm with joint 1, 2 or 3 locked the chain is "spherical wrist, first two axes
 intersecting", the kinematic family ik-geo's documentation lists as
 ``Robot.spherical_two_intersecting``; it needs reference points at the axis intersections.
 Other arms and locked joints are refused: ik-geo's general 6R solver ``Robot.gen_six_dof``
 returned no correct solution here (panda, joint 3 locked: 30 solutions flagged exact on 20
 targets, none within 1e-6 of the target by FK; NERO, joint 4 locked: none). ik-geo takes and
-returns rotations
-transposed relative to the usual ``R_tip_to_base`` (checked by forward kinematics), so the target
-rotation is passed as ``Rᵀ`` (written by a compiled helper into buffers the solver owns); solutions
-it flags as least-squares are dropped while its lists are flattened into one array for the
-compiled candidate pick (:func:`solvers.locked_joint.pick`).
+returns rotations transposed relative to the usual ``R_tip_to_base`` (checked by forward
+kinematics), so the target rotation is passed as ``Rᵀ`` (computed by a compiled helper);
+solutions it flags as least-squares are dropped while its lists are flattened into one array
+for the compiled candidate pick (:func:`solvers.locked_joint.pick`).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from numpy.typing import NDArray
 
 from solvers.arm_angle.geometry import srs_geometry
 from solvers.base import missing_package, optional_import
-from solvers.locked_joint import LockedJointSolver, LockedOptions
+from solvers.locked_joint import LockedJointSolver, LockedOptions, locked_chain_into
 from testbed.errors import SolverError
 from testbed.robots import Robot
 
@@ -57,15 +58,25 @@ _NO_FLAGS = np.zeros(0, dtype=np.bool_)
 
 
 @njit(cache=True)
-def library_frame(target: NDArray, home_rotation_t: NDArray, rotation: NDArray,
-                  position: NDArray) -> None:  # pragma: no cover - compiled
-    """ik-geo's inputs for ``target`` (4, 4): ``rotation`` = (R · R_homeᵀ)ᵀ (ik-geo's
-    transposed convention, the tool's rotation at q = 0 taken off) and ``position`` = p."""
-    for a in range(3):
-        for b in range(3):
-            rotation[b, a] = target[a, 0] * home_rotation_t[0, b] + \
-                target[a, 1] * home_rotation_t[1, b] + target[a, 2] * home_rotation_t[2, b]
-        position[a] = target[a, 3]
+def library_frame(target: NDArray, home_rotation_t: NDArray
+                  ) -> tuple[tuple[tuple[float, float, float], tuple[float, float, float],
+                                   tuple[float, float, float]],
+                             tuple[float, float, float]]:  # pragma: no cover - compiled
+    """ik-geo's inputs for ``target`` (4, 4), as tuples (ik-geo reads them as fast as lists;
+    its numpy input path is slower): the rotation (R · R_homeᵀ)ᵀ (ik-geo's transposed
+    convention, the tool's rotation at q = 0 taken off; rows of the tuple) and the position
+    p."""
+    t, h = target, home_rotation_t
+    return (_column(t, h, 0), _column(t, h, 1), _column(t, h, 2)), (t[0, 3], t[1, 3], t[2, 3])
+
+
+@njit(cache=True, inline="always")
+def _column(t: NDArray, h: NDArray, b: int) -> tuple[float, float, float]:  # pragma: no cover
+    """Column ``b`` of R · R_homeᵀ (``t`` the target, ``h`` = R_homeᵀ): row ``b`` of its
+    transpose."""
+    return (t[0, 0] * h[0, b] + t[0, 1] * h[1, b] + t[0, 2] * h[2, b],
+            t[1, 0] * h[0, b] + t[1, 1] * h[1, b] + t[1, 2] * h[2, b],
+            t[2, 0] * h[0, b] + t[2, 1] * h[1, b] + t[2, 2] * h[2, b])
 
 
 class IKGeoSolver(LockedJointSolver):
@@ -95,21 +106,21 @@ class IKGeoSolver(LockedJointSolver):
     def __init__(self, robot: Robot, options: LockedOptions | None = None) -> None:
         super().__init__(robot, options)
         self._ref_points = intersection_points(robot, self._axes, self._points)
-        self._rotation = np.empty((3, 3))  # the target in ik-geo's convention, per solve
-        self._position = np.empty(3)
+        self._chain_axes, self._chain_offsets = np.empty((6, 3)), np.empty((7, 3))
 
     def _build(self, value: float) -> tuple[Any, NDArray]:
-        axes, offsets, home = self.locked_chain(value, self._ref_points)
-        return ik_geo.Robot.spherical_two_intersecting(axes, offsets), home[:3, :3].T.copy()
+        home_rotation = np.empty((3, 3))
+        locked_chain_into(value, self._axes, self._ref_points, self._home, self._locked,
+                          self._chain_axes, self._chain_offsets, home_rotation)
+        return ik_geo.Robot.spherical_two_intersecting(
+            self._chain_axes.tolist(), self._chain_offsets.tolist()), home_rotation.T.copy()
 
     def _candidates(self, library: tuple[Any, NDArray], target: NDArray[np.float64]
                     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         robot, home_rotation_t = library
-        rotation, position = self._rotation, self._position
-        library_frame(target, home_rotation_t, rotation, position)
         exact: list[float] = []
         extend = exact.extend
-        for q, least_squares in robot.get_ik(rotation, position):  # ik-geo's lists
+        for q, least_squares in robot.get_ik(*library_frame(target, home_rotation_t)):
             if not least_squares:
                 extend(q)
         return np.array(exact, dtype=np.float64).reshape(-1, 6), _NO_FLAGS

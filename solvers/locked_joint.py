@@ -14,10 +14,17 @@ is then represented in the limits first (:func:`lock_value_in_limits`: the same 
 by whole turns if that lands within the limits, else the limit angularly nearest to it), and
 the answer says so (``info["seed_lock_value"]`` and the message). Every value tried is thus
 within the limits (the grid is clipped into them too): a locked joint is never part of an
-answer outside its limits. The grid does not move with the seed, so the library robot built
-for each locked value is reused across solves (a bounded cache; EAIK and ik-geo build a robot
-in a few µs, about as long as they take to solve). At the first value with an in-limits
-exact solution, the one nearest the seed (Euclidean in joint space) is returned.
+answer outside its limits. At the first value with an in-limits exact solution, the one nearest
+the seed (Euclidean in joint space) is returned.
+
+Library robots: one per locked value, built by the subclass's :meth:`_build` from arrays
+prepared once per solver (nothing of the robot model is re-derived per value), and cached: the
+scan grid's robots all (the grid does not move with the seed), the seeds' own values the last
+:data:`SEED_CACHE_SIZE` (a fixed seed, or a trajectory whose locked joint stays put, builds
+once). A new seed value per call therefore costs one library construction per solve, about as
+long as one library solve for EAIK and a third of one for ik-geo; the answer is the library's
+own at the seed's exact value, so the cache policy changes no answer
+(``ik-testbed bench --overhead`` measures both seed policies; ``docs/performance.md``).
 
 Candidates are chosen in one compiled call over all of one library call's solutions
 (:func:`pick`; about 1 µs with the call itself and the claim check, where numpy per candidate
@@ -60,8 +67,9 @@ from testbed.robots import Robot
 from testbed.verify import TOLERANCES
 
 TWO_PI = 2.0 * np.pi
-CACHE_SIZE = 4096
-"""Library robots kept per solver (one per locked value); the cache is emptied when full."""
+SEED_CACHE_SIZE = 64
+"""Library robots kept per solver for locked values off the scan grid (a seed's own value);
+emptied when full. The scan grid's robots are kept apart, all of them."""
 
 
 @dataclass(frozen=True)
@@ -98,7 +106,10 @@ class LockedJointSolver(Solver):
             raise SolverError(f"{self.name}: option step must be > 0 rad, got {opt.step}")
         self._axes, self._points, self._home = axes_at_zero(robot)
         self._keep = np.array([i for i in range(robot.nq) if i != self._locked])
-        self._cache: dict[float, Any] = {}
+        self._cache: dict[float, Any] = {}  # seeds' locked values (SEED_CACHE_SIZE at most)
+        self._grid_cache: dict[float, Any] = {}  # the scan grid's values
+        self._nq = robot.nq
+        self._scan = opt.lock == "scan"
         self._columns_locked = -1 if self.solutions_include_locked else self._locked
         j = self._locked
         self._lock_range = (float(robot.lower[j]), float(robot.upper[j]))
@@ -141,25 +152,13 @@ class LockedJointSolver(Solver):
     # ------------------------------------------------------------------ geometry
     def locked_chain(self, value: float, points: NDArray | None = None
                      ) -> tuple[NDArray, NDArray, NDArray]:
-        """(H (6, 3), P (7, 3), tool pose at q = 0) of the 6R arm with the locked joint at
-        ``value``, for libraries without native locking; ``points`` (7, 3) overrides the
-        reference point on each axis. Every later axis, point and the tool are rotated about
-        the locked axis (Rodrigues)."""
-        j = self._locked
-        axis = self._axes[j]
-        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-        rot = np.eye(3) + np.sin(value) * k + (1 - np.cos(value)) * (k @ k)
-        centre = self._points[j]
-        axes = self._axes.copy()
-        pts = (self._points if points is None else points).copy()
-        axes[j + 1:] = axes[j + 1:] @ rot.T
-        pts[j + 1:] = (pts[j + 1:] - centre) @ rot.T + centre
-        home = self._home.copy()
-        home[:3, :3] = rot @ self._home[:3, :3]
-        home[:3, 3] = rot @ (self._home[:3, 3] - centre) + centre
-        kept = pts[self._keep]
-        offsets = np.vstack([kept[0], np.diff(kept, axis=0), home[:3, 3] - kept[-1]])
-        return axes[self._keep], offsets, home
+        """(H (6, 3), P (7, 3), tool rotation at q = 0 (3, 3)) of the 6R arm with the locked
+        joint at ``value``, for libraries without native locking; ``points`` (7, 3) overrides
+        the reference point on each axis (:func:`locked_chain_into`, one compiled call)."""
+        axes, offsets, home_rotation = np.empty((6, 3)), np.empty((7, 3)), np.empty((3, 3))
+        locked_chain_into(value, self._axes, self._points if points is None else points,
+                          self._home, self._locked, axes, offsets, home_rotation)
+        return axes, offsets, home_rotation
 
     # ------------------------------------------------------------------ library hooks
     @abstractmethod
@@ -175,22 +174,23 @@ class LockedJointSolver(Solver):
         e.g. an empty array when the least-squares ones were already dropped)."""
 
     def library_for(self, value: float) -> Any:
-        """The cached library object for a locked value (built on first use)."""
+        """The library object for a seed's locked value (built on first use; the last
+        :data:`SEED_CACHE_SIZE` values are kept)."""
         library = self._cache.get(value)
         if library is None:
-            if len(self._cache) >= CACHE_SIZE:
+            if len(self._cache) >= SEED_CACHE_SIZE:
                 self._cache.clear()
             library = self._cache[value] = self._build(value)
         return library
 
-    # ------------------------------------------------------------------ solving
-    def _lock_values(self, start: float) -> list[float]:
-        """Locked values to try, in order: ``start`` (within the limits), then for ``scan`` the
-        grid, nearest to ``start`` first (ties in grid order)."""
-        if self.options.lock == "seed":
-            return [start]
-        return [start, *self._scan_order(start)]
+    def grid_library(self, value: float) -> Any:
+        """The library object for a value of the scan grid (built on first use, kept)."""
+        library = self._grid_cache.get(value)
+        if library is None:
+            library = self._grid_cache[value] = self._build(value)
+        return library
 
+    # ------------------------------------------------------------------ solving
     def _scan_order(self, start: float) -> list[float]:
         """The scan grid, nearest to ``start`` first (ties in grid order)."""
         grid = self._grid
@@ -205,17 +205,16 @@ class LockedJointSolver(Solver):
             start, how = lock_value_in_limits(seed_value, lock_lower, lock_upper)
             note = (f"; the seed's q{j + 1} = {seed_value:.9g} rad is outside its limits: "
                     f"locked at {start:.9g} rad ({how})")
-        q = np.empty(self.robot.nq)
-        cache, consts = self._cache, self._consts
-        scan = self.options.lock == "scan"
+        q = np.empty(self._nq)
+        consts = self._consts
+        library = self._cache.get(start)
+        if library is None:
+            library = self.library_for(start)
         values: list[float] | None = None  # the scan's order, built only if the seed's fails
         value = start
         attempt = in_tolerance = inexact = 0
         while True:
             attempt += 1
-            library = cache.get(value)
-            if library is None:
-                library = self.library_for(value)
             qs, ls = self._candidates(library, target)
             code = pick(qs, ls, seed, value, target, consts, q) if len(qs) else \
                 NO_CANDIDATE
@@ -228,7 +227,7 @@ class LockedJointSolver(Solver):
                 in_tolerance += 1
             elif code == INEXACT:
                 inexact += 1
-            if not scan:
+            if not self._scan:
                 break
             if values is None:
                 values = self._scan_order(start)
@@ -239,6 +238,7 @@ class LockedJointSolver(Solver):
                                 f"time budget reached after {attempt} locked value(s)" + note,
                                 {"lock_attempts": attempt})
             value = values[attempt - 1]
+            library = self.grid_library(value)
         if in_tolerance:
             return IKResult(None, Status.JOINT_LIMITS, attempt,
                             "exact solutions exist but none within limits" + note)
@@ -269,6 +269,56 @@ def full_offsets(points: NDArray, home: NDArray) -> NDArray:
     """P (n+1, 3) of the whole arm from its axis points (n, 3) and tip pose at q = 0: base →
     point 1, point i → point i+1, point n → tip."""
     return np.vstack([points[0], np.diff(points, axis=0), home[:3, 3] - points[-1]])
+
+
+@njit(cache=True)
+def locked_chain_into(value: float, axes: NDArray, points: NDArray, home: NDArray, locked: int,
+                      chain_axes: NDArray, chain_offsets: NDArray, home_rotation: NDArray
+                      ) -> None:  # pragma: no cover - compiled
+    """The 6R arm left when joint ``locked`` (0-based) of the n = 7 arm ``axes``, ``points``
+    (n, 3; unit axes and a point on each at q = 0, base frame, m) and ``home`` (4, 4; tip pose
+    at q = 0) is held at ``value`` (rad), written into ``chain_axes`` (6, 3), ``chain_offsets``
+    (7, 3: base → first point, point to point, last point → tip, the P of the product of
+    exponentials) and ``home_rotation`` (3, 3: the tip's rotation at q = 0 of the 6R arm).
+    Every axis, point and the tip after the locked joint are rotated about the locked axis
+    through its point by ``value`` (Rodrigues: R = I + sin θ [k]× + (1 − cos θ) [k]×²)."""
+    kx, ky, kz = axes[locked, 0], axes[locked, 1], axes[locked, 2]
+    s, v = math.sin(value), 1.0 - math.cos(value)
+    # R = I + s K + v K² with K = [k]×, K² = k kᵀ − I (k a unit vector)
+    r = ((1.0 + v * (kx * kx - 1.0), -s * kz + v * kx * ky, s * ky + v * kx * kz),
+         (s * kz + v * kx * ky, 1.0 + v * (ky * ky - 1.0), -s * kx + v * ky * kz),
+         (-s * ky + v * kx * kz, s * kx + v * ky * kz, 1.0 + v * (kz * kz - 1.0)))
+    cx, cy, cz = points[locked, 0], points[locked, 1], points[locked, 2]
+    n = axes.shape[0]
+    row = 0
+    prev0 = prev1 = prev2 = 0.0
+    for j in range(n + 1):  # the joints, then the tip
+        if j == locked:
+            continue
+        if j < n:
+            a0, a1, a2 = axes[j, 0], axes[j, 1], axes[j, 2]
+            p0, p1, p2 = points[j, 0], points[j, 1], points[j, 2]
+        else:
+            a0 = a1 = a2 = 0.0
+            p0, p1, p2 = home[0, 3], home[1, 3], home[2, 3]
+        if j > locked:  # rotated about the locked axis through its point
+            a0, a1, a2 = (r[0][0] * a0 + r[0][1] * a1 + r[0][2] * a2,
+                          r[1][0] * a0 + r[1][1] * a1 + r[1][2] * a2,
+                          r[2][0] * a0 + r[2][1] * a1 + r[2][2] * a2)
+            d0, d1, d2 = p0 - cx, p1 - cy, p2 - cz
+            p0 = r[0][0] * d0 + r[0][1] * d1 + r[0][2] * d2 + cx
+            p1 = r[1][0] * d0 + r[1][1] * d1 + r[1][2] * d2 + cy
+            p2 = r[2][0] * d0 + r[2][1] * d1 + r[2][2] * d2 + cz
+        if j < n:
+            chain_axes[row, 0], chain_axes[row, 1], chain_axes[row, 2] = a0, a1, a2
+        chain_offsets[row, 0], chain_offsets[row, 1], chain_offsets[row, 2] = \
+            p0 - prev0, p1 - prev1, p2 - prev2
+        prev0, prev1, prev2 = p0, p1, p2
+        row += 1
+    for a in range(3):  # the tip's rotation: R R_home (the locked joint precedes the tip)
+        for b in range(3):
+            home_rotation[a, b] = r[a][0] * home[0, b] + r[a][1] * home[1, b] + \
+                r[a][2] * home[2, b]
 
 
 @njit(cache=True)

@@ -1,19 +1,28 @@
-"""``ik-testbed bench --overhead``: each peer's wrapper against the bare library call.
+"""``ik-testbed bench --overhead``: each peer's wrapper against the bare library call, with a
+shared seed and with a new seed per call.
 
-For every available peer, the wrapper's ``solve(target, seed)`` and the bare library call on the
-same target and seed are timed in one process, alternating per target (the order flips every
-target, so drift and cache effects fall on both alike), and the ratio of the median times is
-printed (goal ≤ 1.3×).
+For every available peer, on the same random reachable targets in one process, four calls are
+timed per target, in an order that rotates from target to target (so drift and cache effects
+fall on all alike): the wrapper's ``solve(target, seed)`` and the bare library call, each with
+the shared mid-range seed and with a new random seed within the limits per call (the seed
+policies of :mod:`testbed.bench_rules`). For the locked-joint peers (``eaik``, ``ik_geo``) a
+fifth call times the library's robot being built for the new seed's locked value and then
+called, as a direct user of the library would have to do for a new value. Printed: the median
+times, the wrapper ÷ bare ratios (goal ≤ 1.3× with the shared seed), and for the locked-joint
+peers the new-seed wrapper ÷ the shared-seed wrapper (goal ≤ 1.5×) and ÷ the bare call (goal
+≤ 2×).
 
 "Bare" is the library's own call with everything that can be built once built once (outside the
-timed region: the library's robot, solver or plant) and the inputs already in the library's
-format (quaternions, locked chains and seeds prepared untimed). The wrapper's time therefore
-includes all it adds: input validation, conversions, choosing among candidates, a claim check
-(ikpy: the library's FK, as it gives no success flag; eaik and ik_geo: a compiled FK of the
-chosen candidate on the axes the libraries are given), and the ``IKResult``.
-For peers whose documented use is a loop of library calls (pybullet's accurate-IK loop, pink's
-differential IK iterated to convergence, drake's program built per target), the bare side is
-that same loop written directly against the library.
+timed region: the library's robot, solver or plant; for a locked-joint peer the robot for the
+seed's locked value, kept apart from the wrapper's cache so that the wrapper pays for its own)
+and the inputs already in the library's format (quaternions, locked chains, rotations as
+lists for ik-geo, seeds prepared untimed). The wrapper's time therefore includes all it adds:
+input validation, conversions, for a new locked value the library robot, choosing among
+candidates, a claim check (ikpy: the library's FK, as it gives no success flag; eaik and
+ik_geo: a compiled FK of the chosen candidate on the axes the libraries are given), and the
+``IKResult``. For peers whose documented use is a loop of library calls (pybullet's
+accurate-IK loop, pink's differential IK iterated to convergence, drake's program built per
+target), the bare side is that same loop written directly against the library.
 """
 
 from __future__ import annotations
@@ -55,9 +64,32 @@ def _trac_ik(solver: Any) -> tuple[Prepare, Call]:
     return prepare, lambda args: pytracik.ik(*args)
 
 
+def _library_cache(solver: Any) -> Callable[[float], Any]:
+    """A locked-joint peer's library robot for a locked value, built untimed and kept apart
+    from the solver's own cache (so that the wrapper's first call with a value pays for it)."""
+    built: dict[float, Any] = {}
+
+    def library(value: float) -> Any:
+        robot = built.get(value)
+        if robot is None:
+            robot = built[value] = solver._build(value)
+        return robot
+
+    return library
+
+
+def _lock_value(solver: Any, seed: np.ndarray) -> float:
+    """The locked value the wrapper uses for ``seed`` (within the joint's limits)."""
+    from solvers.locked_joint import lock_value_in_limits
+
+    return lock_value_in_limits(float(seed[solver._locked]), *solver._lock_range)[0]
+
+
 def _eaik(solver: Any) -> tuple[Prepare, Call]:
+    library = _library_cache(solver)
+
     def prepare(target, seed):
-        return solver.library_for(float(seed[solver._locked])), target
+        return library(_lock_value(solver, seed)), target
 
     def call(args):
         solution = args[0].calculate_IK(args[1])
@@ -66,12 +98,40 @@ def _eaik(solver: Any) -> tuple[Prepare, Call]:
     return prepare, call
 
 
+def _ik_geo_inputs(target: np.ndarray, home_rotation_t: np.ndarray) -> tuple[list, list]:
+    """ik-geo's inputs for ``target``: (R · R_homeᵀ)ᵀ and p, as lists (its fastest input)."""
+    return (target[:3, :3] @ home_rotation_t).T.tolist(), target[:3, 3].tolist()
+
+
 def _ik_geo(solver: Any) -> tuple[Prepare, Call]:
+    library = _library_cache(solver)
+
     def prepare(target, seed):
-        library, home_rotation_t = solver.library_for(float(seed[solver._locked]))
-        return library, (target[:3, :3] @ home_rotation_t).T.copy(), target[:3, 3].copy()
+        robot, home_rotation_t = library(_lock_value(solver, seed))
+        return (robot, *_ik_geo_inputs(target, home_rotation_t))
 
     return prepare, lambda args: args[0].get_ik(args[1], args[2])
+
+
+def build_and_call(name: str, solver: Any) -> tuple[Prepare, Call] | None:
+    """For a locked-joint peer, (untimed preparation, timed call) of the library robot built
+    for the seed's locked value and then called, as a direct user of the library does for a new
+    value (EAIK: its constructor with ``fixed_axes`` on arrays converted once; ik-geo: the
+    locked 6R chain, computed by the compiled Rodrigues rotation, and its factory); None for the
+    other peers."""
+    if name == "eaik":
+        def call(args):
+            solution = solver._build(args[0]).calculate_IK(args[1])
+            return solution.Q, solution.is_LS
+
+        return (lambda target, seed: (_lock_value(solver, seed), target)), call
+    if name == "ik_geo":
+        def call_geo(args):
+            robot, home_rotation_t = solver._build(args[0])
+            return robot.get_ik(*_ik_geo_inputs(args[1], home_rotation_t))
+
+        return (lambda target, seed: (_lock_value(solver, seed), target)), call_geo
+    return None
 
 
 def _rtb(solver: Any) -> tuple[Prepare, Call]:
@@ -180,40 +240,107 @@ _BARE: dict[str, Callable[[Any], tuple[Prepare, Call]]] = {
 }
 
 
-def time_pair(solver: Any, prepare: Prepare, call: Call, targets: np.ndarray,
-              seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-target times (ns) of ``solver.solve`` and the bare call, alternating their order."""
-    wrapper_ns = np.empty(len(targets))
-    bare_ns = np.empty(len(targets))
+Series = tuple[str, Callable[..., Any], tuple]
+
+
+def time_series(solver: Any, name: str, targets: np.ndarray, shared: np.ndarray,
+                seeds: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-target times (ns) of the wrapper and the bare call with the ``shared`` seed and
+    with ``seeds[i]`` for target i (and, for a locked-joint peer, of the library built for
+    that seed's locked value and called), the calls' order rotating from target to target."""
+    prepare, call = bare_call(name, solver)
+    build = build_and_call(name, solver)
+    solve = solver.solve
+    labels = ["wrapper_shared", "bare_shared", "wrapper_random", "bare_random"]
+    if build is not None:
+        labels.append("build_and_call_random")
+    times = {label: np.empty(len(targets)) for label in labels}
     clock = time.perf_counter_ns
     for i, target in enumerate(targets):
-        args = prepare(target, seed)
-        for first_wrapper in ((True, False) if i % 2 == 0 else (False, True)):
-            if first_wrapper:
-                start = clock()
-                solver.solve(target, seed)
-                wrapper_ns[i] = clock() - start
-            else:
-                start = clock()
-                call(args)
-                bare_ns[i] = clock() - start
-    return wrapper_ns, bare_ns
+        seed = seeds[i]
+        shared_args, seed_args = prepare(target, shared), prepare(target, seed)
+        calls: list[Series] = [
+            ("wrapper_shared", solve, (target, shared)), ("bare_shared", call, (shared_args,)),
+            ("wrapper_random", solve, (target, seed)), ("bare_random", call, (seed_args,))]
+        if build is not None:
+            calls.append(("build_and_call_random", build[1], (build[0](target, seed),)))
+        turn = i % len(calls)
+        for label, run, args in calls[turn:] + calls[:turn]:
+            start = clock()
+            run(*args)
+            times[label][i] = clock() - start
+    return times
 
 
-def run_overhead(robot_name: str, n: int, out: str | Path | None = None) -> dict[str, dict]:
-    """Time every available peer's wrapper against its bare call; print and return the figures
-    (also written to ``out/overhead.json`` when ``out`` is given)."""
+LOCKED_GOALS = {"random_vs_shared": 1.5, "random_vs_bare": 2.0}
+"""Goals of the locked-joint peers with a new seed per call: ÷ the same wrapper with the shared
+seed, and ÷ the bare library call with the library robot prebuilt."""
+
+
+def _row(name: str, targets: int, times: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The figures of one peer: medians (µs) of every series and the ratios of medians."""
+    med = {label: float(np.median(ns)) / 1e3 for label, ns in times.items()}
+    row: dict[str, Any] = {
+        "targets": targets,
+        "wrapper_median_us": med["wrapper_shared"], "bare_median_us": med["bare_shared"],
+        "ratio": med["wrapper_shared"] / med["bare_shared"],
+        "ratio_of_means": float(times["wrapper_shared"].mean() / times["bare_shared"].mean()),
+        "random_seed": {
+            "wrapper_median_us": med["wrapper_random"], "bare_median_us": med["bare_random"],
+            "ratio": med["wrapper_random"] / med["bare_random"],
+            "ratio_of_means": float(times["wrapper_random"].mean()
+                                    / times["bare_random"].mean()),
+            "vs_shared_seed": med["wrapper_random"] / med["wrapper_shared"]},
+        "p95_us": {label: float(np.percentile(ns, 95)) / 1e3 for label, ns in times.items()},
+    }
+    if "build_and_call_random" in med:
+        row["random_seed"]["build_and_call_median_us"] = med["build_and_call_random"]
+        row["random_seed"]["vs_build_and_call"] = \
+            med["wrapper_random"] / med["build_and_call_random"]
+    return row
+
+
+def _goal_note(name: str, row: dict[str, Any]) -> str:
+    """Which goals a peer meets: ≤ GOAL with the shared seed; for the locked-joint peers with a
+    new seed per call ≤ 1.5× the shared-seed wrapper and ≤ 2× the bare call."""
+    checks = [("shared", row["ratio"], GOAL)]
+    if "vs_build_and_call" in row["random_seed"]:
+        checks += [("new÷shared", row["random_seed"]["vs_shared_seed"],
+                    LOCKED_GOALS["random_vs_shared"]),
+                   ("new÷bare", row["random_seed"]["ratio"], LOCKED_GOALS["random_vs_bare"])]
+    return ", ".join(f"{label} {'met' if value <= goal else 'missed'} (≤ {goal})"
+                     for label, value, goal in checks)
+
+
+def run_overhead(robot_name: str, n: int, out: str | Path | None = None) -> dict[str, Any]:
+    """Time every available peer's wrapper against its bare call, with the shared seed and a
+    new seed per call; print and return the figures (also written to ``out/overhead.json``
+    when ``out`` is given)."""
     import solvers
     from testbed import load_robot, random_reachable_targets
+    from testbed.bench_rules import (
+        SEED_POLICIES,
+        format_load,
+        load_average,
+        policy_seeds,
+        settings_source,
+    )
+    from testbed.metadata import system_metadata
 
     robot = load_robot(robot_name)
-    seed = robot.neutral
+    shared = robot.neutral
     all_targets, _ = random_reachable_targets(robot, n, seed=1)
+    all_seeds = policy_seeds(robot, n, "random")
     rows: dict[str, dict] = {}
     skipped = {}
-    print(f"wrapper vs bare library call, {robot_name}, random reachable targets, seed = mid-range"
-          f" q, alternating per target (goal ≤ {GOAL}×)")
-    print(f"{'peer':<10}{'targets':>8}{'wrapper µs':>12}{'bare µs':>10}{'ratio':>8}  goal")
+    settings = {}
+    load_before = load_average()
+    print(f"wrapper vs bare library call, {robot_name}, {n} random reachable targets; seeds: "
+          f"{SEED_POLICIES['shared']} (shared) and {SEED_POLICIES['random']} (new); the calls "
+          f"take turns per target; {format_load(load_before)}")
+    print(f"{'peer':<10}{'targets':>8}{'shared: wrapper / bare µs':>27}{'ratio':>7}"
+          f"{'new: wrapper / bare µs':>24}{'ratio':>7}{'new÷shared':>11}"
+          f"{'build+call µs':>15}  goals")
     for name in PEERS:
         if name not in solvers.available():
             skipped[name] = solvers.unavailable().get(name, "not registered")
@@ -223,29 +350,40 @@ def run_overhead(robot_name: str, n: int, out: str | Path | None = None) -> dict
         except Exception as exc:  # a peer that refuses the robot is reported, not fatal
             skipped[name] = str(exc)
             continue
+        settings[name] = settings_source(name)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             prepare, call = bare_call(name, solver)
             solver.warmup()
-            call(prepare(all_targets[0], seed))
+            call(prepare(all_targets[0], shared))
             lap = []
             for target in all_targets[:3]:
                 start = time.perf_counter()
-                solver.solve(target, seed)
+                solver.solve(target, shared)
                 lap.append(time.perf_counter() - start)
             slow = float(np.median(lap)) > SLOW_SOLVE_S
-            targets = all_targets[: max(20, n // 5)] if slow else all_targets
-            wrapper_ns, bare_ns = time_pair(solver, prepare, call, targets, seed)
-        wrapper, bare = float(np.median(wrapper_ns)) / 1e3, float(np.median(bare_ns)) / 1e3
-        ratio = wrapper / bare
-        rows[name] = {"targets": len(targets), "wrapper_median_us": wrapper,
-                      "bare_median_us": bare, "ratio": ratio,
-                      "ratio_of_means": float(wrapper_ns.mean() / bare_ns.mean())}
-        print(f"{name:<10}{len(targets):>8}{wrapper:>12.1f}{bare:>10.1f}{ratio:>8.2f}  "
-              f"{'met' if ratio <= GOAL else f'missed by {ratio - GOAL:.3f}×'}")
+            count = max(20, n // 5) if slow else n
+            times = time_series(solver, name, all_targets[:count], shared, all_seeds[:count])
+        rows[name] = row = _row(name, count, times)
+        new = row["random_seed"]
+        built = new.get("build_and_call_median_us")
+        print(f"{name:<10}{count:>8}{row['wrapper_median_us']:>16.1f} / "
+              f"{row['bare_median_us']:<8.1f}{row['ratio']:>7.2f}"
+              f"{new['wrapper_median_us']:>13.1f} / {new['bare_median_us']:<8.1f}"
+              f"{new['ratio']:>7.2f}{new['vs_shared_seed']:>11.2f}"
+              f"{'' if built is None else f'{built:.1f}':>15}  {_goal_note(name, row)}")
     for name, reason in skipped.items():
         print(f"{name:<10} skipped: {reason}")
-    result = {"robot": robot_name, "goal": GOAL, "peers": rows, "skipped": skipped}
+    print("settings (each peer's defaults):")
+    for name, text in settings.items():
+        print(f"  {name:<10}{text}")
+    load_after = load_average()
+    print(format_load(load_after))
+    result = {"robot": robot_name, "goal": GOAL, "locked_goals": LOCKED_GOALS,
+              "seed_policies": SEED_POLICIES, "peers": rows, "skipped": skipped,
+              "settings": settings, "load_average": {"before": load_before,
+                                                     "after": load_after},
+              "metadata": system_metadata()}
     if out is not None:
         Path(out).mkdir(parents=True, exist_ok=True)
         (Path(out) / "overhead.json").write_text(json.dumps(result, indent=2))
