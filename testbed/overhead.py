@@ -40,8 +40,8 @@ PEERS = ("trac_ik", "eaik", "ik_geo", "rtb_lm", "rtb_nr", "rtb_gn", "ikpy", "pyb
          "drake")
 GOAL = 1.3
 SLOW_SOLVE_S = 1e-3
-"""Peers slower than this per warm solve get a fifth of the targets (their medians settle
-sooner than the run time grows)."""
+"""Peers slower than this per warm solve get a fifth of the targets, at least 10 (their medians
+settle sooner than the run time grows)."""
 
 Prepare = Callable[[np.ndarray, np.ndarray], Any]
 Call = Callable[[Any], Any]
@@ -274,7 +274,9 @@ def time_series(solver: Any, name: str, targets: np.ndarray, shared: np.ndarray,
 
 LOCKED_GOALS = {"random_vs_shared": 1.5, "random_vs_bare": 2.0}
 """Goals of the locked-joint peers with a new seed per call: ÷ the same wrapper with the shared
-seed, and ÷ the bare library call with the library robot prebuilt."""
+seed, and ÷ the bare library call for that seed (its robot built for the new locked value, then
+called: what the library itself needs for a new value). The ratio to the call with the robot
+prebuilt is printed beside it."""
 
 
 def _row(name: str, targets: int, times: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -302,12 +304,13 @@ def _row(name: str, targets: int, times: dict[str, np.ndarray]) -> dict[str, Any
 
 def _goal_note(name: str, row: dict[str, Any]) -> str:
     """Which goals a peer meets: ≤ GOAL with the shared seed; for the locked-joint peers with a
-    new seed per call ≤ 1.5× the shared-seed wrapper and ≤ 2× the bare call."""
+    new seed per call ≤ 1.5× the shared-seed wrapper and ≤ 2× the library built and called."""
     checks = [("shared", row["ratio"], GOAL)]
     if "vs_build_and_call" in row["random_seed"]:
         checks += [("new÷shared", row["random_seed"]["vs_shared_seed"],
                     LOCKED_GOALS["random_vs_shared"]),
-                   ("new÷bare", row["random_seed"]["ratio"], LOCKED_GOALS["random_vs_bare"])]
+                   ("new÷(build+call)", row["random_seed"]["vs_build_and_call"],
+                    LOCKED_GOALS["random_vs_bare"])]
     return ", ".join(f"{label} {'met' if value <= goal else 'missed'} (≤ {goal})"
                      for label, value, goal in checks)
 
@@ -340,7 +343,7 @@ def run_overhead(robot_name: str, n: int, out: str | Path | None = None) -> dict
           f"take turns per target; {format_load(load_before)}")
     print(f"{'peer':<10}{'targets':>8}{'shared: wrapper / bare µs':>27}{'ratio':>7}"
           f"{'new: wrapper / bare µs':>24}{'ratio':>7}{'new÷shared':>11}"
-          f"{'build+call µs':>15}  goals")
+          f"{'build+call µs':>15}{'ratio':>7}  goals")
     for name in PEERS:
         if name not in solvers.available():
             skipped[name] = solvers.unavailable().get(name, "not registered")
@@ -362,16 +365,18 @@ def run_overhead(robot_name: str, n: int, out: str | Path | None = None) -> dict
                 solver.solve(target, shared)
                 lap.append(time.perf_counter() - start)
             slow = float(np.median(lap)) > SLOW_SOLVE_S
-            count = max(20, n // 5) if slow else n
+            count = max(10, n // 5) if slow else n
             times = time_series(solver, name, all_targets[:count], shared, all_seeds[:count])
         rows[name] = row = _row(name, count, times)
         new = row["random_seed"]
         built = new.get("build_and_call_median_us")
+        built_text = "" if built is None else f"{built:.1f}"
+        built_ratio = "" if built is None else f"{new['vs_build_and_call']:.2f}"
         print(f"{name:<10}{count:>8}{row['wrapper_median_us']:>16.1f} / "
               f"{row['bare_median_us']:<8.1f}{row['ratio']:>7.2f}"
               f"{new['wrapper_median_us']:>13.1f} / {new['bare_median_us']:<8.1f}"
               f"{new['ratio']:>7.2f}{new['vs_shared_seed']:>11.2f}"
-              f"{'' if built is None else f'{built:.1f}':>15}  {_goal_note(name, row)}")
+              f"{built_text:>15}{built_ratio:>7}  {_goal_note(name, row)}")
     for name, reason in skipped.items():
         print(f"{name:<10} skipped: {reason}")
     print("settings (each peer's defaults):")

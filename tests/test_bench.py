@@ -1,20 +1,38 @@
-"""`ik-testbed bench` runs end to end on a small problem (figures are printed, never asserted)."""
+"""`ik-testbed bench` runs end to end on a small problem (figures are printed, never asserted):
+every solver under the same rules (both seed policies, both timing modes, the same repeats)."""
 
 import json
 
+import numpy as np
+
 from testbed.bench import BENCH_SOLVERS, run_bench
+from testbed.bench_rules import REPEATS, SEED_POLICIES, policy_seeds, settings_source
 
 
-def test_bench_writes_side_by_side_figures(tmp_path, capsys):
+def test_bench_writes_side_by_side_figures(tmp_path, capsys, monkeypatch):
+    import testbed.bench as bench
+
+    reports = []  # the run's report (figures: tests/test_figures.py) is asked for, not drawn
+    monkeypatch.setattr(bench, "write_report", reports.append)
     result = run_bench("nero", n=20, batch=200, out=tmp_path)
+    assert reports == [tmp_path]
     assert set(result["per_solve"]) == set(BENCH_SOLVERS)
-    for mode in ("blocked", "interleaved"):
-        assert result["per_solve"]["arm_angle"][mode]["verified_pct"] == 100.0
+    for solver, policies in result["per_solve"].items():
+        assert set(policies) == set(SEED_POLICIES), solver  # every solver, both seed policies
+        for policy in SEED_POLICIES:
+            assert set(policies[policy]) == {"blocked", "interleaved"}, (solver, policy)
+    for policy in SEED_POLICIES:
+        for mode in ("blocked", "interleaved"):
+            arm = result["per_solve"]["arm_angle"][policy][mode]
+            assert arm["verified_pct"] == 100.0 and arm["median_vs_arm_angle"] == 1.0
     assert result["batch_targets_per_s"] > 0 and result["batch_targets_per_s_random_seeds"] > 0
+    assert set(result["settings"]) == set(BENCH_SOLVERS)
+    assert set(result["load_average"]) == {"before", "after"}
     assert json.loads((tmp_path / "bench.json").read_text()) == result
     printed = capsys.readouterr().out
-    assert "median ×" in printed and printed.count("solve_batch:") == 2
-    assert "interleaved" in printed
+    assert "× arm_angle" in printed and printed.count("solve_batch:") == len(SEED_POLICIES)
+    assert "interleaved" in printed and "load average" in printed
+    assert all(settings_source(s) in printed for s in BENCH_SOLVERS)
 
 
 def test_tracking_bench_prints_every_mode_and_baseline(tmp_path, monkeypatch, capsys):
@@ -26,5 +44,19 @@ def test_tracking_bench_prints_every_mode_and_baseline(tmp_path, monkeypatch, ca
     assert {"arm_angle[greedy]", "arm_angle[global]", "arm_angle[none]",
             "pinocchio_dls"} <= set(rows)
     assert all(r["unverified"] == 0 and r["seconds"] > 0 for r in rows.values())
+    # the same best-of rule for every solver: REPEATS timed calls each, the best reported
+    assert all(len(r["repeats_seconds"]) == REPEATS and r["seconds"] == min(r["repeats_seconds"])
+               for r in rows.values())
     assert rows["arm_angle[global]"]["largest_step_rad"] <= 2 * 0.002
-    assert "÷ DLS" in capsys.readouterr().out and (tmp_path / "tracking.json").is_file()
+    printed = capsys.readouterr().out
+    assert "÷ DLS" in printed and "load average" in printed
+    assert (tmp_path / "tracking.json").is_file()
+
+
+def test_seed_policies_give_every_solver_the_same_seeds(nero):
+    shared = policy_seeds(nero, 5, "shared")
+    assert (shared == nero.neutral).all()
+    first, again = policy_seeds(nero, 50, "random"), policy_seeds(nero, 50, "random")
+    np.testing.assert_array_equal(first, again)
+    assert all(nero.within_limits(q, 0.0) for q in first)
+    assert len({tuple(q) for q in first}) == 50  # a new seed per call
