@@ -36,9 +36,10 @@ SEED_POLICIES = {
 SETTINGS = {
     "arm_angle": "this project's closed form, options at their defaults "
                  "(solvers/arm_angle/solver.py)",
-    "arm_angle_fixed_psi": "arm_angle's closed form at one fixed arm angle (solvers/"
-                           "arm_angle_baselines.py)",
-    "arm_angle_grid_psi": "arm_angle's closed form over a ψ grid (solvers/arm_angle_baselines.py)",
+    "arm_angle_fixed": "arm_angle's closed form with ψ held at the seed's arm angle (Hu et al. "
+                       "2020's non-optimised column)",
+    "arm_angle_grid": "arm_angle's closed form, ψ by a 0.01 rad grid scan (the vendor's sampled "
+                      "search)",
     "pinocchio_dls": "Pinocchio's documented CLIK example (damped least squares on the SE(3) log "
                      "error), joint limits by clamping",
     "mink": "mink's QP with one FrameTask (cost 1) and a ConfigurationLimit, iterated to "

@@ -60,3 +60,11 @@ def test_seed_policies_give_every_solver_the_same_seeds(nero):
     np.testing.assert_array_equal(first, again)
     assert all(nero.within_limits(q, 0.0) for q in first)
     assert len({tuple(q) for q in first}) == 50  # a new seed per call
+
+
+def test_every_built_in_solver_says_where_its_settings_come_from():
+    from solvers.registry import BUILTIN
+    from testbed.bench_rules import SETTINGS
+
+    assert set(SETTINGS) == BUILTIN
+    assert "its options' defaults" in settings_source("someone_elses_plugin")
