@@ -22,9 +22,9 @@ prepared once per solver (nothing of the robot model is re-derived per value), a
 scan grid's robots all (the grid does not move with the seed), the seeds' own values the last
 :data:`SEED_CACHE_SIZE` (a fixed seed, or a trajectory whose locked joint stays put, builds
 once). A new seed value per call therefore costs one library construction per solve, about as
-long as one library solve for EAIK and a third of one for ik-geo; the answer is the library's
-own at the seed's exact value, so the cache policy changes no answer
-(``ik-testbed bench --overhead`` measures both seed policies; ``docs/performance.md``).
+long as one library solve (EAIK and ik-geo alike); the answer is the library's own at the seed's
+exact value, so the cache policy changes no answer (``ik-testbed bench --overhead`` measures
+both seed policies; ``docs/performance.md``).
 
 Candidates are chosen in one compiled call over all of one library call's solutions
 (:func:`pick`; about 1 µs with the call itself and the claim check, where numpy per candidate

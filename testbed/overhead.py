@@ -16,7 +16,7 @@ peers the new-seed wrapper ÷ the shared-seed wrapper (goal ≤ 1.5×) and ÷ th
 timed region: the library's robot, solver or plant; for a locked-joint peer the robot for the
 seed's locked value, kept apart from the wrapper's cache so that the wrapper pays for its own)
 and the inputs already in the library's format (quaternions, locked chains, rotations as
-lists for ik-geo, seeds prepared untimed). The wrapper's time therefore includes all it adds:
+tuples for ik-geo, seeds prepared untimed). The wrapper's time therefore includes all it adds:
 input validation, conversions, for a new locked value the library robot, choosing among
 candidates, a claim check (ikpy: the library's FK, as it gives no success flag; eaik and
 ik_geo: a compiled FK of the chosen candidate on the axes the libraries are given), and the
@@ -98,9 +98,12 @@ def _eaik(solver: Any) -> tuple[Prepare, Call]:
     return prepare, call
 
 
-def _ik_geo_inputs(target: np.ndarray, home_rotation_t: np.ndarray) -> tuple[list, list]:
-    """ik-geo's inputs for ``target``: (R · R_homeᵀ)ᵀ and p, as lists (its fastest input)."""
-    return (target[:3, :3] @ home_rotation_t).T.tolist(), target[:3, 3].tolist()
+def _ik_geo_inputs(target: np.ndarray, home_rotation_t: np.ndarray) -> tuple:
+    """ik-geo's inputs for ``target``: (R · R_homeᵀ)ᵀ and p as tuples (its fastest input), by
+    the wrapper's compiled helper (:func:`solvers.ik_geo_ik.library_frame`)."""
+    from solvers.ik_geo_ik import library_frame
+
+    return library_frame(target, home_rotation_t)
 
 
 def _ik_geo(solver: Any) -> tuple[Prepare, Call]:
@@ -117,8 +120,8 @@ def build_and_call(name: str, solver: Any) -> tuple[Prepare, Call] | None:
     """For a locked-joint peer, (untimed preparation, timed call) of the library robot built
     for the seed's locked value and then called, as a direct user of the library does for a new
     value (EAIK: its constructor with ``fixed_axes`` on arrays converted once; ik-geo: the
-    locked 6R chain, computed by the compiled Rodrigues rotation, and its factory); None for the
-    other peers."""
+    locked 6R chain, computed by the compiled Rodrigues rotation, its factory, and the target
+    in its convention by the compiled helper); None for the other peers."""
     if name == "eaik":
         def call(args):
             solution = solver._build(args[0]).calculate_IK(args[1])
