@@ -340,7 +340,7 @@ def run_overhead(robot_name: str, n: int, out: str | Path | None = None) -> dict
     rows: dict[str, dict] = {}
     skipped = {}
     settings = {}
-    load_before = load_average()
+    load_before, metadata = load_average(), system_metadata()
     print(f"wrapper vs bare library call, {robot_name}, {n} random reachable targets; seeds: "
           f"{SEED_POLICIES['shared']} (shared) and {SEED_POLICIES['random']} (new); the calls "
           f"take turns per target; {format_load(load_before)}")
@@ -391,7 +391,7 @@ def run_overhead(robot_name: str, n: int, out: str | Path | None = None) -> dict
               "seed_policies": SEED_POLICIES, "peers": rows, "skipped": skipped,
               "settings": settings, "load_average": {"before": load_before,
                                                      "after": load_after},
-              "metadata": system_metadata()}
+              "metadata": metadata}
     if out is not None:
         Path(out).mkdir(parents=True, exist_ok=True)
         (Path(out) / "overhead.json").write_text(json.dumps(result, indent=2))
