@@ -24,6 +24,8 @@ import os
 
 import numpy as np
 
+from testbed.errors import InvalidInputError
+
 REPEATS = 3
 """Runs of every whole-call figure (best of them is reported), the same for every solver."""
 
@@ -94,4 +96,5 @@ def policy_seeds(robot, n: int, policy: str, rng_seed: int = 2) -> np.ndarray:
         return np.tile(robot.neutral, (n, 1))
     if policy == "random":
         return robot.random_q(np.random.default_rng(rng_seed), n)
-    raise ValueError(f"seed policy must be one of {sorted(SEED_POLICIES)}, got {policy!r}")
+    raise InvalidInputError(f"seed policy must be one of {sorted(SEED_POLICIES)}, got "
+                            f"{policy!r}")

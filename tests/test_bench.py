@@ -4,9 +4,11 @@ every solver under the same rules (both seed policies, both timing modes, the sa
 import json
 
 import numpy as np
+import pytest
 
 from testbed.bench import BENCH_SOLVERS, run_bench
 from testbed.bench_rules import REPEATS, SEED_POLICIES, policy_seeds, settings_source
+from testbed.errors import InvalidInputError
 
 
 def test_bench_writes_side_by_side_figures(tmp_path, capsys, monkeypatch):
@@ -68,3 +70,8 @@ def test_every_built_in_solver_says_where_its_settings_come_from():
 
     assert set(SETTINGS) == BUILTIN
     assert "its options' defaults" in settings_source("someone_elses_plugin")
+
+
+def test_an_unknown_seed_policy_is_refused_with_the_choices(nero):
+    with pytest.raises(InvalidInputError, match="seed policy must be one of"):
+        policy_seeds(nero, 3, "sometimes")
