@@ -175,6 +175,11 @@ def result_page(directory: Path, root: Path) -> tuple[str, list[Path]]:
         text = extra.read_text()
         lines += [_demoted(text).strip(), ""]
         shown |= set(re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text))
+    for sub in sorted(p for p in directory.iterdir() if p.is_dir()):
+        for extra in sorted(sub.glob("*.md")):  # one level down: a run per sub-directory
+            text = extra.read_text()
+            body = text.split("\n", 1)[1] if text.startswith("# ") else text
+            lines += [f"## {sub.name}", "", _demoted(body).strip(), ""]
     for data_file in sorted(directory.glob("*.json")):
         if data_file.name == "metadata.json" and summary.exists():
             continue  # the summary's header holds it
@@ -200,7 +205,7 @@ def result_pages(results_dir: Path) -> dict[str, tuple[str, list[Path]]]:
     pages: dict[str, tuple[str, list[Path]]] = {}
     rows = ["| results | what | date (UTC) | commit | status |", "|---|---|---|---|---|"]
     for directory in sorted(p for p in results_dir.iterdir() if p.is_dir()):
-        if not any(p.is_file() for p in directory.iterdir()):
+        if not any(p.is_file() for p in directory.rglob("*")):
             continue
         pages[f"results/{directory.name}/index.md"] = result_page(directory, root)
         meta = _metadata(directory)
