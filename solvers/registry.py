@@ -23,6 +23,7 @@ from solvers.base import Solver
 from testbed import plugins
 from testbed.errors import SolverError, SolverUnavailableError
 from testbed.robots import Robot
+from testbed.suggest import did_you_mean
 
 
 @dataclass(frozen=True)
@@ -164,7 +165,8 @@ def solver_class(name: str) -> type[Solver]:
     """The class of a registered, available solver; clear errors otherwise."""
     discover_plugins()
     if name not in REGISTRY:
-        raise SolverError(f"unknown solver {name!r}; registered solvers: {', '.join(REGISTRY)}")
+        raise SolverError(f"unknown solver {name!r}{did_you_mean(name, REGISTRY)}; registered "
+                          f"solvers: {', '.join(REGISTRY)}")
     cls, reason = _load(name)
     if cls is None:
         raise SolverUnavailableError(f"solver {name!r} is unavailable here: {reason}")

@@ -1,14 +1,7 @@
 """The experiment runner: every (robot, solver variant, task) of a config, timed and verified.
 
-Timing rule: the harness times each ``solve`` call alone with ``perf_counter_ns``. In the
-``blocked`` mode each solver variant runs its solves of a shard as one consecutive block after
-an untimed warm-up solve (the order of the variants rotates between repetitions); in the
-``interleaved`` mode the variants take turns target by target, so each solve starts with caches
-holding the other solvers' data. Solves run with Python's garbage collector paused (as
-``timeit`` does), and every answer is verified after the block, so the harness's own work never
-runs inside a timed call. The config's ``time_budget`` is passed to every solver that accepts
-it. Construction and compilation (JIT) are timed separately (``setup_seconds`` in the
-metadata). BLAS and OpenMP run single-threaded.
+Timing rule: :data:`TIMING_RULE` (also stored in every run's metadata and printed in its
+report).
 
 Units of work (*shards*): (robot, task, timing mode, repetition, chunk of targets, variant) —
 an interleaved shard holds every variant. Each finished shard is one atomic part of
@@ -61,7 +54,18 @@ from testbed.tasks import RunContext, TaskInstance, task_kind
 from testbed.tasks.common import verify_columns
 from testbed.verify import TOLERANCES
 
-TIMING_RULE = __doc__.split("Timing rule: ")[1].split("\n\n")[0].replace("\n", " ")
+TIMING_RULE = (
+    "the harness times each ``solve`` call alone with ``perf_counter_ns``. In the ``blocked`` "
+    "mode each solver variant runs its solves of a shard as one consecutive block after an "
+    "untimed warm-up solve (the order of the variants rotates between repetitions); in the "
+    "``interleaved`` mode the variants take turns target by target, so each solve starts with "
+    "caches holding the other solvers' data. Solves run with Python's garbage collector paused "
+    "(as ``timeit`` does), and every answer is verified after the block, so the harness's own "
+    "work never runs inside a timed call. The config's ``time_budget`` is passed to every "
+    "solver that accepts it. Construction and compilation (JIT) are timed separately "
+    "(``setup_seconds`` in the metadata). BLAS and OpenMP run single-threaded."
+)
+"""How solves are timed (a run's ``metadata.json`` ``timing_rule``)."""
 
 
 class RunInterrupted(TestbedError):

@@ -126,7 +126,8 @@ def test_mujoco_model_leaves_continuous_joints_unlimited(arm):
 
 # ------------------------------------------------------------------------- every solver
 def _make(name, robot):
-    options = {"restarts": 20, "time_budget": 0.5} if name == "pinocchio_dls" else {}
+    # no clock: what a solver finds must not depend on the machine's load (iteration caps)
+    options = {"pinocchio_dls": {"restarts": 20}, "trac_ik": {"timeout": 2.0}}.get(name, {})
     return solvers.make(name, robot, **options)
 
 

@@ -23,11 +23,12 @@ def solver_name(request):
 
 
 def _make(name, robot_name):
-    """Solvers that stop on a clock get a generous one: the test checks what they find, not
-    how fast this shared, often loaded machine is (TRAC-IK's own 5 ms default found 26 of 30
-    at a load average above 4)."""
-    options = {"pinocchio_dls": {"restarts": 20, "time_budget": 0.5},
-               "trac_ik": {"timeout": 0.1}}.get(name, {})
+    """The test checks what a solver finds, not how fast this shared, often loaded machine is:
+    DLS gets restarts and no clock (its iteration caps end every solve), TRAC-IK, whose only
+    stopping rule is its clock, a timeout far beyond a solve (it returns at its first answer;
+    its 5 ms default found 26 of 30 at a load average above 4)."""
+    options = {"pinocchio_dls": {"restarts": 20},
+               "trac_ik": {"timeout": 2.0}}.get(name, {})
     return solvers.make(name, load_robot(robot_name), **options)
 
 

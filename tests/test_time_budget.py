@@ -3,8 +3,9 @@
 No assertion here reads the test's own wall clock. The stopping rule is tested with a fake
 clock (``solvers.base._clock`` replaced by a counter that advances a fixed step per read), so
 "stops at the first check after the deadline" is exact whatever the load on the machine; the
-real 1 ms budget is checked on the solver's own recorded ``info["elapsed_s"]`` and on the
-work it did (iterations, searches, calls) against the same solve without a budget.
+real 1 ms budget is checked on what the solve recorded (it stopped on the deadline, not before
+it) and on the work it did (iterations, searches, calls) against the same solve without a
+budget; TRAC-IK, whose deadline is its own C++ clock, on the timeout it was given.
 """
 
 from __future__ import annotations
@@ -22,10 +23,6 @@ from testbed.errors import InvalidInputError
 from testbed.poses import make_pose
 
 BUDGET = 1e-3
-SLACK = 0.025
-"""Allowed overrun (s) of the recorded time over a 1 ms budget: one unit of work after the last
-check (measured here: ≤ 0.6 ms for most peers, rtb_nr ~0.6 ms, drake ~0.3 ms, TRAC-IK's own
-timeout up to 3 ms) plus room for a preempted process on a loaded 2-core machine."""
 # options under which an unbudgeted solve of a far target runs long (many units of work)
 LONG = {"pinocchio_dls": {"restarts": 50}, "eaik": {"lock": "scan", "step": 0.002},
         "ik_geo": {"lock": "scan", "step": 0.002}}
@@ -89,7 +86,8 @@ def test_stops_at_the_first_check_after_the_deadline(solver, monkeypatch):
         assert solver.is_deterministic(BUDGET) == solver.deterministic
         return
     if name == "trac_ik":
-        pytest.skip("TRAC-IK's timeout runs on its own C++ clock (tested below on real time)")
+        pytest.skip("TRAC-IK's timeout runs on its own C++ clock (tested below on the "
+                    "timeout it is given)")
     unlimited = solver.solve(FAR, solver.robot.neutral)
     clock = FakeClock(BUDGET / 10)
     monkeypatch.setattr(base, "_clock", clock)
@@ -108,31 +106,54 @@ def test_stops_at_the_first_check_after_the_deadline(solver, monkeypatch):
 
 
 # ---------------------------------------------------------------- a real 1 ms budget
-def test_one_ms_budget_returns_within_a_few_ms(solver):
+def test_a_real_1_ms_budget_stops_the_solve_on_its_deadline(solver):
     """A real 1 ms budget on a far target: the solve records that it stopped on the deadline,
-    its own recorded time is within a few ms of the budget, and it did a fraction of the work
-    of the same solve without a budget."""
+    its own recorded time is at least the budget (it did not give up early; load can only
+    lengthen it), and it did a fraction of the work of the same solve without a budget. How
+    little a solver may overrun the deadline is tested exactly with the fake clock above; the
+    wall-clock overrun itself depends on the machine's load and is a benchmark figure
+    (``ik-testbed bench``), not asserted here."""
     if not solver.clock_limited(BUDGET):
         pytest.skip(f"{solver.name} ends in one closed form: the budget does not apply")
     robot = solver.robot
     result = solver.solve(FAR, robot.neutral, time_budget=BUDGET)
     assert not result.success
     assert result.info["deadline_hit"] is True, result.message
-    assert result.info["elapsed_s"] <= BUDGET + SLACK
+    assert result.info["elapsed_s"] >= BUDGET
     if solver.name not in ("drake", "trac_ik", "ikpy"):  # no unbudgeted iteration count
         unlimited = solver.solve(FAR, robot.neutral)
         assert _work(solver.name, result) < _work(solver.name, unlimited)
 
 
+def test_trac_ik_runs_with_the_budget_as_its_timeout(monkeypatch):
+    """TRAC-IK's deadline is its own C++ timeout: the library solver a budgeted solve calls is
+    the one built with that budget as its timeout (recorded, not timed); a budget above the
+    option's timeout leaves the option's solver."""
+    if "trac_ik" not in solvers.available():
+        pytest.skip("trac_ik is not installed (extra 'peers')")
+    import solvers.trac_ik as module
+
+    solver = solvers.make("trac_ik", load_robot("nero"))
+    called = []
+    real = module.pytracik.ik
+    monkeypatch.setattr(module.pytracik, "ik", lambda s, *a: called.append(s) or real(s, *a))
+    result = solver.solve(FAR, solver.robot.neutral, time_budget=BUDGET)
+    assert called == [solver._solvers[BUDGET]] and result.info["deadline_hit"] is True
+    solver.solve(FAR, solver.robot.neutral, time_budget=1.0)
+    assert called[1] is solver._solvers[solver.options.timeout] is solver._solver
+
+
 def test_a_reachable_target_is_still_solved_within_a_generous_budget(solver, nero):
+    """A budget far beyond any solve (10 min; iteration caps end every solve first) changes
+    nothing but the recorded time: no deadline is hit, claims still verify."""
     robot = solver.robot
     targets, qs = random_reachable_targets(robot, 3, seed=7)
     for target, q_true in zip(targets, qs):
         seed = np.clip(q_true + 0.05, robot.lower, robot.upper)
-        result = solver.solve(target, seed, time_budget=10.0)
-        if solver.clock_limited(10.0):
+        result = solver.solve(target, seed, time_budget=600.0)
+        if solver.clock_limited(600.0):
             assert result.info["deadline_hit"] is False
-            assert 0.0 < result.info["elapsed_s"] < 10.0
+            assert result.info["elapsed_s"] > 0.0
         if result.success:
             assert verify(robot, target, result.q, solver.tolerance).success
 
