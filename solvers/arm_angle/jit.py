@@ -134,10 +134,12 @@ def cached_kernels(kernels: Iterable[Any] | None = None) -> tuple[int, int]:
 
 
 def cold_cache_notice(write: Callable[[str], None], where: str = "") -> bool:
-    """Call ``write`` with the compile notice when some registered kernel has nothing in the
-    disk cache (its process will compile it); returns whether it did."""
+    """Call ``write`` with the compile notice when the disk cache is cold (fewer than half of
+    the registered kernels have a compiled specialisation there: a fresh checkout, or every
+    kernel flushed after a source change; a few kernels that no command has used yet do not
+    count); returns whether it did."""
     found, total = cached_kernels()
-    if found == total:
+    if 2 * found >= total:
         return False
     text = compile_message("solvers.arm_angle")
     write(text.replace(" once,", f" once{' ' + where if where else ''},", 1))
