@@ -7,6 +7,10 @@ the page (ψ slider input, nudge buttons, branch dropdown, solver checkboxes, re
 through the viewer's API, and compare every joint vector the page shows with an independent
 arm-angle solver's answer for the same target and ψ. Without Chromium or Playwright they skip
 with the reason, except under CI (``CI`` set), where they fail: there they must run.
+
+No test asserts how long anything took: every wait is on a condition of the page or the
+server (a state, a sequence number, drawn pixels) with the generous deadline :data:`WAIT`, and
+ends as soon as the condition holds; the latency figures are printed, not asserted.
 """
 
 from __future__ import annotations
@@ -33,6 +37,10 @@ from testbed.viewer.elbow import ELBOW_JOINT, arc_segments, branch_circles
 from testbed.viewer.session import ArmAngleSession, contains, nearest_feasible
 
 CI = bool(os.environ.get("CI"))
+WAIT = 180.0
+"""Deadline (s) of a wait on the page or the server: generous, since a software-rendered page
+on a loaded 2-core machine is slow (the page's own waits: :data:`testbed.viewer.browser.
+PAGE_TIMEOUT_S`)."""
 TRIAL_CONFIG = """name = "viewer_trial"
 description = "a short circle and one self-motion sweep, for the viewer's replay test"
 robots = ["nero"]
@@ -238,7 +246,7 @@ def test_cli_prints_url_and_stops_cleanly_on_sigint():
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         url = None
-        deadline = time.monotonic() + 90
+        deadline = time.monotonic() + WAIT
         while time.monotonic() < deadline and url is None:
             line = process.stdout.readline()
             if not line:
@@ -248,10 +256,10 @@ def test_cli_prints_url_and_stops_cleanly_on_sigint():
         assert url and url.startswith("http://127.0.0.1:"), "no URL printed"
         import urllib.request
 
-        with urllib.request.urlopen(url, timeout=10) as response:
+        with urllib.request.urlopen(url, timeout=WAIT) as response:
             assert response.status == 200 and b"<html" in response.read().lower()
         process.send_signal(signal.SIGINT)
-        out, err = process.communicate(timeout=30)
+        out, err = process.communicate(timeout=WAIT)
     finally:
         if process.poll() is None:
             process.kill()
@@ -308,7 +316,7 @@ def _state(page) -> dict:
     return page_state(page)
 
 
-def _settle(page, viewer, after: int, timeout: float = 10.0) -> dict:
+def _settle(page, viewer, after: int, timeout: float = WAIT) -> dict:
     """Wait until the page shows a change numbered above ``after`` and equal to the server's
     latest view; return the page's state."""
     page.wait_for_function(f"() => +document.querySelector('#ikv-state').dataset.seq > {after}",
@@ -353,15 +361,38 @@ def _arm_pixels(pixels: np.ndarray) -> int:
     return int(((b - r > 50) & (b - g > 25)).sum())
 
 
-def test_page_draws_the_scene(viewer, page):
-    viewer.set_target(random_reachable_targets(viewer.robot, 1, seed=11)[0][0])
-    page.wait_for_timeout(1500)  # a few frames of the software renderer
-    pixels = _canvas_screenshot(page)
+def _drawn(page, condition, timeout: float = WAIT) -> np.ndarray:
+    """The canvas once ``condition(pixels)`` holds, checked after each few painted frames of
+    the software renderer (or the last screenshot at the deadline, for the caller's assert)."""
+    from testbed.viewer.browser import next_frames
+
+    deadline = time.monotonic() + timeout
+    while True:
+        next_frames(page)
+        pixels = _canvas_screenshot(page)
+        if condition(pixels) or time.monotonic() > deadline:
+            return pixels
+
+
+def _scene_drawn(pixels: np.ndarray) -> tuple[float, int, int]:
+    """(share of pixels off the background, distinct colours, arm pixels) of a canvas."""
     background = np.median(pixels.reshape(-1, 3), axis=0)
     differs = np.abs(pixels - background).sum(axis=2) > 30
     colours = len(np.unique(pixels.reshape(-1, 3) // 8, axis=0))
-    assert differs.mean() > 0.02 and colours > 50, (differs.mean(), colours)
-    assert _arm_pixels(pixels) > 400, "the arm is not drawn"
+    return float(differs.mean()), colours, _arm_pixels(pixels)
+
+
+def _shows_scene(pixels: np.ndarray) -> bool:
+    share, colours, arm = _scene_drawn(pixels)
+    return share > 0.02 and colours > 50 and arm > 400
+
+
+def test_page_draws_the_scene(viewer, page):
+    viewer.set_target(random_reachable_targets(viewer.robot, 1, seed=11)[0][0])
+    pixels = _drawn(page, _shows_scene)
+    share, colours, arm = _scene_drawn(pixels)
+    assert share > 0.02 and colours > 50, (share, colours)
+    assert arm > 400, "the arm is not drawn"
     page.screenshot(path=str(Path(tempfile.gettempdir()) / "ik_viewer_test.png"))
 
 
@@ -441,8 +472,11 @@ def test_target_moves_in_the_page_give_arm_angle_answers_and_latency(viewer, pag
         frame_ms.append(frame)
     # a large move redraws the arm in the canvas
     viewer.set_target(random_reachable_targets(viewer.robot, 1, seed=4)[0][0])
-    page.wait_for_timeout(800)
-    moved = np.abs(_canvas_screenshot(page) - before_pixels).sum(axis=2) > 30
+
+    def redrawn(pixels):
+        return (np.abs(pixels - before_pixels).sum(axis=2) > 30).mean() > 0.002
+
+    moved = np.abs(_drawn(page, redrawn) - before_pixels).sum(axis=2) > 30
     assert moved.mean() > 0.002
     summary = (f"viewer latency, nudge click → joints in the page: median "
                f"{np.median(dom_ms):.1f} ms (p90 {np.percentile(dom_ms, 90):.1f}); → next "
@@ -466,7 +500,8 @@ def test_dragging_the_target_gizmo_in_the_page(viewer, page, arm):
         drag_target_arrow(page, viewer, axis=2, pixels=-12, grab=grab)
         try:
             page.wait_for_function(
-                f"() => +document.querySelector('#ikv-state').dataset.seq > {seq}", timeout=3000)
+                f"() => +document.querySelector('#ikv-state').dataset.seq > {seq}",
+                timeout=30_000)
             break
         except Exception:
             print(f"gizmo drag {attempt + 1} missed the arrow (grab at {grab} m); again")
@@ -518,8 +553,8 @@ def test_solver_picker_shows_ghosts_and_a_verified_table(viewer, page):
     page.get_by_role("tab", name="Compare solvers").click()
     page.locator("label", has_text="pinocchio_dls").first.click()
     page.wait_for_function("() => document.querySelector('#ikv-compare')"
-                           ".textContent.includes('pinocchio_dls')", timeout=30_000)
-    deadline = time.monotonic() + 30
+                           ".textContent.includes('pinocchio_dls')", timeout=WAIT * 1000)
+    deadline = time.monotonic() + WAIT
     while not viewer.answers and time.monotonic() < deadline:
         time.sleep(0.05)
     (answer,) = viewer.answers
@@ -528,7 +563,7 @@ def test_solver_picker_shows_ghosts_and_a_verified_table(viewer, page):
     assert ("✔" if answer.verified else "✘") in row
     page.locator("label", has_text="pinocchio_dls").first.click()  # untick
     page.wait_for_function("() => !document.querySelector('#ikv-compare')"
-                           ".textContent.includes('pinocchio_dls')", timeout=10_000)
+                           ".textContent.includes('pinocchio_dls')", timeout=WAIT * 1000)
     page.get_by_role("tab", name="Joints").click()
 
 
@@ -538,7 +573,7 @@ def test_play_self_motion_in_the_page(viewer, page, arm):
     seq = viewer.view.seq
     page.get_by_role("button", name="play self-motion").click()
     page.wait_for_function(f"() => +document.querySelector('#ikv-state').dataset.seq > {seq + 5}",
-                           timeout=10_000)
+                           timeout=WAIT * 1000)
     page.get_by_role("button", name="stop").click()
     state = _settle(page, viewer, seq + 5)
     shown_target, q, psi, shown_branch = _shown(state)

@@ -32,6 +32,10 @@ CHROMIUM_FLAGS = (
     "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
 )
 VIEWPORT = {"width": 1000, "height": 700}
+PAGE_TIMEOUT_S = 300.0
+"""Deadline (s) of every wait on the page (load, canvas, actions): generous, since a
+software-rendered page on a loaded machine is slow (27 s to the canvas seen at a load average
+of 10 on 2 cores); waits end as soon as their condition holds."""
 SCREENSHOT_VIEWPORT = {"width": 1400, "height": 960}
 
 NUDGE_LATENCY_JS = """async (name) => {
@@ -67,9 +71,11 @@ def find_chromium() -> str | None:
 
 
 @contextmanager
-def open_page(url: str, viewport: dict | None = None) -> Iterator:
+def open_page(url: str, viewport: dict | None = None,
+              timeout: float = PAGE_TIMEOUT_S) -> Iterator:
     """A Playwright page of headless system Chromium at ``url``, the scene loaded (the joint
-    readout and the canvas exist). Raises RuntimeError when Chromium is missing."""
+    readout and the canvas exist). Every wait of the page (navigation, selectors, actions)
+    defaults to ``timeout`` seconds. Raises RuntimeError when Chromium is missing."""
     from playwright.sync_api import sync_playwright
 
     chromium = find_chromium()
@@ -80,10 +86,12 @@ def open_page(url: str, viewport: dict | None = None) -> Iterator:
             profile, executable_path=chromium, headless=True, args=list(CHROMIUM_FLAGS),
             viewport=viewport or VIEWPORT)
         try:
+            context.set_default_timeout(timeout * 1000)
+            context.set_default_navigation_timeout(timeout * 1000)
             page = context.new_page()
             page.goto(url)
-            page.wait_for_selector("#ikv-state", timeout=30_000)
-            page.wait_for_selector("canvas", timeout=30_000)
+            page.wait_for_selector("#ikv-state")
+            page.wait_for_selector("canvas")
             yield page
         finally:
             context.close()
@@ -127,9 +135,10 @@ def project(page, viewer, point) -> tuple[float, float]:
     return left + width / 2 + focal * x / z, top + height / 2 + focal * y / z
 
 
-def camera_still(viewer, quiet: float = 0.5, timeout: float = 10.0) -> None:
+def camera_still(viewer, quiet: float = 0.5, timeout: float = 60.0) -> None:
     """Wait until the page has reported no camera move for ``quiet`` s (keyboard and orbit
-    moves of viser's camera are damped, so they go on after the input)."""
+    moves of viser's camera are damped, so they go on after the input), at most ``timeout``
+    s (a camera that never settles is then used as it is)."""
     import time
 
     (client,) = list(viewer.server.get_clients().values())[:1]
