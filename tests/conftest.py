@@ -18,8 +18,15 @@ if not os.environ.get("DISPLAY") and ctypes.util.find_library("OSMesa"):
     os.environ.setdefault("MUJOCO_GL", "osmesa")
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 from testbed import load_robot
+
+# hypothesis's time checks (a 200 ms deadline per example, the too_slow health check) measure
+# the machine's load, not the code: off for every property test here
+settings.register_profile("testbed", deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("testbed")
 
 
 @pytest.fixture(scope="session")

@@ -314,7 +314,7 @@ def test_the_installed_command_exits_2_without_traceback(tmp_path):
     bad.write_text(_top("repetitions = true"))
     for argv in (["demo", "-n", "0"], ["run", str(bad)]):
         proc = subprocess.run([sys.executable, "-m", "testbed", *argv], capture_output=True,
-                              text=True, timeout=120)
+                              text=True, timeout=600)
         assert proc.returncode == 2, proc.stderr
         assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
 

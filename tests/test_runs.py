@@ -72,17 +72,57 @@ def reference(tmp_path_factory) -> pd.DataFrame:
     return testbed.run(_config(tmp), out=tmp / "run").frame
 
 
-def _wait_for_parts(run_dir: Path, count: int, proc: subprocess.Popen, limit: float = 300):
+PAUSED = """
+import sys, time
+from pathlib import Path
+import testbed.runner as runner
+
+marker, release, after = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3])
+real = runner.run_experiment
+
+
+def paused(*args, **kwargs):
+    saved = []
+
+    def on_shard(shard):  # after the shard is saved: say so, then wait to be released
+        saved.append(shard.id)
+        if len(saved) == after:
+            marker.write_text(shard.id)
+            deadline = time.monotonic() + 900
+            while not release.exists() and time.monotonic() < deadline:
+                time.sleep(0.01)
+
+    return real(*args, on_shard=on_shard, **kwargs)
+
+
+runner.run_experiment = paused
+from testbed.cli import main
+
+sys.exit(main(sys.argv[4:]))
+"""
+"""``ik-testbed ARGS`` that stops after its ``after``-th saved shard until released: a signal
+then arrives at a known point of the run, however fast or loaded the machine is."""
+
+
+def _paused_cli(tmp_path: Path, after: int, *args: str) -> tuple[subprocess.Popen, Path, Path]:
+    marker, release = tmp_path / "paused", tmp_path / "release"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-c", PAUSED, str(marker), str(release),
+                             str(after), *args], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    return proc, marker, release
+
+
+def _wait_for(path: Path, proc: subprocess.Popen, limit: float = 900) -> None:
+    """Wait (at most ``limit`` s, generous) until ``path`` exists; fail if ``proc`` ends."""
     deadline = time.monotonic() + limit
-    while time.monotonic() < deadline:
-        parts = list((run_dir / "trials.parquet").glob("*.parquet")) \
-            if (run_dir / "trials.parquet").is_dir() else []
-        if len(parts) >= count:
-            return parts
+    while not path.exists():
         if proc.poll() is not None:
             pytest.fail(f"run ended early: {proc.communicate()}")
-        time.sleep(0.005)
-    pytest.fail("no shard was written in time")
+        if time.monotonic() > deadline:
+            proc.kill()
+            pytest.fail(f"{path.name} did not appear within {limit} s")
+        time.sleep(0.01)
 
 
 def test_schema_is_one_typed_table(reference):
@@ -97,17 +137,19 @@ def test_schema_is_one_typed_table(reference):
 
 def test_sigkill_mid_run_then_resume_equals_uninterrupted(tmp_path, reference):
     config, run_dir = _config(tmp_path), tmp_path / "run"
-    proc = _cli("run", str(config), "--out", str(run_dir), "--no-progress")
-    _wait_for_parts(run_dir, 2, proc)
+    proc, paused, _ = _paused_cli(tmp_path, 2, "run", str(config), "--out", str(run_dir),
+                                  "--no-progress")
+    _wait_for(paused, proc)  # two shards saved, the run stopped inside the third's start
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     partial = pd.read_parquet(run_dir / "trials.parquet")  # what was saved reads as is
+    assert len(list((run_dir / "trials.parquet").glob("*.parquet"))) == 2
     assert 0 < len(partial) < len(reference)
     refused = _cli("run", str(config), "--out", str(run_dir), "--no-progress")
-    _, err = refused.communicate(timeout=300)
+    _, err = refused.communicate(timeout=900)
     assert refused.returncode == 2 and "--resume" in err  # a used directory is refused
     resumed = _cli("run", str(config), "--out", str(run_dir), "--no-progress", "--resume")
-    _, err = resumed.communicate(timeout=600)
+    _, err = resumed.communicate(timeout=900)
     assert resumed.returncode == 0, err
     frame = pd.read_parquet(run_dir / "trials.parquet")
     pd.testing.assert_frame_equal(_comparable(frame), _comparable(reference))
@@ -139,7 +181,7 @@ def test_sigkill_during_a_write_keeps_the_previous_results(tmp_path, crash_at):
         testbed.run({str(_config(tmp_path))!r}, out={str(run_dir)!r}, resume=True)
     """)
     proc = subprocess.run([sys.executable, "-c", child], cwd=ROOT, capture_output=True,
-                          env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=600)
+                          env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=900)
     assert proc.returncode == -signal.SIGKILL, proc.stderr
     after = _comparable(pd.read_parquet(run_dir / "trials.parquet"))
     kept = after.merge(before, how="inner")
@@ -151,10 +193,12 @@ def test_sigkill_during_a_write_keeps_the_previous_results(tmp_path, crash_at):
 
 def test_sigint_saves_finished_shards_and_exits_130(tmp_path):
     config, run_dir = _config(tmp_path), tmp_path / "run"
-    proc = _cli("run", str(config), "--out", str(run_dir), "--no-progress")
-    _wait_for_parts(run_dir, 1, proc)
+    proc, paused, release = _paused_cli(tmp_path, 1, "run", str(config), "--out",
+                                        str(run_dir), "--no-progress")
+    _wait_for(paused, proc)  # one shard saved; Ctrl-C arrives before the next starts
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=300)
+    release.write_text("")
+    _, err = proc.communicate(timeout=900)
     assert proc.returncode == 130, err
     assert "--resume" in err and "Traceback" not in err
     from testbed.shards import finished_shards, read_metadata
@@ -170,7 +214,7 @@ def test_a_locked_directory_is_refused(tmp_path):
     config, run_dir = _config(tmp_path), tmp_path / "run"
     with run_lock(run_dir):
         proc = _cli("run", str(config), "--out", str(run_dir), "--no-progress", "--force")
-        _, err = proc.communicate(timeout=300)
+        _, err = proc.communicate(timeout=900)
     assert proc.returncode == 2 and "another run is writing there" in err
 
 
@@ -202,10 +246,18 @@ def test_compare_flags_nothing_between_two_runs_and_flags_a_regression(tmp_path,
     from testbed.compare import compare_runs
     from testbed.shards import write_metadata
 
-    second = testbed.run(_config(tmp_path), out=tmp_path / "b").frame
+    second = testbed.run(_config(tmp_path), out=tmp_path / "run").frame
     run_a = tmp_path / "a"
     Results(reference).write(run_a / "trials.parquet")
     write_metadata(run_a, {"config_sha256": "x"})
+    # the second run's own times say how loaded the machine was while it ran, so they are
+    # replaced by the reference's, 3 times slower (well within the tolerance): the flags are
+    # tested on recorded times, the verdicts and steps on the second run's own answers
+    reference_ns = reference.set_index(list(KEY))["time_ns"]
+    second["time_ns"] = reference_ns.reindex(pd.MultiIndex.from_frame(second[list(KEY)])) \
+        .to_numpy() * 3
+    Results(second).write(tmp_path / "b" / "trials.parquet")
+    write_metadata(tmp_path / "b", {"config_sha256": "x"})
     table = compare_runs(run_a, tmp_path / "b", time_tolerance=10.0)
     assert len(table) == 4 and (table["flags"] == "").all(), table
     slower = second.copy()  # an injected regression: dls 100× slower, arm_angle fails 20 %

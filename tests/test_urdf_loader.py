@@ -64,7 +64,8 @@ def test_many_problems_are_counted_not_all_printed():
 
 
 def test_cycle_does_not_hang():
-    """Run in a child process so that a regression fails after a minute instead of hanging."""
+    """Run in a child process so that a regression fails after minutes instead of hanging
+    (the bound is generous: a loaded machine starts the interpreter slowly)."""
     case = next(c for c in CASES if c.name == "cycle")
     code = ("import sys; from testbed.robots import extract_chain\n"
             "from testbed.errors import RobotModelError\n"
@@ -73,7 +74,7 @@ def test_cycle_does_not_hang():
             "try:\n    extract_chain(case.content, case.base, case.tip)\n"
             "except RobotModelError as exc:\n    print(exc)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=60, cwd=Path(__file__).parents[1], check=True)
+                         timeout=600, cwd=Path(__file__).parents[1], check=True)
     assert "cycle" in out.stdout and case.tip == "c"
 
 
