@@ -9,7 +9,7 @@ bug, not the user's mistake), reported as a short message with the hint to rerun
 messages of malformed calls (``tests/test_cli_errors.py`` checks it is current).
 
 Notices (one line each, on stderr, prefixed ``ik-testbed:``) say what a long step is doing:
-the one-time compilation of the numba kernels (:func:`solvers.arm_angle.jit.compile_notice`)
+the one-time compilation of the numba kernels (:mod:`solvers.arm_angle.compile_notice`)
 and the start of every command that takes more than a few seconds.
 """
 
@@ -185,7 +185,7 @@ def _trial_columns(run_dir: Path, columns: list[str]) -> Any:
 @contextlib.contextmanager
 def _compile_notice() -> Iterator[None]:
     """Announce the one-time numba compilation the moment it starts (in this process)."""
-    from solvers.arm_angle.jit import compile_notice
+    from solvers.arm_angle.compile_notice import compile_notice
 
     with compile_notice(notice):
         yield
@@ -285,7 +285,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise UsageError("--workers and --scheduler exclude each other (--workers starts a "
                          "local cluster, --scheduler uses an existing one)")
     if args.workers or args.scheduler:
-        from solvers.arm_angle.jit import cold_cache_notice
+        from solvers.arm_angle.compile_notice import cold_cache_notice
 
         cold_cache_notice(notice, "in each worker")  # the workers compile, not this process
     start = time.perf_counter()

@@ -87,13 +87,14 @@ def _hostile_targets(robot) -> dict[str, object]:
 
 
 def _variants():
-    """(label, solver name, options) of every solver variant available here."""
-    fast = {"time_budget": 0.2}
+    """(label, solver name, options) of every solver variant available here. None stops on a
+    clock (TRAC-IK aside, whose only stopping rule is one): their iteration caps end every
+    solve, so a batch row equals ``solve`` on it however loaded the machine is."""
     out = [("arm_angle", "arm_angle", {}), ("arm_angle_fixed", "arm_angle_fixed", {}),
            ("arm_angle_grid", "arm_angle_grid", {}),
-           ("pinocchio_dls", "pinocchio_dls", fast),
-           ("pinocchio_dls[restarts=3]", "pinocchio_dls", {"restarts": 3, "time_budget": 1.0}),
-           ("mink", "mink", fast), ("trac_ik", "trac_ik", {}),
+           ("pinocchio_dls", "pinocchio_dls", {}),
+           ("pinocchio_dls[restarts=3]", "pinocchio_dls", {"restarts": 3}),
+           ("mink", "mink", {}), ("trac_ik", "trac_ik", {}),
            ("eaik[lock=seed]", "eaik", {"lock": "seed"}),
            ("eaik[lock=scan]", "eaik", {"lock": "scan", "step": 0.2}),
            ("ik_geo[lock=seed]", "ik_geo", {"lock": "seed"}),
@@ -245,7 +246,7 @@ def test_batch_rows_equal_solve_for_every_variant(variant, nero):
     for i in sorted(set(range(12)) - set(invalid)):
         result = solver.solve(targets[i], seeds[i])
         assert result.status is not Status.ERROR, result.message
-        if not solver.deterministic:  # TRAC-IK: random restarts until a timeout
+        if not solver.is_deterministic():  # TRAC-IK: random restarts until a timeout
             claimed = BATCH_STATUSES[status[i]] is Status.SOLVED
             assert not claimed or verify(nero, targets[i], q[i], solver.tolerance).success
             continue
@@ -435,6 +436,8 @@ ALLOWED = {
     ("testbed/robots/mujoco_model.py", "RuntimeError"):
         "consistency check of a model built from a validated chain (a bug if it fires)",
     ("testbed/cli.py", "SystemExit"): "argparse's protocol for a usage error (exit code 2)",
+    ("testbed/__init__.py", "AttributeError"):
+        "the protocol of a module's __getattr__ (PEP 562) for a name it does not have",
     ("testbed/viewer/browser.py", "SystemExit"): "a script's exit code (raise SystemExit(main()))",
     ("testbed/viewer/browser.py", "RuntimeError"):
         "the measurement tool's environment check (no system Chromium), not bad input",

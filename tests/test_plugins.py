@@ -130,6 +130,7 @@ def test_example_plugin_solves_through_the_cli(site, tmp_path):
         name = "plugin_check"
         robots = ["nero"]
         seed = 1
+        time_budget = 600.0  # no deadline in effect: the counts below must not depend on load
 
         [[solvers]]
         name = "my_dls"

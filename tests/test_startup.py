@@ -114,7 +114,7 @@ def _fresh_kernel(module: str):
 
 
 def test_the_notice_comes_the_moment_a_project_kernel_compiles():
-    from solvers.arm_angle.jit import COLD_COMPILE_SECONDS, compile_notice
+    from solvers.arm_angle.compile_notice import COLD_COMPILE_SECONDS, compile_notice
 
     said = []
     kernel = _fresh_kernel("solvers.arm_angle.probe")
@@ -130,7 +130,7 @@ def test_the_notice_comes_the_moment_a_project_kernel_compiles():
 
 
 def test_other_modules_are_named_and_foreign_numba_code_is_silent():
-    from solvers.arm_angle.jit import compile_notice
+    from solvers.arm_angle.compile_notice import compile_notice
 
     said = []
     with compile_notice(said.append):
@@ -150,24 +150,25 @@ def test_a_cold_cache_is_seen_before_anything_compiles():
     that was never compiled has nothing in the cache; an already compiled one has."""
     from numba import njit
 
-    from solvers.arm_angle import jit
+    from solvers.arm_angle import compile_notice as notice
+    from solvers.arm_angle.jit import KERNELS
 
     def thrice(x):
         return 3.0 * x
 
     fresh = njit(cache=False)(thrice)
-    assert jit.cached_kernels([fresh]) == (0, 1)
-    found, total = jit.cached_kernels()
-    assert total == len(jit.KERNELS) > 0 and 0 <= found <= total
+    assert notice.cached_kernels([fresh]) == (0, 1)
+    found, total = notice.cached_kernels()
+    assert total == len(KERNELS) > 0 and 0 <= found <= total
     said = []
-    assert jit.cold_cache_notice(said.append, "in each worker") == (2 * found < total)
+    assert notice.cold_cache_notice(said.append, "in each worker") == (2 * found < total)
     if said:
         assert said[0].startswith("compiling the arm-angle kernels once in each worker, about")
 
 
 def test_an_empty_cache_directory_is_seen_as_cold(tmp_path):
-    code = ("from solvers.arm_angle import jit\n"
-            "print(jit.cached_kernels()[0], jit.cold_cache_notice(print, 'in each worker'))")
+    code = ("from solvers.arm_angle import compile_notice as n\n"
+            "print(n.cached_kernels()[0], n.cold_cache_notice(print, 'in each worker'))")
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                           text=True, timeout=600,
                           env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")})

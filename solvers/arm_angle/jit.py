@@ -11,19 +11,13 @@ contains the kernels and constants it uses from the package's other files: after
 the cache would silently serve the old code. Every kernel is therefore registered here, and
 :func:`refresh_stale_cache` (run when the package is imported) empties the cache of all of them
 when any kernel source changed since the last import.
-
-A first compilation takes minutes, so it is announced: :func:`compile_notice` says so the
-moment numba starts compiling one of the project's kernels (a cache miss; a kernel loaded from
-the cache is silent), and :func:`cold_cache_notice` says so up front for processes that will
-compile elsewhere (Dask workers).
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-from collections.abc import Callable, Iterable, Iterator
-from contextlib import contextmanager
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -74,73 +68,4 @@ def refresh_stale_cache(directory: Path | None = None,
         pending.unlink(missing_ok=True)
         return False
     os.replace(pending, marker)  # atomic: the record appears only after every flush
-    return True
-
-
-COLD_COMPILE_SECONDS = 150
-"""Wall seconds of a first warm-up of the arm-angle solver with an empty cache (every kernel
-it warms up, with the harness's compiled verification), on the 2-core development machine at
-a load average below 2 (``tests/compile_profile.py``); longer on a loaded machine."""
-PROJECT_MODULES = ("solvers.", "testbed.")
-"""Kernels of these packages are announced (other libraries' numba code is not)."""
-
-
-def compile_message(module: str) -> str:
-    """The notice for a compilation that starts in ``module``."""
-    if module.startswith("solvers.arm_angle"):
-        what = f"the arm-angle kernels once, about {COLD_COMPILE_SECONDS} s"
-    else:
-        what = f"the numba kernels of {module} once, a few seconds"
-    return f"compiling {what}; later runs load them from the cache"
-
-
-@contextmanager
-def compile_notice(write: Callable[[str], None]) -> Iterator[None]:
-    """Within the block, call ``write(message)`` once the moment numba starts compiling a
-    kernel of the project (numba's ``numba:compile`` event: a cache miss), once more for the
-    arm-angle kernels if a kernel of another module compiled first."""
-    from numba.core import event
-
-    told = {"any": False, "arm_angle": False}
-
-    class _Notice(event.Listener):
-        def on_start(self, ev: Any) -> None:
-            module = getattr(ev.data["dispatcher"].py_func, "__module__", "") or ""
-            if not module.startswith(PROJECT_MODULES):
-                return
-            key = "arm_angle" if module.startswith("solvers.arm_angle") else "any"
-            if not told[key]:
-                told.update({key: True, "any": True})
-                write(compile_message(module))
-
-        def on_end(self, ev: Any) -> None:
-            pass
-
-    with event.install_listener("numba:compile", _Notice()):
-        yield
-
-
-def cached_kernels(kernels: Iterable[Any] | None = None) -> tuple[int, int]:
-    """(kernels with at least one compiled specialisation in the disk cache, kernels) of the
-    registered kernels (default :data:`KERNELS`), read from numba's cache index files."""
-    kernels = list(KERNELS if kernels is None else kernels)
-    found = 0
-    for dispatcher in kernels:
-        try:
-            found += bool(dispatcher._cache._cache_file._load_index())
-        except Exception:  # no index yet, or one numba cannot read: not cached
-            pass
-    return found, len(kernels)
-
-
-def cold_cache_notice(write: Callable[[str], None], where: str = "") -> bool:
-    """Call ``write`` with the compile notice when the disk cache is cold (fewer than half of
-    the registered kernels have a compiled specialisation there: a fresh checkout, or every
-    kernel flushed after a source change; a few kernels that no command has used yet do not
-    count); returns whether it did."""
-    found, total = cached_kernels()
-    if 2 * found >= total:
-        return False
-    text = compile_message("solvers.arm_angle")
-    write(text.replace(" once,", f" once{' ' + where if where else ''},", 1))
     return True
