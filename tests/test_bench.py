@@ -5,8 +5,13 @@ import json
 from testbed.bench import BENCH_SOLVERS, run_bench
 
 
-def test_bench_writes_side_by_side_figures(tmp_path, capsys):
+def test_bench_writes_side_by_side_figures(tmp_path, capsys, monkeypatch):
+    import testbed.bench as bench
+
+    reported = []  # the report's tables and figures are tested in test_latex / test_figures
+    monkeypatch.setattr(bench, "write_report", reported.append)
     result = run_bench("nero", n=20, batch=200, out=tmp_path)
+    assert reported == [tmp_path]
     assert set(result["per_solve"]) == set(BENCH_SOLVERS)
     for mode in ("blocked", "interleaved"):
         assert result["per_solve"]["arm_angle"][mode]["verified_pct"] == 100.0

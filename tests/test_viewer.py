@@ -453,7 +453,7 @@ def test_target_moves_in_the_page_give_arm_angle_answers_and_latency(viewer, pag
     _settle(page, viewer, viewer.view.seq - 1)
     before_pixels = _canvas_screenshot(page)
     dom_ms, frame_ms = [], []
-    for k in range(12):
+    for k in range(4):  # each nudge button once (latency figures: python -m testbed.viewer.browser)
         state = _state(page)
         old_target, old_q, _, _ = _shown(state)
         name = ("z+", "y−", "z−", "y+")[k % 4]
