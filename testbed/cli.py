@@ -41,6 +41,11 @@ class UsageError(TestbedError, ValueError):
     """A command-line argument is malformed (exit code 2)."""
 
 
+def _count(n: int, noun: str) -> str:
+    """``"1 task"``, ``"2 tasks"``."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def notice(text: str) -> None:
     """One line on stderr saying what a long step is doing (never on stdout, which carries
     the command's results)."""
@@ -301,8 +306,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for line in refused:
         notice(f"refused: {line}")
     if refused and not solved:
-        count = f"{len(refused)} refusal{'s' if len(refused) != 1 else ''}"
-        raise SolverError(f"every solver of the run was refused ({count}, reasons above); "
+        raise SolverError(f"every solver of the run was refused "
+                          f"({_count(len(refused), 'refusal')}, reasons above); "
                           f"nothing was solved (the refusals are recorded in "
                           f"{out / 'trials.parquet'})")
     print(f"wrote {out / 'trials.parquet'} and {out / 'metadata.json'} "
@@ -323,9 +328,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
         raise UsageError(f"--baseline {args.baseline[:60]!r}: not a variant of this run"
                          f"{did_you_mean(args.baseline, variants)}; variants: "
                          f"{', '.join(variants)}")
-    notice(f"report of {len(frame)} trials ({len(variants)} variants, "
-           f"{frame['task'].nunique()} tasks): summary tables, then the figures (up to a "
-           "few minutes for a large run)")
+    notice(f"report of {_count(len(frame), 'trial')} ({_count(len(variants), 'variant')}, "
+           f"{_count(frame['task'].nunique(), 'task')}): summary tables, then the figures (up "
+           "to a few minutes for a large run)")
     start = time.perf_counter()
     path = write_report(run_dir, args.baseline)
     print(f"wrote {path}, {path.with_suffix('.csv')}, {path.with_suffix('.tex')} and figures "

@@ -176,3 +176,34 @@ def test_a_run_with_one_refused_solver_says_so_and_succeeds(tmp_path, capsys):
     assert "wrote" in captured.out
     assert "ik-testbed: refused: arm_angle on panda" in captured.err
     assert "pinocchio_dls" not in captured.err
+
+
+# ------------------------------------------------------------------ notices
+def test_long_commands_say_what_they_are_doing(tmp_path, capsys, monkeypatch):
+    """``report``, ``verify`` and ``simulate`` say on stderr what they start (stdout keeps the
+    results); the slow parts are replaced by recorders here, the notices are what is tested."""
+    import testbed
+    import testbed.report
+    import testbed.simulate
+
+    config = tmp_path / "small.toml"
+    config.write_text(REFUSED.replace('robots = ["panda"]', 'robots = ["nero"]'))
+    testbed.run(config, out=tmp_path / "run")
+    monkeypatch.setattr(testbed.report, "write_report", lambda run_dir, baseline: run_dir /
+                        "summary.md")
+    assert main(["report", str(tmp_path / "run")]) == 0
+    captured = capsys.readouterr()
+    assert captured.err.startswith("ik-testbed: report of 6 trials (2 variants, 1 task)")
+    assert captured.out.startswith(f"wrote {tmp_path / 'run' / 'summary.md'}")
+    assert main(["verify", str(tmp_path / "run")]) == 0
+    captured = capsys.readouterr()
+    assert captured.err.startswith(f"ik-testbed: re-verifying the 6 stored rows of "
+                                   f"{tmp_path / 'run'}")
+    assert "every verdict reproduced" in captured.out
+    rendered = []
+    monkeypatch.setattr(testbed.simulate, "render_path", lambda robot, path, out, name, title,
+                        renderer: rendered.append(len(path)) or (out / "a.gif", out / "b.png"))
+    assert main(["simulate", "--self-motion", "--out", str(tmp_path / "sim")]) == 0
+    captured = capsys.readouterr()
+    assert rendered == [721]
+    assert "ik-testbed: rendering nero null-space sweep (ψ) (721 configurations" in captured.err
