@@ -555,7 +555,7 @@ def _args_config(cmd: argparse.ArgumentParser) -> None:
     cmd.add_argument("action", nargs="?", choices=["init"], metavar="init",
                      help="init: write a commented template config to PATH (never replaces "
                      "a file)")
-    cmd.add_argument("path", nargs="?", default="experiment.toml",
+    cmd.add_argument("path", nargs="?", default="experiment.toml", metavar="PATH",
                      help="init: the config file to write")
 
 
