@@ -15,7 +15,8 @@ per solve; extra columns are ignored):
   b up to the config's budget, as an annotated table-like heat map;
 * ``trajectory_<robot>_<task>``: per variant the joint path (rad against sample, repetition 0)
   and the per-step joint jump (L∞, rad, log axis) with the generating path's steps dotted, the
-  jump threshold dashed, failed steps marked × and steps above the threshold or reported as
+  jump threshold dashed, failed steps marked × (on reachable or unclassified targets),
+  unreachable targets as grey bands, and steps above the threshold or reported as
   discontinuous by the solver marked;
 * ``self_motion_<robot>_<task>_<variant>``: end-effector position (m) and rotation (rad) drift
   along each null-space sweep against the arm angle ψ (rad).
@@ -33,8 +34,9 @@ from __future__ import annotations
 import colorsys
 import json
 import re
+import sys
 import zlib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -135,8 +137,8 @@ def _pyplot():
 
 
 def save_figure(fig, run_dir: Path, stem: str, vector: str = VECTOR_FORMAT) -> Path:
-    """Write ``stem.png`` (DPI) and ``stem.<vector>`` without dates; close; return the PNG."""
-    plt = _pyplot()
+    """Write ``stem.png`` (DPI) and ``stem.<vector>`` without dates; close the figure if
+    pyplot manages it; return the PNG. Leaves pyplot's backend as it is."""
     png = run_dir / f"{stem}.png"
     engine = fig.get_layout_engine()
     if engine is not None:  # lay out once (at the PNG's dpi), for both files
@@ -151,7 +153,8 @@ def save_figure(fig, run_dir: Path, stem: str, vector: str = VECTOR_FORMAT) -> P
 
         with matplotlib.rc_context({"svg.hashsalt": stem}):
             fig.savefig(run_dir / f"{stem}.{vector}", metadata=meta)
-    plt.close(fig)
+    if "matplotlib.pyplot" in sys.modules:  # a pyplot figure: release it (others: a no-op)
+        sys.modules["matplotlib.pyplot"].close(fig)
     return png
 
 
@@ -500,6 +503,26 @@ def _joint_path(values) -> np.ndarray:
                      for v in rows], dtype=float).reshape(len(rows), width)
 
 
+def _unreachable(group: pd.DataFrame) -> np.ndarray:
+    """Rows whose target is classified unreachable (:mod:`testbed.tasks.reachability`)."""
+    if "reachability" not in group:
+        return np.zeros(len(group), dtype=bool)
+    return group["reachability"].astype(object).to_numpy() == "unreachable"
+
+
+def _runs(steps: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
+    """(first, last) step of each run of consecutive True entries of ``mask``."""
+    out: list[tuple[float, float]] = []
+    for step, on in zip(steps, mask):
+        if not on:
+            continue
+        if out and step == out[-1][1] + 1:
+            out[-1] = (out[-1][0], step)
+        else:
+            out.append((step, step))
+    return out
+
+
 def _trajectory_figure(plt, group, robot, task, threshold, colours):
     from matplotlib.lines import Line2D
 
@@ -509,7 +532,8 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
     fig, axes = plt.subplots(len(variants), 2, figsize=(11, 1.9 * len(variants) + 1.0),
                              squeeze=False, sharex=True, layout="constrained")
     nq = 0
-    seen = {"failed": False, "over": False, "reported": False, "reference": False}
+    seen = {"failed": False, "over": False, "reported": False, "reference": False,
+            "unreachable": False}
     for ax_row, variant in zip(axes, variants):
         g = group[(group["variant"] == variant) & (group["repetition"] == 0)]
         g = g.sort_values("index")
@@ -534,11 +558,14 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
                            color="black")
             seen["reference"] = True
         right.axhline(threshold, color="#d62728", lw=0.8, ls="--")
-        failed = ~_verified(g)
+        unreachable = _unreachable(g)
+        failed = ~_verified(g) & ~unreachable
         over = _flag(g, "jump_exceeds")
         reported = _flag(g, "claimed_discontinuity")
         for ax in (left, right):
             top = ax.get_xaxis_transform()  # x in data, y in axes fraction
+            for lo, hi in _runs(steps, unreachable):  # unreachable targets: a grey band
+                ax.axvspan(lo - 0.5, hi + 0.5, color="0.85", lw=0, zorder=0)
             if over.any():  # one collection, however many steps
                 ax.vlines(steps[over], 0, 1, transform=top, color="#d62728", lw=0.6,
                           alpha=0.5, zorder=0)
@@ -551,6 +578,7 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
         if over.any():
             right.plot(steps[over], jump[over], "o", color="#d62728", ms=3)
         seen["failed"] |= bool(failed.any())
+        seen["unreachable"] |= bool(unreachable.any())
         seen["over"] |= bool(over.any())
         seen["reported"] |= bool(reported.any())
         if failed.any() or reported.any():  # an empty band at the top for the marks
@@ -567,8 +595,10 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
         n_fail, n_over = int(failed.sum()), int(over.sum())
         left.set_ylabel("q (rad)", fontsize=8)
         right.set_ylabel("joint step, L∞ (rad)", fontsize=8)
-        left.set_title(f"{variant}: {n_fail} failed, {n_over} step{'s' * (n_over != 1)} > "
-                       f"{threshold:g} rad",
+        n_out = int(unreachable.sum())
+        left.set_title(f"{variant}: {n_fail} failed" + (f" (+ {n_out} unreachable)" if n_out
+                                                         else "")
+                       + f", {n_over} step{'s' * (n_over != 1)} > {threshold:g} rad",
                        fontsize=8, loc="left")
         for ax in (left, right):
             ax.tick_params(labelsize=7)
@@ -590,6 +620,11 @@ def _trajectory_figure(plt, group, robot, task, threshold, colours):
     if seen["failed"]:
         handles.append(Line2D([], [], ls="", marker="x", color="black", ms=5, mew=1.2))
         labels.append("failed (not verified)")
+    if seen["unreachable"]:
+        from matplotlib.patches import Patch
+
+        handles.append(Patch(color="0.85"))
+        labels.append("unreachable target\n(no in-limit solution)")
     if seen["reported"]:
         handles.append(Line2D([], [], ls="", marker="v", mfc="none", mec="#ff7f0e", ms=5,
                               mew=1.2))
@@ -672,6 +707,110 @@ def _by_timing_mode(frame: pd.DataFrame):
             yield (task, str(mode)), part
 
 
+FIGURE_KINDS = ("times", "margins", "profile", "profile_ratio", "budget", "trajectory",
+                "self_motion")
+"""The figure kinds of :func:`iter_figures`: the stem prefixes of the module docstring."""
+
+
+class UnmanagedFigures:
+    """A stand-in for ``matplotlib.pyplot`` in the drawing functions: figures made with
+    :class:`matplotlib.figure.Figure` directly, outside pyplot's figure manager.
+
+    Such figures leave the caller's pyplot state and backend alone (a notebook keeps its
+    inline backend and its open figures), are freed when no longer referenced, and display in
+    Jupyter like any figure; :func:`save_figure` writes them as it writes pyplot's."""
+
+    @staticmethod
+    def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, layout=None, **kwargs):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=figsize, layout=layout)
+        FigureCanvasAgg(fig)  # a canvas that draws (layout and PNG), as pyplot's Agg does
+        return fig, fig.subplots(nrows, ncols, **kwargs)
+
+    @staticmethod
+    def get_cmap(name: str):
+        import matplotlib
+
+        return matplotlib.colormaps[name]
+
+    @staticmethod
+    def close(fig) -> None:
+        """Nothing to release: the figure is not registered anywhere."""
+
+
+def iter_figures(frame: pd.DataFrame, meta: dict | None = None,
+                 kinds: Iterable[str] | None = None, plt: Any = None
+                 ) -> Iterator[tuple[str, Any]]:
+    """Draw the figures of a trial frame one at a time: yields ``(stem, Figure)``.
+
+    ``frame`` and ``meta`` as in :func:`make_figures`; ``kinds`` (default: all) limits the
+    drawing to some of :data:`FIGURE_KINDS`; ``plt`` is ``matplotlib.pyplot`` or
+    :class:`UnmanagedFigures` (default). Figures are drawn lazily, so a caller that saves
+    each one before asking for the next holds one figure at a time; a figure with nothing to
+    draw (e.g. margins where nothing was verified) is left out."""
+    for stem, fig in _draw(frame, meta, kinds, plt or UnmanagedFigures()):
+        if fig is not None:
+            yield stem, fig
+
+
+def _draw(frame: pd.DataFrame, meta: dict | None, kinds: Iterable[str] | None, plt: Any):
+    """(stem, Figure or None) for every figure of :func:`iter_figures`."""
+    meta = meta or {}
+    wanted = set(FIGURE_KINDS if kinds is None else kinds)
+    unknown = wanted - set(FIGURE_KINDS)
+    if unknown:
+        from testbed.errors import TestbedError
+
+        raise TestbedError(f"unknown figure kind(s) {sorted(unknown)}; expected one of "
+                           f"{', '.join(FIGURE_KINDS)}")
+    budget = meta.get("time_budget_s")
+    budget = float(budget) if isinstance(budget, (int, float)) and budget > 0 else None
+    if frame.empty:
+        return
+    colours = _frame_colours(frame)
+
+    timed = frame[frame["task_kind"].isin(_TIMED_KINDS)]
+    if "time_ns" in timed:
+        timed = timed[timed["time_ns"].notna()]
+    for (task, mode), group in _by_timing_mode(timed):
+        kind = group["task_kind"].iloc[0]
+        name, suffix = (task, "") if mode is None else (f"{task} ({mode} timing)", f"_{mode}")
+        if "times" in wanted:
+            yield f"times_{task}{suffix}", _times_figure(plt, group, name, kind, colours)
+        if "margins" in wanted and (mode is None or mode == _first_mode(timed)):
+            # margins do not depend on timing
+            yield f"margins_{task}", _margins_figure(plt, group, task, colours)
+        if kind == "random_poses" and wanted & {"profile", "profile_ratio", "budget"}:
+            trials = _trials(group)
+            if trials.empty:
+                continue
+            if "profile" in wanted:
+                yield f"profile_{task}{suffix}", _time_profile(plt, trials, name, budget,
+                                                               colours)
+            if "profile_ratio" in wanted:
+                yield f"profile_ratio_{task}{suffix}", _ratio_profile(plt, trials, name,
+                                                                      colours)
+            if "budget" in wanted:
+                yield f"budget_{task}{suffix}", _budget_figure(plt, trials, name, budget,
+                                                               colours)
+    if "q" in frame and "trajectory" in wanted:
+        paths = frame[frame["task_kind"] == "trajectory"]
+        if _first_mode(paths) is not None:  # the joint paths of one timing mode
+            paths = paths[paths["timing_mode"] == _first_mode(paths)]
+        for (robot, task), group in paths.groupby(["robot", "task"], sort=False):
+            threshold = _jump_threshold(meta, task, group)
+            yield (f"trajectory_{robot}_{task}",
+                   _trajectory_figure(plt, group, robot, task, threshold, colours))
+    sweeps = frame[(frame["task_kind"] == "self_motion") & (frame["status"] == "solved")]
+    if "psi" in sweeps and "self_motion" in wanted:
+        for (robot, task, variant), group in sweeps.groupby(["robot", "task", "variant"],
+                                                            sort=False):
+            yield (f"self_motion_{robot}_{task}_{variant}",
+                   _self_motion_figure(plt, group, robot, task, variant))
+
+
 def make_figures(frame: pd.DataFrame, run_dir: Path, meta: dict | None = None,
                  vector: str = VECTOR_FORMAT) -> list[Path]:
     """Write every figure of the module docstring into ``run_dir`` as PNG (``DPI``) and
@@ -682,52 +821,9 @@ def make_figures(frame: pd.DataFrame, run_dir: Path, meta: dict | None = None,
     values splits the time figures and profiles per mode, stems ``times_<task>_<mode>`` and
     so on). ``meta``: the run's metadata.json; used are ``time_budget_s`` (s, the profiles'
     vertical line and the budget view's last column) and ``config`` (a trajectory task's
-    ``jump_threshold``)."""
-    plt = _pyplot()
+    ``jump_threshold``). Each figure is written as soon as it is drawn (:func:`iter_figures`),
+    so memory holds one figure at a time."""
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    meta = meta or {}
-    budget = meta.get("time_budget_s")
-    budget = float(budget) if isinstance(budget, (int, float)) and budget > 0 else None
-    if frame.empty:
-        return []
-    colours = _frame_colours(frame)
-    made: list[Path] = []
-
-    def keep(fig, stem):
-        if fig is not None:
-            made.append(save_figure(fig, run_dir, stem, vector))
-
-    timed = frame[frame["task_kind"].isin(_TIMED_KINDS)]
-    if "time_ns" in timed:
-        timed = timed[timed["time_ns"].notna()]
-    for (task, mode), group in _by_timing_mode(timed):
-        kind = group["task_kind"].iloc[0]
-        name, suffix = (task, "") if mode is None else (f"{task} ({mode} timing)", f"_{mode}")
-        keep(_times_figure(plt, group, name, kind, colours), f"times_{task}{suffix}")
-        if mode is None or mode == _first_mode(timed):  # margins do not depend on timing
-            keep(_margins_figure(plt, group, task, colours), f"margins_{task}")
-        if kind == "random_poses":
-            trials = _trials(group)
-            if not trials.empty:
-                keep(_time_profile(plt, trials, name, budget, colours),
-                     f"profile_{task}{suffix}")
-                keep(_ratio_profile(plt, trials, name, colours),
-                     f"profile_ratio_{task}{suffix}")
-                keep(_budget_figure(plt, trials, name, budget, colours),
-                     f"budget_{task}{suffix}")
-    if "q" in frame:
-        paths = frame[frame["task_kind"] == "trajectory"]
-        if _first_mode(paths) is not None:  # the joint paths of one timing mode
-            paths = paths[paths["timing_mode"] == _first_mode(paths)]
-        for (robot, task), group in paths.groupby(["robot", "task"], sort=False):
-            threshold = _jump_threshold(meta, task, group)
-            keep(_trajectory_figure(plt, group, robot, task, threshold, colours),
-                 f"trajectory_{robot}_{task}")
-    sweeps = frame[(frame["task_kind"] == "self_motion") & (frame["status"] == "solved")]
-    if "psi" in sweeps:
-        for (robot, task, variant), group in sweeps.groupby(["robot", "task", "variant"],
-                                                            sort=False):
-            keep(_self_motion_figure(plt, group, robot, task, variant),
-                 f"self_motion_{robot}_{task}_{variant}")
-    return made
+    return [save_figure(fig, run_dir, stem, vector)
+            for stem, fig in iter_figures(frame, meta)]

@@ -1,4 +1,8 @@
-"""Reports of a run directory: ``summary.md``, ``summary.csv``, ``summary.tex`` and figures.
+"""Reports of a run: ``summary.md``, ``summary.csv``, ``summary.tex`` and figures.
+
+:func:`build_report` (also ``testbed.report(results)``: the module is callable) makes a
+:class:`Report` in memory, with its tables, figures and Markdown; :meth:`Report.write` writes
+them; :func:`write_report` does both for a run directory.
 
 Aggregates (per robot × solver variant × task):
 
@@ -20,21 +24,38 @@ Aggregates (per robot × solver variant × task):
 from __future__ import annotations
 
 import json
+import sys
+import types
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from testbed.errors import TestbedError
+from testbed.group_stats import (
+    CLOCK_MARK,
+    clock_marks,
+    group_target_hash,
+    spread_text,
+    target_hashes,
+    verified_by_repetition,
+)
+from testbed.metadata import load_warning
 from testbed.results import Results
 from testbed.shards import atomic_write_text
 from testbed.tasks import task_kind, task_kinds
 
 
-def summarize(frame: pd.DataFrame, budget: float, baseline: str | None) -> pd.DataFrame:
+def summarize(frame: pd.DataFrame, budget: float, baseline: str | None,
+              meta: dict | None = None) -> pd.DataFrame:
     """One row per (robot, variant, task, timing mode): the task kind's aggregates
-    (:meth:`testbed.tasks.base.TaskKind.summarize`), refusals as a ``note``, and the speed
-    ratio to the baseline variant on the same robot, task and timing mode."""
+    (:meth:`testbed.tasks.base.TaskKind.summarize`), refusals as a ``note``, the speed
+    ratio to the baseline variant on the same robot, task and timing mode, and per group
+    ``clock`` (whether a clock may end the variant's solves: :func:`testbed.group_stats.
+    clock_marks`, from ``meta``), ``verified_spread`` (min-max of the repetitions' verified %)
+    and ``deadline_hits`` (solves stopped at the time budget)."""
+    clocks = clock_marks(meta or {})
     out = []
     keys = ["robot", "variant", "task", "timing_mode"]
     for (robot, variant, task, mode), group in frame.groupby(keys, sort=False, dropna=False):
@@ -43,7 +64,7 @@ def summarize(frame: pd.DataFrame, budget: float, baseline: str | None) -> pd.Da
                "kind": kind}
         status = group["status"].iloc[0]
         if status in ("refused", "not_supported"):
-            row["note"] = status + ": " + str(group["message"].iloc[0])[:120]
+            row["note"] = status + ": " + str(group["message"].iloc[0])[:400]
             out.append(row)
             continue
         try:
@@ -53,6 +74,10 @@ def summarize(frame: pd.DataFrame, budget: float, baseline: str | None) -> pd.Da
             out.append(row)
             continue
         row.update(plugin.summarize(group, budget))
+        row["clock"] = clocks.get((robot, variant), "?")
+        row["verified_spread"] = spread_text(verified_by_repetition(group, budget))
+        if "deadline_hit" in group:
+            row["deadline_hits"] = int(group["deadline_hit"].fillna(False).astype(bool).sum())
         out.append(row)
     summary = pd.DataFrame(out)
     if baseline and "sgm_us" in summary:
@@ -86,7 +111,8 @@ SUMMARY_GLOSSARY: dict[str, tuple[str, str]] = {
     "n": ("", "solves (self-motion: targets swept)"),
     "claimed_pct": ("%", "solves the solver claimed solved"),
     "verified_pct": ("%", "solves the harness verified (FK within tolerance, limits) within "
-                     "the time budget"),
+                     "the time budget (trajectories: over the targets not known to be "
+                     "unreachable)"),
     "false_successes": ("", "claimed solved but not verified (false_pose: pose beyond the "
                         "tolerance; false_limits: beyond a joint limit)"),
     "over_budget": ("", "verified, but slower than the time budget (not counted verified)"),
@@ -101,7 +127,7 @@ SUMMARY_GLOSSARY: dict[str, tuple[str, str]] = {
     "margin_median": ("rad", "median joint-limit margin of verified solutions (distance of "
                       "the closest joint to its nearer limit)"),
     "margin_min": ("rad", "smallest joint-limit margin of verified solutions"),
-    "failures": ("", "trajectory samples not verified"),
+    "failures": ("", "trajectory samples not verified (unreachable targets not counted)"),
     "jump_max": ("rad", "largest per-step joint jump along the path (L∞)"),
     "reference_jump_max": ("rad", "largest step of the generating joint path (joint-space "
                            "paths: a continuous solution exists with steps this small)"),
@@ -117,6 +143,20 @@ SUMMARY_GLOSSARY: dict[str, tuple[str, str]] = {
     "sweep_us": ("µs", "self-motion: median time of one whole sweep"),
     "timing_mode": ("", "blocked (a variant's solves back to back) or interleaved (variants "
                     "take turns per target)"),
+    "clock": ("", "yes: a clock can end the variant's solves with the run's time budget (a "
+              "deadline it honours or its own timeout), so its verified % depends on the "
+              "host's speed and load (marked ⏱ and † elsewhere); no: it cannot; ?: not recorded"),
+    "verified_spread": ("%", "min-max of the repetitions' verified % (several repetitions)"),
+    "deadline_hits": ("", "solves the time budget's deadline stopped"),
+    "unreachable": ("", "trajectory targets no configuration within the joint limits reaches "
+                    "(exact S-R-S geometry), not counted in verified_pct"),
+    "unknown": ("", "trajectory targets whose reachability is not known (not an S-R-S robot, "
+                "no witness); counted in verified_pct"),
+    "verified_all_pct": ("%", "trajectories: verified within the budget over all targets, "
+                         "unreachable ones included"),
+    "verified_unreachable": ("", "answers verified (within the tolerance) on targets "
+                             "classified unreachable: the exact pose lies just beyond reach"),
+    "targets_sha256": ("", "hash of the task's targets on the robot (compare checks it)"),
 }
 """Meaning and unit of every summary column (written into each summary.md)."""
 
@@ -130,92 +170,284 @@ def _glossary(columns: list[str]) -> list[str]:
     return [*lines, ""]
 
 
-def write_report(run_dir: Path, baseline: str | None = None) -> Path:
-    """Write ``summary.{md,csv,tex}`` and the figures into ``run_dir``; returns summary.md."""
-    run_dir = Path(run_dir)
-    results = Results.read(run_dir)
-    frame, meta = results.frame, results.meta
-    baseline = baseline or meta.get("baseline")
-    summary = summarize(frame, meta["time_budget_s"], baseline)
-    summary.to_csv(run_dir / "summary.csv", index=False)
-    from testbed.latex import latex_summary
+class Report:
+    """A run's report built in memory: its tables, figures and ``summary.md`` text before
+    anything is written; :meth:`write` puts them into a directory.
 
-    (run_dir / "summary.tex").write_text(latex_summary(summary, meta["experiment"]))
-    figures = _figures(frame, run_dir, meta)
+    Made by :func:`build_report` (also ``testbed.report(results)``). Attributes:
 
-    tol = meta["tolerance"]
+    * ``summary``: every aggregate, one row per (robot, variant, task, timing mode)
+      (:func:`summarize`; times in µs, margins in rad);
+    * ``tables``: the tables of ``summary.md``, one DataFrame per task kind, keyed by the
+      kind's title, with the columns shown there (rows of refused variants left out; their
+      reasons are in ``summary["note"]``);
+    * ``figures``: ``{stem: matplotlib Figure}``, every figure of
+      :func:`testbed.figures.iter_figures` (drawn on first access, outside pyplot);
+    * ``markdown``: the text of ``summary.md`` (draws the figures, whose names it lists);
+    * ``latex``: the text of ``summary.tex``;
+    * ``meta``: the run's metadata; ``baseline``: the variant of the speed ratios.
+    """
+
+    def __init__(self, results: Results, baseline: str | None = None,
+                 time_budget: float | None = None) -> None:
+        self.frame, self.meta = results.frame, results.meta
+        self.baseline = baseline or self.meta.get("baseline")
+        budget = time_budget if time_budget is not None else self.meta.get("time_budget_s")
+        if not isinstance(budget, (int, float)) or budget <= 0:
+            raise TestbedError("report: no time budget (metadata key 'time_budget_s', s per "
+                               "solve); pass time_budget=")
+        self.time_budget = float(budget)
+        self.summary = summarize(self.frame, self.time_budget, self.baseline, self.meta)
+        hashes = target_hashes(self.frame)
+        self.summary["targets_sha256"] = [
+            group_target_hash(hashes, r, t)
+            for r, t in zip(self.summary["robot"], self.summary["task"])]
+        self.tables, self._notes, self._shown = _kind_tables(self.summary)
+        self._figures: dict[str, Any] | None = None
+        self._markdown: str | None = None
+
+    def __repr__(self) -> str:
+        return (f"Report({self.meta.get('experiment', '?')!r}: {len(self.summary)} summary "
+                f"rows, tables {list(self.tables)})")
+
+    @property
+    def figures(self) -> dict[str, Any]:
+        """``{stem: Figure}``: every figure of the run, drawn on first access."""
+        if self._figures is None:
+            from testbed.figures import iter_figures
+
+            self._figures = dict(iter_figures(self.frame, self.meta))
+        return self._figures
+
+    @property
+    def markdown(self) -> str:
+        """The text of ``summary.md`` (figures referenced as ``STEM.png`` beside it)."""
+        if self._markdown is None:
+            self._markdown = self._render(list(self.figures))
+        return self._markdown
+
+    @property
+    def latex(self) -> str:
+        """The text of ``summary.tex`` (one booktabs table per task kind)."""
+        from testbed.latex import latex_summary
+
+        return _latex(self.summary, self.meta.get("experiment", ""), latex_summary)
+
+    def write(self, run_dir: str | Path) -> Path:
+        """Write ``summary.{md,csv,tex}`` and every figure (PNG + SVG) into ``run_dir``
+        (created if missing); returns the path of summary.md. Figures not drawn yet are drawn
+        and written one at a time, so memory holds one figure, not all."""
+        from testbed.figures import VECTOR_FORMAT, iter_figures, save_figure
+
+        run_dir = Path(run_dir)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        self.summary.to_csv(run_dir / "summary.csv", index=False)
+        (run_dir / "summary.tex").write_text(self.latex)
+        drawn = self._figures.items() if self._figures is not None else \
+            iter_figures(self.frame, self.meta)
+        stems = []
+        for stem, fig in drawn:
+            save_figure(fig, run_dir, stem, VECTOR_FORMAT)
+            stems.append(stem)
+        path = run_dir / "summary.md"
+        atomic_write_text(path, self._markdown or self._render(stems))
+        return path
+
+    def _repr_html_(self) -> str:
+        """The report's tables as HTML (a notebook shows this for a Report)."""
+        import html
+
+        parts = [f"<h3>Report: {html.escape(str(self.meta.get('experiment', '')))}</h3>"]
+        for title, table in self.tables.items():
+            parts.append(f"<h4>{html.escape(title)}</h4>")
+            parts.append(table.to_html(index=False, float_format=_fmt, na_rep="–"))
+        for line in self._notes:
+            parts.append(f"<p>{html.escape(line)}</p>")
+        return "\n".join(parts)
+
+    def _render(self, figure_stems: list[str]) -> str:
+        """summary.md: header, one table per task kind, continuity side by side, set-up
+        times, figures (``STEM.png``), limitations, glossary, resolved config."""
+        meta, summary = self.meta, self.summary
+        lines = [f"# {meta.get('experiment', '')}", "", meta.get("description", ""), "",
+                 "| | |", "|---|---|"] + [f"| {k} | {v} |"
+                                          for k, v in _header(meta, self.baseline)]
+        lines += _notices(meta, summary)
+        lines += ["", f"**Timing rule.** {meta.get('timing_rule', '–')}", "",
+                  "Success is verified by the harness (Pinocchio FK of the returned q and the "
+                  "joint limits), never taken from the solver. Times are µs; `sgm_us` is the "
+                  "shifted geometric mean (shift 10 µs) with failures charged the time budget; "
+                  "`ratio_vs_baseline` divides it by the baseline's. Margins are in rad.", ""]
+        for title, table in self.tables.items():
+            lines += [f"## {title}", "", _markdown_table(table)]
+            lines += [f"\n- {note}" for note in self._notes.get(title, [])]
+            lines.append("")
+        lines += continuity_side_by_side(summary)
+        setup = meta.get("setup_seconds", {})
+        lines += ["## Set-up time (construction + warm-up/JIT, s, not in the per-solve times)",
+                  ""]
+        for robot, items in setup.items():
+            lines.append(f"- {robot}: " + ", ".join(
+                f"{k} {v:.3g}" if isinstance(v, float) else f"{k} ({v[:60]})"
+                for k, v in items.items()))
+        lines += ["", "## Figures", ""] + [f"![{stem}]({stem}.png)" for stem in figure_stems]
+        lines += ["", "## Known limitations", "",
+                  "- Times are wall-clock on a shared machine; compare ratios within one run.",
+                  "- Python call overhead is part of every solver's time (all solvers are "
+                  "called through the same Python interface).",
+                  "- In the blocked mode a variant's solves run back to back, so caches and "
+                  "branch predictors stay warm; the interleaved mode (variants taking turns per "
+                  "target) shows the latency of a solver called among other work, which is "
+                  "higher for microsecond solvers. Compare both where the run has both.",
+                  "- A false success is a claim the harness did not verify; the cause split "
+                  "counts a claim beyond a joint limit under limits, any other under pose.", ""]
+        lines += _glossary(self._shown)
+        lines += ["## Resolved configuration (every default the run used)", "", "```json",
+                  json.dumps(meta.get("config_resolved", {}), indent=1), "```", ""]
+        return "\n".join(lines)
+
+
+def _header(meta: dict, baseline: str | None) -> list[tuple[str, Any]]:
+    """(key, value) rows of the summary's header table (absent metadata: "–")."""
+    get = meta.get
+    tol = get("tolerance") or {}
     header = [
-        ("experiment", meta["experiment"]), ("date (UTC)", meta["date_utc"]),
-        ("git commit", f"{meta['git_commit']} (dirty: {meta['git_dirty']})"),
-        ("config sha256", meta["config_sha256"][:16]), ("CPU", meta["cpu_model"]),
-        ("cores", meta["cpu_count"]), ("python", meta["python"]),
-        ("packages", ", ".join(f"{k} {v}" for k, v in meta["packages"].items() if v)),
-        ("tolerance", f"{tol['name']}: {tol['position']} m, {tol['rotation']} rad, limits "
-                      f"±{tol['limits']} rad" + (f", twist {tol['twist']}" if tol["twist"]
-                                                   else "")),
-        ("time budget", f"{meta['time_budget_s']} s per solve (given to every solver that "
+        ("experiment", get("experiment", "–")), ("date (UTC)", get("date_utc", "–")),
+        ("git commit", f"{get('git_commit', '–')} (dirty: {get('git_dirty', '–')})"),
+        ("config sha256", str(get("config_sha256", "–"))[:16]),
+        ("CPU", get("cpu_model", "–")), ("cores", get("cpu_count", "–")),
+        ("python", get("python", "–")),
+        ("packages", ", ".join(f"{k} {v}" for k, v in get("packages", {}).items() if v)),
+        ("tolerance", f"{tol.get('name')}: {tol.get('position')} m, {tol.get('rotation')} rad, "
+                      f"limits ±{tol.get('limits')} rad"
+                      + (f", twist {tol['twist']}" if tol.get("twist") else "")
+         if tol else "–"),
+        ("time budget", f"{get('time_budget_s', '–')} s per solve (given to every solver that "
                         "takes a deadline; solves not verified within it are charged it)"),
-        ("seed / repetitions", f"{meta['seed']} / {meta['repetitions']}"
-                               + (" (new targets each)" if meta.get("resample") else
+        ("seed / repetitions", f"{get('seed', '–')} / {get('repetitions', '–')}"
+                               + (" (new targets each)" if get("resample") else
                                   " (the same targets)")),
-        ("timing modes", ", ".join(meta.get("timing_modes", ["blocked"]))),
-        ("executor", meta.get("executor", "serial")),
-        ("status", f"{meta.get('status', 'complete')}, {len(meta.get('shards', {}))} of "
-                   f"{len(meta.get('planned_shards', [])) or '?'} shards"),
-        ("wall time", f"{meta['wall_seconds']} s"), ("baseline", baseline or "–"),
+        ("timing modes", ", ".join(get("timing_modes", ["blocked"]))),
+        ("executor", get("executor", "serial")),
+        ("status", f"{get('status', 'complete')}, {len(get('shards', {}))} of "
+                   f"{len(get('planned_shards', [])) or '?'} shards"),
+        ("wall time", f"{get('wall_seconds', '–')} s"), ("baseline", baseline or "–"),
     ]
-    if meta.get("modes_not_supported"):
+    header += robot_lines(meta)
+    header += host_lines(meta)
+    if get("modes_not_supported"):
         header.append(("modes not run", ", ".join(meta["modes_not_supported"])
                        + " (the task kind has no interleaved mode)"))
-    lines = [f"# {meta['experiment']}", "", meta.get("description", ""), "",
-             "| | |", "|---|---|"] + [f"| {k} | {v} |" for k, v in header]
-    lines += ["", f"**Timing rule.** {meta['timing_rule']}", "",
-              "Success is verified by the harness (Pinocchio FK of the returned q and the "
-              "joint limits), never taken from the solver. Times are µs; `sgm_us` is the "
-              "shifted geometric mean (shift 10 µs) with failures charged the time budget; "
-              "`ratio_vs_baseline` divides it by the baseline's. Margins are in rad.", ""]
+    return header
+
+
+def robot_lines(meta: dict) -> list[tuple[str, str]]:
+    """Header rows: each robot of the run with its source, chain and file hash (and a note
+    when its original file has changed since the run)."""
+    from testbed.robots.identity import changed_note
+
+    out = []
+    for rid, record in (meta.get("robots") or {}).items():
+        source = record.get("builtin") or record.get("path")
+        note = changed_note(record)
+        out.append((f"robot {rid}", f"{source}, {record.get('base')} → {record.get('tip')}, "
+                    f"{record.get('nq')} joints, sha256 {str(record.get('sha256'))[:12]} "
+                    f"(copy: {record.get('copy')})" + (f"; **{note}**" if note else "")))
+    return out
+
+
+def host_lines(meta: dict) -> list[tuple[str, str]]:
+    """Header rows: the host's load average and CPU frequencies at the start and end of each
+    session of the run (:func:`testbed.metadata.host_load`)."""
+    out = []
+    for k, session in enumerate(meta.get("host_load") or []):
+        parts = []
+        for when in ("start", "end"):
+            sample = session.get(when)
+            if not sample:
+                continue
+            load = "/".join(f"{v:g}" for v in sample.get("load_avg") or []) or "?"
+            mhz = sample.get("cpu_mhz")
+            freq = f", {min(mhz)}-{max(mhz)} MHz" if mhz else ""
+            parts.append(f"{when} {load} on {sample.get('cpus_usable')} CPUs{freq}")
+        name = "host load" + (f" (session {k + 1})" if len(meta["host_load"]) > 1 else "")
+        out.append((name, "; ".join(parts) + " (load average 1/5/15 min)"))
+    return out
+
+
+def _latex(summary: pd.DataFrame, experiment: str, render) -> str:
+    """``summary.tex`` with clock-limited variants marked † and a note saying so."""
+    if "clock" not in summary or not (summary["clock"] == "yes").any():
+        return render(summary, experiment)
+    marked = summary.assign(variant=[f"{v} †" if c == "yes" else v
+                                     for v, c in zip(summary["variant"], summary["clock"])])
+    return render(marked, experiment) + ("\\noindent † clock-limited: a clock can end these "
+                                         "solvers' solves, so their success rate depends on "
+                                         "the host's speed and load.\n")
+
+
+def _notices(meta: dict, summary: pd.DataFrame) -> list[str]:
+    """summary.md's warnings under the header: the host's load, the clock-limited variants and
+    the unreachable targets (each only when it applies)."""
+    lines: list[str] = []
+    warning = load_warning(meta)
+    if warning:
+        lines += ["", f"**Warning: {warning}.**"]
+    clocked = sorted({v for v, c in zip(summary["variant"], summary.get("clock", []))
+                      if c == "yes"})
+    if clocked:
+        lines += ["", f"**Clock-limited** ({CLOCK_MARK}, column `clock`): "
+                  f"{', '.join(clocked)} — a clock can end their solves (the time budget as a "
+                  "deadline, or the solver's own timeout), so their verified % depends on the "
+                  "host's speed and load; `verified_spread` gives its range over the "
+                  "repetitions, `deadline_hits` the solves the deadline stopped."]
+    if "unreachable" in summary and summary["unreachable"].fillna(0).sum() > 0:
+        lines += ["", "**Unreachable targets** (column `unreachable`: no configuration within "
+                  "the joint limits reaches them, by the S-R-S geometry) are not counted as "
+                  "failures: `verified_pct` is over the other targets, `verified_all_pct` over "
+                  "all; `unknown` targets could not be classified and count in both."]
+    return lines
+
+
+def _kind_tables(summary: pd.DataFrame
+                 ) -> tuple[dict[str, pd.DataFrame], dict[str, list[str]], list[str]]:
+    """Per task kind present (in :func:`testbed.tasks.task_kinds` order): its title → the
+    summary rows with the kind's ``summary_columns`` (a ``timing_mode`` column only where it
+    varies; refused rows left out, so a table may have no rows), title → note lines of the
+    refused rows, and every column shown, in order of first appearance."""
+    tables: dict[str, pd.DataFrame] = {}
+    notes: dict[str, list[str]] = {}
     shown: list[str] = []
+    if "kind" not in summary:
+        return tables, notes, shown
     for kind, plugin in task_kinds().items():
         part = summary[summary["kind"] == kind]
         if part.empty:
             continue
-        lines += [f"## {plugin.title}", ""]
         cols = [c for c in plugin.summary_columns if c in part.columns
                 and not (c == "timing_mode" and part[c].nunique() < 2)]
         shown += [c for c in cols if c not in shown]
-        rows = part[cols]
-        if "note" in part:
-            done = part["note"].isna()
-            lines.append(_markdown_table(rows[done.to_numpy()]))
-            for _, r in part[~done].iterrows():
-                lines.append(f"\n- {r['robot']} / {r['variant']} / {r['task']}: {r['note']}")
-        else:
-            lines.append(_markdown_table(rows))
-        lines.append("")
-    lines += continuity_side_by_side(summary)
-    setup = meta.get("setup_seconds", {})
-    lines += ["## Set-up time (construction + warm-up/JIT, s, not in the per-solve times)", ""]
-    for robot, items in setup.items():
-        lines.append(f"- {robot}: " + ", ".join(
-            f"{k} {v:.3g}" if isinstance(v, float) else f"{k} ({v[:60]})"
-            for k, v in items.items()))
-    lines += ["", "## Figures", ""] + [f"![{f.stem}]({f.name})" for f in figures]
-    lines += ["", "## Known limitations", "",
-              "- Times are wall-clock on a shared machine; compare ratios within one run.",
-              "- Python call overhead is part of every solver's time (all solvers are called "
-              "through the same Python interface).",
-              "- In the blocked mode a variant's solves run back to back, so caches and branch "
-              "predictors stay warm; the interleaved mode (variants taking turns per target) "
-              "shows the latency of a solver called among other work, which is higher for "
-              "microsecond solvers. Compare both where the run has both.",
-              "- A false success is a claim the harness did not verify; the cause split counts a "
-              "claim beyond a joint limit under limits, any other under pose.", ""]
-    lines += _glossary(shown)
-    lines += ["## Resolved configuration (every default the run used)", "", "```json",
-              json.dumps(meta.get("config_resolved", {}), indent=1), "```", ""]
-    path = run_dir / "summary.md"
-    atomic_write_text(path, "\n".join(lines))
-    return path
+        done = part["note"].isna().to_numpy() if "note" in part else \
+            np.ones(len(part), dtype=bool)
+        tables[plugin.title] = part.loc[done, cols].reset_index(drop=True)
+        notes[plugin.title] = [f"{r['robot']} / {r['variant']} / {r['task']}: {r['note']}"
+                               for _, r in part[~done].iterrows()]
+    return tables, {k: v for k, v in notes.items() if v}, shown
+
+
+def build_report(results: Results | str | Path, baseline: str | None = None,
+                 time_budget: float | None = None) -> Report:
+    """A :class:`Report` of ``results`` (a :class:`~testbed.results.Results` or a run
+    directory), nothing written. ``baseline``: the variant of the speed ratios (default: the
+    config's); ``time_budget`` (s per solve): default the run's ``time_budget_s``."""
+    if not isinstance(results, Results):
+        results = Results.read(results)
+    return Report(results, baseline, time_budget)
+
+
+def write_report(run_dir: Path, baseline: str | None = None) -> Path:
+    """Write ``summary.{md,csv,tex}`` and the figures into ``run_dir``; returns summary.md."""
+    return build_report(Path(run_dir), baseline).write(run_dir)
 
 
 def continuity_side_by_side(summary: pd.DataFrame) -> list[str]:
@@ -228,14 +460,17 @@ def continuity_side_by_side(summary: pd.DataFrame) -> list[str]:
     if part.empty or part["variant"].nunique() < 2:
         return []
     variants = list(dict.fromkeys(part["variant"]))
-    head = ["robot", "path", "generating", *variants]
+    clocked = set(part.loc[part.get("clock", pd.Series(dtype=str)) == "yes", "variant"]) \
+        if "clock" in part else set()
+    head = ["robot", "path", "generating",
+            *[f"{v} {CLOCK_MARK}" if v in clocked else v for v in variants]]
     lines = ["## Continuity side by side", "",
              "Largest joint step along the path (rad, L∞), failures in brackets; "
              "`generating`: the largest step of the joint path the targets were made from "
              "(a continuous solution exists with steps that small).", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     times = ["", "Time per step (µs, the whole `solve_trajectory` call / n):", "",
-             "| " + " | ".join(["robot", "path", *variants]) + " |",
+             "| " + " | ".join(["robot", "path", *head[3:]]) + " |",
              "|" + "---|" * (len(variants) + 2)]
     for (robot, task), group in part.groupby(["robot", "task"], sort=False):
         by = group.set_index("variant")
@@ -253,8 +488,13 @@ def continuity_side_by_side(summary: pd.DataFrame) -> list[str]:
     return lines + times + [""]
 
 
-def _figures(frame: pd.DataFrame, run_dir: Path, meta: dict | None = None) -> list[Path]:
-    """Every figure of the run (:func:`testbed.figures.make_figures`): PNG + SVG, PNG paths."""
-    from testbed.figures import make_figures
+class _CallableModule(types.ModuleType):
+    """This module's type: calling the module builds a report, so ``testbed.report(results)``
+    works while ``testbed.report.summarize`` and the other names stay reachable."""
 
-    return make_figures(frame, run_dir, meta)
+    def __call__(self, results: Results | str | Path, baseline: str | None = None,
+                 time_budget: float | None = None) -> Report:
+        return build_report(results, baseline, time_budget)
+
+
+sys.modules[__name__].__class__ = _CallableModule

@@ -10,15 +10,14 @@ Three measurements, each in fresh processes:
 3. a config of every solver (default ``experiments/random_poses.toml`` limited to one robot,
    one repetition and the blocked mode): serial and with N workers.
 
-Peak RSS is the largest resident set of any process of the run (``ru_maxrss`` of the waited-for
-descendants), not a sum over processes.
+Peak RSS is each run's own: the largest peak resident set (``VmHWM``) of the run's process or
+of any process below it, polled while it runs (:func:`child_usage`), not a sum over processes.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -53,18 +52,76 @@ def ceiling(processes: int, loops: int = 20_000_000) -> dict[str, float]:
     return {"one_s": one, "many_s": many, "speedup": processes * one / many}
 
 
+def _descendants(root: int) -> list[int]:
+    """``root`` and every process below it (from ``/proc/*/stat``)."""
+    parents: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        ppid = int(stat[stat.rindex(")") + 2:].split()[1])
+        parents.setdefault(ppid, []).append(int(entry.name))
+    out, todo = [], [root]
+    while todo:
+        pid = todo.pop()
+        out.append(pid)
+        todo += parents.get(pid, [])
+    return out
+
+
+def _high_water_kb(pid: int) -> int | None:
+    """``VmHWM`` of a process (kB): the peak resident set of its current program."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    except (OSError, ValueError):
+        return None
+    return None
+
+
+def child_usage(command: list[str], env: dict[str, str] | None = None, period: float = 0.05
+                ) -> tuple[float, float, int, str]:
+    """(wall s, peak RSS MB, exit code, stderr) of one child process and its descendants.
+
+    The peak is the largest ``VmHWM`` (the peak resident set of a process's current program,
+    from ``/proc/<pid>/status``) of the child and of every process below it (Dask workers),
+    polled every ``period`` s until the child exits. Neither ``RUSAGE_CHILDREN`` (the largest
+    child this process ever waited for) nor the ``ru_maxrss`` of ``os.wait4`` (which starts
+    from the forking parent's own peak on Linux) is the child's own figure. Without ``/proc``
+    the ``os.wait4`` figure is returned."""
+    peaks: dict[int, int] = {}
+    with tempfile.TemporaryFile() as err:
+        start = time.perf_counter()
+        proc = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=err)
+        while True:
+            if Path("/proc").is_dir():
+                for pid in _descendants(proc.pid):
+                    value = _high_water_kb(pid)
+                    if value is not None:
+                        peaks[pid] = max(peaks.get(pid, 0), value)
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                break
+            time.sleep(period)
+        wall = time.perf_counter() - start
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        text = err.read().decode(errors="replace")
+    peak_kb = max(peaks.values()) if peaks else usage.ru_maxrss
+    return wall, peak_kb / 1024, proc.returncode, text
+
+
 def _timed_run(args: list[str]) -> dict[str, Any]:
-    """Wall time and peak RSS (MB) of ``ik-testbed ARGS`` in a child process."""
+    """Wall time and peak RSS (MB, :func:`child_usage`) of ``ik-testbed ARGS``."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    start = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "testbed", *args], env=env,
-                          capture_output=True, text=True)
-    wall = time.perf_counter() - start
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    if proc.returncode != 0:
-        raise TestbedError(f"ik-testbed {' '.join(args)} failed: {proc.stderr[-800:]}")
-    return {"wall_s": wall, "peak_rss_mb": max(peak, before) / 1024}
+    wall, peak, code, err = child_usage([sys.executable, "-m", "testbed", *args], env)
+    if code != 0:
+        raise TestbedError(f"ik-testbed {' '.join(args)} failed: {err[-800:]}")
+    return {"wall_s": wall, "peak_rss_mb": peak}
 
 
 def bare_arm_angle(n: int) -> float:

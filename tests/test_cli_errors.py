@@ -1,8 +1,12 @@
 """Malformed configs and command-line calls: every one exits 2 with one line naming the argument
-or key, never a traceback. The table of cases and messages is written to docs/cli_errors.md."""
+or key, never a traceback. The table of cases and messages is generated into the test's
+temporary directory and compared with the committed docs/cli_errors.md; regenerate that file
+with ``IK_WRITE_DOCS=1 python -m pytest tests/test_cli_errors.py`` (the only way a test writes
+into the checkout)."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -16,6 +20,9 @@ from testbed.config import load_config
 from testbed.runner import run_experiment
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "cli_errors.md"
+REGENERATE = "IK_WRITE_DOCS=1 python -m pytest tests/test_cli_errors.py"
+NOTICE_PREFIXES = ("ik-testbed: compiling ",)
+"""Notices a command may print on stderr before its error (the first numba compilation)."""
 
 BASE = """name = "t"
 robots = ["nero"]
@@ -75,6 +82,18 @@ CONFIGS = [
     ("unknown robot", BASE.replace('["nero"]', '["nowhere"]')),
     ("robot name of 300 characters", BASE.replace('["nero"]', f'["{"r" * 300}"]')),
     ("robot listed twice", BASE.replace('["nero"]', '["nero", "nero"]')),
+    ("robot table with urdf and builtin", BASE.replace(
+        '["nero"]', '[{ urdf = "arm.urdf", builtin = "nero" }]')),
+    ("robot table with an unknown key", BASE.replace(
+        '["nero"]', '[{ builtin = "nero", colour = "red" }]')),
+    ("two robots given one name", BASE.replace(
+        '["nero"]', '[{ builtin = "nero", name = "arm" }, { builtin = "iiwa14", name = "arm" }]')),
+    ("robot name with a slash", BASE.replace('["nero"]', '[{ builtin = "nero", name = "a/b" }]')),
+    ("robot axis_tolerance = 1", BASE.replace(
+        '["nero"]', '[{ builtin = "nero", axis_tolerance = 1.0 }]')),
+    ("robot tip that is not a link", BASE.replace(
+        '["nero"]', '[{ builtin = "nero", tip = "hand" }]')),
+
     ("unknown solver", BASE.replace('name = "arm_angle"', 'name = "armangle"')),
     ("unknown solver option", _solver("pinocchio_dls", "stepz = 1")),
     ("option of the wrong type", _solver("pinocchio_dls", 'max_iterations = "many"')),
@@ -164,11 +183,25 @@ def _calls(root: Path) -> list[tuple[str, list[str]]]:
     return [
         ("no command", []),
         ("unknown command", ["runn"]),
+        ("misspelt option before the command", ["--verison"]),
+        ("misspelt option of a command", ["demo", "--sed", "3"]),
+        ("unexpected argument", ["list", "robots"]),
+        ("list --solver dls", ["list", "--solver", "dls"]),
+        ("demo --robot nerro", ["demo", "--robot", "nerro"]),
+        ("config without --schema or init", ["config"]),
+        ("config init over an existing file", ["config", "init", str(root / "a_file")]),
+        ("config init to a non-TOML name", ["config", "init", str(root / "new.txt")]),
+        ("config ini", ["config", "ini"]),
         ("demo -n 0", ["demo", "-n", "0"]),
         ("demo -n abc", ["demo", "-n", "abc"]),
         ("demo --seed -1", ["demo", "--seed", "-1"]),
         ("demo --robot nowhere", ["demo", "--robot", "nowhere"]),
         ("demo --robot of 300 characters", ["demo", "--robot", "r" * 300]),
+        ("list --tip without --robot", ["list", "--tip", "flange"]),
+        ("demo --tip that is not a link", ["demo", "--tip", "hand"]),
+        ("run --tip without one --robot", ["run", "CONFIG", "--tip", "link7"]),
+        ("run --robot that is not the config's, with --tip", ["run", "CONFIG", "--robot",
+                                                               "iiwa14", "--tip", "flange"]),
         ("bench -n 1e12", ["bench", "-n", "1e12"]),
         ("bench --batch 0", ["bench", "--batch", "0"]),
         ("run: missing config file", ["run", str(root / "missing.toml")]),
@@ -216,10 +249,11 @@ def _run(argv, capsys) -> tuple[int, str, str]:
 
 
 def _shown(text: str, root: Path) -> str:
-    return text.replace(str(root), "TMP").replace("|", "\\|").strip()
+    repo = str(Path(__file__).resolve().parents[1])
+    return text.replace(str(root), "TMP").replace(repo, "REPO").replace("|", "\\|").strip()
 
 
-def test_every_malformed_input_exits_2_with_one_line(runs, capsys):
+def test_every_malformed_input_exits_2_with_one_line(runs, capsys, tmp_path):
     rows = []
     config_path = runs / "c.toml"
     config_path.write_bytes(BASE.encode())
@@ -233,7 +267,8 @@ def test_every_malformed_input_exits_2_with_one_line(runs, capsys):
     failures = []
     for what, argv, kind in cases:
         code, out, err = _run(argv, capsys)
-        lines = err.strip().splitlines()
+        lines = [line for line in err.strip().splitlines()
+                 if not line.startswith(NOTICE_PREFIXES)]
         ok = code == 2 and len(lines) == 1 and lines[0].startswith("ik-testbed: error:") \
             and "Traceback" not in err + out
         if not ok:
@@ -242,20 +277,34 @@ def test_every_malformed_input_exits_2_with_one_line(runs, capsys):
         rows.append((kind, what, _shown(shown, runs), code, _shown(lines[0] if lines else "",
                                                                    runs)))
     assert not failures, failures
-    _write_doc(rows)
+    generated = tmp_path / "cli_errors.md"
+    generated.write_text(_doc(rows))
+    if os.environ.get("IK_WRITE_DOCS"):
+        DOC.write_text(generated.read_text())
+    assert DOC.read_text() == generated.read_text(), \
+        f"docs/cli_errors.md differs from the messages of today's code ({generated}); " \
+        f"regenerate it with: {REGENERATE}"
 
 
-def _write_doc(rows) -> None:
+def _doc(rows) -> str:
+    """The Markdown table of every case and its message (docs/cli_errors.md)."""
     configs = [r for r in rows if r[0] == "config"]
     calls = [r for r in rows if r[0] == "call"]
     text = ["# Malformed configs and command-line calls",
             "",
             "Generated by `tests/test_cli_errors.py` (do not edit): every case below is run by",
-            "the test, which checks that it exits with code 2 and prints exactly one line on",
-            "stderr, without a traceback. `TMP` is the test's temporary directory; config cases",
-            "are a small valid config (`robots = [\"nero\"]`, one `arm_angle` solver, one task)",
-            "with the one change named. A genuine internal error (a bug) instead exits 1 with",
+            "the test, which checks that it exits with code 2 and prints exactly one error line",
+            "on stderr, without a traceback, and that this file is what today's code prints.",
+            "`TMP` is the test's temporary directory, `REPO` the checkout; config cases are a",
+            "small valid config (`robots = [\"nero\"]`, one `arm_angle` solver, one task) with",
+            "the one change named. A genuine internal error (a bug) instead exits 1 with",
             "`ik-testbed: internal error: ...; rerun with --debug for the traceback`.",
+            "",
+            "Regenerate this file with:",
+            "",
+            "```",
+            REGENERATE,
+            "```",
             "",
             f"{len(rows)} cases ({len(configs)} configs, {len(calls)} calls): "
             f"{sum(r[3] == 2 for r in rows)} exit 2.",
@@ -268,8 +317,7 @@ def _write_doc(rows) -> None:
     text += ["", "## Command-line calls", "", "| what is wrong | call | exit | message |",
              "|---|---|---|---|"]
     text += [f"| {what} | `{call}` | {code} | `{msg}` |" for _, what, call, code, msg in calls]
-    DOC.parent.mkdir(exist_ok=True)
-    DOC.write_text("\n".join(text) + "\n")
+    return "\n".join(text) + "\n"
 
 
 def test_every_shipped_config_is_valid():
@@ -284,7 +332,7 @@ def test_the_installed_command_exits_2_without_traceback(tmp_path):
     bad.write_text(_top("repetitions = true"))
     for argv in (["demo", "-n", "0"], ["run", str(bad)]):
         proc = subprocess.run([sys.executable, "-m", "testbed", *argv], capture_output=True,
-                              text=True, timeout=120)
+                              text=True, timeout=600)
         assert proc.returncode == 2, proc.stderr
         assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
 
@@ -293,7 +341,8 @@ def test_internal_error_is_short_and_debug_shows_it(monkeypatch, capsys):
     def broken(args):
         raise KeyError("a bug")
 
-    monkeypatch.setattr(cli, "_cmd_list", broken)
+    monkeypatch.setattr(cli, "COMMANDS", tuple(c._replace(run=broken) if c.name == "list" else c
+                                               for c in cli.COMMANDS))
     assert main(["list"]) == 1
     err = capsys.readouterr().err
     assert "internal error: KeyError" in err and "--debug" in err and "Traceback" not in err

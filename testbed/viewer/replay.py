@@ -116,6 +116,17 @@ def _rebuilt_targets(run_dir: Path, robot: Robot) -> tuple[dict[str, NDArray] | 
         return None, f"the run's config could not be rebuilt ({type(exc).__name__}: {exc})"
 
 
+def _stored_targets(rows: pd.DataFrame) -> NDArray[np.float64] | None:
+    """The targets the run stored with its rows (position + quaternion columns), or None when
+    the table has none (tables written before targets were stored)."""
+    if not {"px", "py", "pz", "qw", "qx", "qy", "qz"} <= set(rows.columns):
+        return None
+    from testbed.results import targets_of
+
+    targets = targets_of(rows)
+    return targets if np.isfinite(targets).all() else None
+
+
 def _fk_targets(robot: Robot, q: NDArray[np.float64]) -> NDArray[np.float64]:
     targets = np.empty((len(q), 4, 4))
     last = robot.fk(robot.neutral)
@@ -133,8 +144,10 @@ def _consistent(robot: Robot, targets: NDArray, q: NDArray, verified: NDArray) -
     return True
 
 
-def load_tracks(run_dir: str | Path, robot: Robot) -> list[ReplayTrack]:
-    """Every trajectory and self-motion block of ``robot`` in ``run_dir/trials.parquet``.
+def load_tracks(run_dir: str | Path, robot: Robot, robot_id: str | None = None
+                ) -> list[ReplayTrack]:
+    """Every trajectory and self-motion block of ``robot`` in ``run_dir/trials.parquet``
+    (its rows are those of ``robot_id``, the robot's id in the run; default ``robot.name``).
 
     Raises :class:`TestbedError` when the file is missing or unreadable, or has no such block
     for this robot (naming the robots it has).
@@ -155,14 +168,16 @@ def load_tracks(run_dir: str | Path, robot: Robot) -> list[ReplayTrack]:
     frame = frame[frame["task_kind"].isin(["trajectory", "self_motion"])]
     if "repetition" in frame.columns:
         frame = frame[frame["repetition"] == 0]
-    mine = frame[frame["robot"] == robot.name]
+    robot_id = robot_id or robot.name
+    mine = frame[frame["robot"] == robot_id]
     if mine.empty:
         robots = sorted(frame["robot"].unique())
         raise TestbedError(f"--results {run_dir}: no trajectory or self-motion rows for robot "
-                           f"{robot.name!r}" + (f" (it has {', '.join(robots)}; start the "
+                           f"{robot_id!r}" + (f" (it has {', '.join(robots)}; start the "
                                                 f"viewer with --robot {robots[0]})" if robots
                                                 else ""))
-    rebuilt, note = _rebuilt_targets(run_dir, robot)
+    rebuilt: dict[str, NDArray] | None = None
+    note, tried = "", False
     tracks = []
     for (variant, task, kind), block in mine.groupby(["variant", "task", "task_kind"],
                                                      sort=False):
@@ -181,8 +196,12 @@ def load_tracks(run_dir: str | Path, robot: Robot) -> list[ReplayTrack]:
             jump = _column(rows, "jump_exceeds", None)
             jump = jump.fillna(False).to_numpy(bool) if jump.notna().any() else \
                 np.nan_to_num(step, nan=0.0) > DEFAULT_JUMP
-            targets, how = None, note
-            if rebuilt is not None and task in rebuilt:
+            targets = _stored_targets(rows)
+            if targets is None and not tried:  # only for tables without stored targets
+                rebuilt, note = _rebuilt_targets(run_dir, robot)
+                tried = True
+            how = "targets stored in the run" if targets is not None else note
+            if targets is None and rebuilt is not None and task in rebuilt:
                 candidate = rebuilt[task]
                 if kind == "self_motion":
                     candidate = np.repeat(candidate[int(index)][None], len(rows), axis=0)
