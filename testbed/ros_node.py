@@ -23,7 +23,9 @@ Targets: each message is checked in the subscription callback (frame, finite val
 quaternion within 1e-6, then normalised) and refused at once if its position lies beyond the
 chain's reach bound (:func:`testbed.ros_scene.reach_bound`: provably unreachable, no solver
 call). A target that passes is *pending*; a separate solver thread solves the newest pending
-target from the last state with a time budget (parameter ``time_budget`` in seconds, default
+target from the last state with the solver's streaming tracker (``IKNode.solve_one``: one step
+per target, continuing the recent motion) and a time budget (parameter ``time_budget`` in
+seconds, default
 ``budget_fraction / target_rate``: a fraction of the expected message period), so targets
 that arrive while a solve runs replace each other and only the newest is solved (the others
 are counted in ``IKNode.stale``; arm-angle moves, handled in the callback, take turns with it on
@@ -37,6 +39,7 @@ an internal error). Discovery is limited to this host by default
 
 from __future__ import annotations
 
+import inspect
 import json
 import math
 import os
@@ -184,6 +187,7 @@ class IKNode:
         self._lock = threading.Lock()  # q, target, branch, counts, pending
         self._solver_lock = threading.Lock()  # the solvers' scratch buffers: one call at a time
         self._pending: np.ndarray | None = None
+        self._tracker: Any = None  # the stream's tracker (solve_one)
         self._wake = threading.Event()
         self._stop = False
         self._logged: dict[tuple[str, str], tuple[float, int]] = {}
@@ -279,8 +283,26 @@ class IKNode:
         self._wake.set()
 
     def solve_one(self, target: np.ndarray, seed: np.ndarray):
-        """The one call that solves a target from the current state (within the budget)."""
-        return self.solver.solve(target, seed, time_budget=self.time_budget)
+        """The one call that solves a target from the current state: one step of the node's
+        streaming tracker (``solver.tracker``: for ``arm_angle`` the compiled online tracker,
+        which continues the recent motion and flags every jump; for any other solver a
+        warm-started solve within the time budget). The tracker is reset to ``seed`` whenever
+        the node's state is not where the tracker left off (the first target, a rejected
+        answer, an arm-angle move)."""
+        tracker = self._tracker
+        if tracker is None:
+            tracker = self._tracker = self._new_tracker(seed)
+        elif not np.array_equal(tracker.q, seed):
+            tracker.reset(seed)
+        return tracker.step(target)
+
+    def _new_tracker(self, seed: np.ndarray) -> Any:
+        """The solver's streaming tracker from ``seed``, with the node's time budget where the
+        tracker takes one (the closed-form arm-angle tracker needs none)."""
+        parameters = inspect.signature(self.solver.tracker).parameters.values()
+        if any(p.name == "time_budget" or p.kind is p.VAR_KEYWORD for p in parameters):
+            return self.solver.tracker(seed, time_budget=self.time_budget)
+        return self.solver.tracker(seed)
 
     def solve_pending(self) -> bool:
         """Solve the newest pending target, if any, and publish a verified answer; returns
