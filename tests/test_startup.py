@@ -54,7 +54,8 @@ import testbed, inspect
 assert inspect.isfunction(testbed.verify), testbed.verify
 for name in testbed.__all__:
     assert getattr(testbed, name) is not None, name
-assert set(testbed.__all__) == set(testbed._LAZY) and set(testbed.__all__) <= set(dir(testbed))
+assert set(testbed.__all__) == set(testbed._LAZY) | testbed._SUBMODULES
+assert set(testbed.__all__) <= set(dir(testbed))
 try:
     testbed.no_such_name
 except AttributeError as exc:
