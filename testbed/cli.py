@@ -421,6 +421,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         run_scaling(args.workers, args.sweep, args.robot, _writable_dir(
             args.out if args.out != "results/bench" else "results/bench_scaling", "--out"))
         return 0
+    if args.stream:
+        from testbed.stream_bench import ROBOTS, run_stream_bench
+
+        run_stream_bench(ROBOTS, args.n, _writable_dir(
+            args.out if args.out != "results/bench" else "results/bench_stream", "--out"))
+        return 0
     if args.tracking:
         from testbed.tracking_bench import run_tracking_bench
 
@@ -638,6 +644,9 @@ def _args_bench(cmd: argparse.ArgumentParser) -> None:
     cmd.add_argument("--workers", type=_int_in(1, 64), default=2,
                      help="--scaling: Dask workers of the parallel runs")
     cmd.add_argument("--sweep", help="--scaling: also this config, limited to --robot")
+    cmd.add_argument("--stream", action="store_true",
+                     help="one call per sample of a 1 kHz joint stream: the arm-angle "
+                     "tracker, solve and warm-started peers (-n samples per robot)")
     cmd.add_argument("--tracking", action="store_true",
                      help="trajectory tracking: arm_angle's continuity modes vs baselines")
 

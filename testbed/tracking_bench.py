@@ -61,7 +61,7 @@ def run_tracking_bench(robots: tuple[str, ...], out: str | Path, seed: int = 7) 
     import solvers
     from testbed import load_robot, verify
     from testbed.metadata import system_metadata
-    from testbed.metrics import joint_steps
+    from testbed.metrics import verified_steps
 
     names = ["arm_angle", *(b for b in BASELINES if b in solvers.available())]
     settings = {name: settings_source(name) for name in names}
@@ -84,10 +84,11 @@ def run_tracking_bench(robots: tuple[str, ...], out: str | Path, seed: int = 7) 
             entries.append((baseline_name, baseline, {}))
         for label, (repeats, results) in _measure(entries, targets, start).items():
             seconds = min(repeats)
-            path = np.vstack([start] + [np.full(robot.nq, np.nan) if r.q is None else r.q
-                                        for r in results])
-            steps = joint_steps(robot, path)[1:]
-            failed = sum(not verify(robot, t, r.q).success for t, r in zip(targets, results))
+            path = np.array([np.full(robot.nq, np.nan) if r.q is None else r.q
+                             for r in results])
+            ok = np.array([verify(robot, t, r.q).success for t, r in zip(targets, results)])
+            steps = verified_steps(robot, start, path, ok)  # the harness's rule: seed step too
+            failed = int((~ok).sum())
             rows[label] = {"seconds": seconds, "median_seconds": float(np.median(repeats)),
                            "repeats_seconds": repeats,
                            "us_per_sample": 1e6 * seconds / len(targets),
