@@ -46,6 +46,16 @@ ROBOTS = ("nero", "iiwa14", str(VENDOR_NERO))
 refines every answer on its true model)."""
 
 
+def _shown_source(name: str) -> str:
+    """A robot's name as given, a URDF inside the checkout relative to it (tables name no
+    machine's paths)."""
+    path = Path(name)
+    root = Path(__file__).resolve().parents[1]
+    if path.is_absolute() and path.is_relative_to(root):
+        return str(path.relative_to(root))
+    return name
+
+
 def sine_stream(robot: Any, count: int, seed: int = STREAM_SEED) -> np.ndarray:
     """(count + 1, nq) joint stream of the module docstring (row 0: the start)."""
     rng = np.random.default_rng(seed)
@@ -199,7 +209,8 @@ def stream_robot(name: str, count: int, peers: tuple[str, ...]) -> dict[str, Any
         rows["arm_angle global (whole stream)"]["mean_vs_dls"] = \
             rows["arm_angle global (whole stream)"]["mean_us"] / dls
     generating = float(np.abs(np.diff(joints, axis=0)).max())
-    return {"robot": robot.name, "source": name, "samples": count, "rate_hz": RATE,
+    return {"robot": robot.name, "source": _shown_source(name), "samples": count,
+            "rate_hz": RATE,
             "generating_step_rad": generating, "compile_or_load_s": compile_s,
             "near_srs": bool(arm.near_srs), "entries": rows}
 
