@@ -191,11 +191,13 @@ def _trial_columns(run_dir: Path, columns: list[str]) -> Any:
     :class:`RunDataError`."""
     import pandas as pd
 
+    path = run_dir / "trials.parquet"
     try:
-        return pd.read_parquet(run_dir / "trials.parquet", columns=columns)
+        return pd.read_parquet(path, columns=columns)
     except Exception as exc:  # pyarrow's errors for a damaged or foreign file
-        raise RunDataError(f"{run_dir / 'trials.parquet'}: not a trials table of "
-                           f"ik-testbed ({type(exc).__name__}: {str(exc)[:120]})") from None
+        detail = str(exc).replace(str(path), path.name)[:120]  # the path is named once, first
+        raise RunDataError(f"{path}: not a trials table of ik-testbed "
+                           f"({type(exc).__name__}: {detail})") from None
 
 
 @contextlib.contextmanager

@@ -38,7 +38,10 @@ def test_each_child_gets_its_own_peak_memory():
     (RUSAGE_CHILDREN would report the first's again)."""
     from testbed.scale_bench import child_usage
 
-    big = [sys.executable, "-c", "b = bytearray(300 * 2**20); b[::4096] = b'x' * len(b[::4096])"]
+    # the big child holds its pages for 3 s, so that the 50 ms polling sees them even when a
+    # loaded host schedules the parent late (child_usage reads VmHWM while the child lives)
+    big = [sys.executable, "-c", "import time; b = bytearray(300 * 2**20); "
+           "b[::4096] = b'x' * len(b[::4096]); time.sleep(3)"]
     small = [sys.executable, "-c", "pass"]
     _, peak_big, code_big, _ = child_usage(big)
     _, peak_small, code_small, _ = child_usage(small)
