@@ -178,6 +178,9 @@ class IKNode:
         self.solver = solvers.make(get("solver").value, self.robot,
                                    **json.loads(get("solver_options").value))
         self.solver.warmup()
+        self._tracker: Any = self._new_tracker(self.robot.neutral)  # the stream's (solve_one)
+        self._tracker.step(self.robot.fk(self.robot.neutral))  # compiled or loaded now, not on
+        self._tracker.reset(self.robot.neutral)                # the first target
         self.reach = reach_bound(self.robot)
         self.tree = FrameTree(self.robot)
         self._scene_solver = arm_angle_solver(self.robot)[0]  # markers, whatever the solver
@@ -187,7 +190,6 @@ class IKNode:
         self._lock = threading.Lock()  # q, target, branch, counts, pending
         self._solver_lock = threading.Lock()  # the solvers' scratch buffers: one call at a time
         self._pending: np.ndarray | None = None
-        self._tracker: Any = None  # the stream's tracker (solve_one)
         self._wake = threading.Event()
         self._stop = False
         self._logged: dict[tuple[str, str], tuple[float, int]] = {}
@@ -289,12 +291,9 @@ class IKNode:
         warm-started solve within the time budget). The tracker is reset to ``seed`` whenever
         the node's state is not where the tracker left off (the first target, a rejected
         answer, an arm-angle move)."""
-        tracker = self._tracker
-        if tracker is None:
-            tracker = self._tracker = self._new_tracker(seed)
-        elif not np.array_equal(tracker.q, seed):
-            tracker.reset(seed)
-        return tracker.step(target)
+        if not np.array_equal(self._tracker.q, seed):
+            self._tracker.reset(seed)
+        return self._tracker.step(target)
 
     def _new_tracker(self, seed: np.ndarray) -> Any:
         """The solver's streaming tracker from ``seed``, with the node's time budget where the
