@@ -56,9 +56,10 @@ import sys
 import tempfile
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
+from operator import attrgetter
 from types import ModuleType
 from typing import Any, ClassVar
 
@@ -93,39 +94,111 @@ BATCH_CODES: dict[Status, int] = {status: code for code, status in enumerate(BAT
 """Code of each status in :meth:`Solver.solve_batch`."""
 
 
-@dataclass(frozen=True, init=False)
+def _frozen_field(slot: str, doc: str) -> property:
+    """A read-only attribute of :class:`IKResult` over its private slot ``slot``: reading is
+    one C-level slot read; assigning raises :class:`dataclasses.FrozenInstanceError`, as a
+    frozen dataclass does."""
+    name = slot[1:]
+
+    def refuse(self: IKResult, value: Any) -> None:
+        raise dataclasses.FrozenInstanceError(f"cannot assign to field {name!r}")
+
+    return property(attrgetter(slot), refuse, None, doc)
+
+
 class IKResult:
-    """One solver answer.
+    """One solver answer (immutable).
 
     Attributes:
         q: joint vector (rad), or None when the solver returns no configuration.
         status: the solver's claim.
         iterations: iterations (or restarts × iterations) spent; 0 for closed forms.
         message: human-readable detail.
-        info: solver-specific extras (branch, arm angle, restarts, ...).
+        info: solver-specific extras (branch, arm angle, restarts, ...): a dict, one per
+            answer (a caller may add to it).
+
+    Built as ``IKResult(q, status, iterations=0, message="", info=None)``. It behaves as a
+    frozen dataclass of those five fields (the same ``repr``, ``==`` comparing the fields in
+    order, unhashable while ``info`` is a dict, assigning a field raises
+    :class:`dataclasses.FrozenInstanceError`), kept in slots so that building one costs a few
+    hundred nanoseconds. A solver on a hot path may return :func:`deferred_result` instead: the
+    same object whose ``info`` dict is built from a small record on first read (then kept).
     """
 
-    q: NDArray[np.float64] | None
-    status: Status
-    iterations: int = 0
-    message: str = ""
-    info: Mapping[str, Any] = field(default_factory=dict)
+    __slots__ = ("_info", "_iterations", "_message", "_q", "_record", "_status")
+    __match_args__ = ("q", "status", "iterations", "message", "info")
+
+    q = _frozen_field("_q", "joint vector (rad), or None when the solver returns none")
+    status = _frozen_field("_status", "the solver's claim (:class:`Status`)")
+    iterations = _frozen_field("_iterations", "iterations spent; 0 for closed forms")
+    message = _frozen_field("_message", "human-readable detail")
 
     def __init__(self, q: NDArray[np.float64] | None, status: Status, iterations: int = 0,
                  message: str = "", info: Mapping[str, Any] | None = None) -> None:
-        # Written through __dict__ (the instance is still frozen): the generated frozen
-        # __init__ calls object.__setattr__ per field, which was ~1 µs of a 5 µs solve.
-        fields = self.__dict__
-        fields["q"] = q
-        fields["status"] = status
-        fields["iterations"] = iterations
-        fields["message"] = message
-        fields["info"] = {} if info is None else info
+        self._q = q
+        self._status = status
+        self._iterations = iterations
+        self._message = message
+        self._info = {} if info is None else info  # (_record is read only when it is None)
+
+    def _read_info(self) -> Mapping[str, Any]:
+        info = self._info
+        if info is None:  # deferred: built from (builder, record) once, then kept
+            build, record = self._record
+            info = self._info = build(record)
+            self._record = None
+        return info
+
+    def _refuse_info(self, value: Any) -> None:
+        raise dataclasses.FrozenInstanceError("cannot assign to field 'info'")
+
+    info = property(_read_info, _refuse_info, None,
+                    "solver-specific extras (a dict; built on first read for a deferred "
+                    "result)")
 
     @property
     def success(self) -> bool:
         """The solver's own claim: ``status == SOLVED`` (not verified)."""
-        return self.status is Status.SOLVED
+        return self._status is Status.SOLVED
+
+    def _fields(self) -> tuple[Any, ...]:
+        return (self._q, self._status, self._iterations, self._message, self.info)
+
+    def __repr__(self) -> str:
+        return (f"{type(self).__qualname__}(q={self._q!r}, status={self._status!r}, "
+                f"iterations={self._iterations!r}, message={self._message!r}, "
+                f"info={self.info!r})")
+
+    def __eq__(self, other: object) -> bool:
+        if other.__class__ is self.__class__:
+            return self._fields() == other._fields()  # type: ignore[attr-defined]
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self._fields())
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        return type(self), self._fields()
+
+
+_new_result = object.__new__
+
+
+def deferred_result(q: NDArray[np.float64] | None, status: Status, iterations: int,
+                    message: str, build: Callable[[Any], Mapping[str, Any]], record: Any
+                    ) -> IKResult:
+    """An :class:`IKResult` whose ``info`` is ``build(record)``, called on the first read of
+    ``info`` (and by ``repr``, ``==`` and pickling), so that a caller who reads only ``q`` and
+    ``status`` never pays for the dict. ``record`` must not change afterwards (a tuple of the
+    compiled call's outputs, say); ``build`` must return a new dict on every call."""
+    result = _new_result(IKResult)
+    result._q = q
+    result._status = status
+    result._iterations = iterations
+    result._message = message
+    result._info = None
+    result._record = (build, record)
+    return result
 
 
 @dataclass(frozen=True)
@@ -424,6 +497,33 @@ class Solver(ABC):
         target = check_pose(target, "target")
         seed_q = check_joints(seed_q, self.robot.nq, "seed")
         return self._run(target, seed_q, budget)
+
+    def solve_into(self, target: ArrayLike, seed: ArrayLike | None,
+                   q_out: NDArray[np.float64], *, time_budget: float | None = None) -> int:
+        """Solve ``target`` (tip pose in the base frame, 4×4, m) from ``seed`` (rad; None:
+        mid-range) into ``q_out`` (rad) and return the status code, for callers that reuse one
+        output vector (a control loop) instead of taking a result object.
+
+        ``q_out``: a writable C-contiguous float64 array of shape ``(nq,)``, else
+        :class:`~testbed.errors.InvalidInputError` naming ``q_out``; it may be ``seed`` itself.
+        The code is that of :meth:`solve`'s status in :data:`BATCH_STATUSES` (0 solved,
+        1 unreachable, 2 joint limits, 3 singular, 5 not converged, 6 error), as
+        :meth:`solve_batch` reports a row; ``q_out`` holds :meth:`solve`'s ``q``, NaN where it
+        has none. Input that breaks the contract raises as in :meth:`solve` (``q_out``
+        untouched); ``time_budget`` as in :meth:`solve`.
+
+        This default calls :meth:`solve` and copies its ``q``, so it allocates what ``solve``
+        does; a solver with a compiled path overrides it with a call that allocates nothing
+        (the arm-angle solver: one compiled call, answers bit for bit those of ``solve``)."""
+        from solvers.tracker import output_joints
+
+        output_joints(q_out, self.robot.nq)
+        result = self.solve(target, seed, time_budget=time_budget)
+        if result.q is None:
+            q_out[:] = np.nan
+        else:
+            q_out[:] = result.q
+        return BATCH_CODES[result.status]
 
     def _run(self, target: NDArray[np.float64], seed: NDArray[np.float64],
              time_budget: float | None = None) -> IKResult:

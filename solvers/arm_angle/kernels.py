@@ -5,9 +5,11 @@ The closed form is in :mod:`solvers.arm_angle.closed_form`, the feasible sets in
 :mod:`solvers.arm_angle.intervals`; this module re-exports what ``solver.py`` uses, so the
 Python side imports one module.
 
-A solve from Python goes through :func:`entry` with one buffer, allocated once per solver:
-the geometry and options (:data:`GEO_SIZE`) followed by the state (:data:`STATE_SIZE`: the
-outputs, the seed cache and all scratch space), so a solve allocates nothing but its answer.
+A solve from Python is one call of :func:`entry` (``solve``: it returns the answer's record)
+or :func:`entry_into` (``solve_into``: only the status) with one buffer, allocated once per
+solver: the geometry and options (:data:`GEO_SIZE`) followed by the state (:data:`STATE_SIZE`:
+the outputs, the seed cache and all scratch space), so a solve allocates nothing but its
+answer (``solve_into``: nothing at all).
 """
 
 from __future__ import annotations
@@ -615,11 +617,15 @@ def grid_one(geo, target, seed, step, q_out, state):
 
 
 @kernel
-def entry(buffer, target, seed, q_out):
-    """One solve from Python: ``buffer`` is the solver's geometry (:data:`GEO_SIZE`, with the
-    mode and grid step at G_MODE) followed by its state (:data:`STATE_SIZE`); returns plain
-    values (status, ψ, s2, s4, s6, branch switched, feasible branches, dangerous mask).
-    The mode selects the optimal arm angle, the seed's fixed ψ, or the grid scan."""
+def entry_into(buffer, target, seed, q_out):
+    """One solve from Python, the whole of it in one compiled call: ``buffer`` is the solver's
+    geometry (:data:`GEO_SIZE`, with the mode and grid step at G_MODE) followed by its state
+    (:data:`STATE_SIZE`); ``target`` (4, 4) and ``seed`` (7,) are checked against the input
+    contract (:func:`bad_input`, returning ST_BAD_INPUT with ``q_out`` untouched), then solved
+    into ``q_out`` (7,) by the mode's kernel (the optimal arm angle, the seed's fixed ψ, or the
+    grid scan), NaN when the wrist centre is out of reach. Returns the status code; ψ, the
+    branch, whether it switched, the feasible branches and the dangerous-joint mask are in
+    the state's first 7 floats (S_INFO), the refinement's figures at S_REF."""
     geo = buffer[:GEO_SIZE]
     state = buffer[GEO_SIZE:]
     mode = int(geo[G_MODE])
@@ -629,6 +635,19 @@ def entry(buffer, target, seed, q_out):
         code = grid_one(geo, target, seed, geo[G_MODE + 1], q_out, state)
     else:
         code = solve_one(geo, target, seed, q_out, state)
+    if code == ST_UNREACHABLE:
+        for j in range(7):
+            q_out[j] = math.nan
+    return code
+
+
+@kernel
+def entry(buffer, target, seed, q_out):
+    """:func:`entry_into` returning plain values: (status, ψ, s2, s4, s6, branch switched,
+    feasible branches, dangerous mask), so that a solve's whole record comes back from the one
+    compiled call."""
+    code = entry_into(buffer, target, seed, q_out)
+    state = buffer[GEO_SIZE:]
     return (code, state[0], int(state[1]), int(state[2]), int(state[3]), int(state[4]),
             int(state[5]), int(state[6]))
 

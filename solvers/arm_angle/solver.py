@@ -42,6 +42,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
 from itertools import product
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -57,7 +58,17 @@ from solvers.arm_angle.geometry import (
 )
 from solvers.arm_angle.tracker import ArmAngleTracker
 from solvers.arm_angle.trajectory import MODES as TRACKING_MODES
-from solvers.base import IKResult, Solver, Status, check_target, check_time_budget, option
+from solvers.base import (
+    BATCH_CODES,
+    IKResult,
+    Solver,
+    Status,
+    check_target,
+    check_time_budget,
+    deferred_result,
+    option,
+)
+from solvers.tracker import output_joints
 from testbed.errors import InvalidInputError, InvalidPoseError, SolverError
 from testbed.poses import check_joints, check_pose, joint_rows, pose_batch, wrap_angle
 from testbed.robots import Robot
@@ -70,9 +81,11 @@ BRANCH_LABELS: tuple[BranchLabel, ...] = tuple(
 )
 
 # names bound once for the per-solve path (each saves an attribute lookup)
-_F64, _NDARRAY, _empty = np.dtype(np.float64), np.ndarray, np.empty
-_entry, _ST_BAD_INPUT, _ST_UNREACHABLE = K.entry, K.ST_BAD_INPUT, K.ST_UNREACHABLE
-_ST_SINGULAR = K.ST_SINGULAR
+_F64, _NDARRAY, _empty, _SHAPE7 = np.dtype(np.float64), np.ndarray, np.empty, (7,)
+_STRIDES_POSE, _STRIDES_JOINTS = (32, 8), (8,)
+"""Strides of a C-contiguous float64 4×4 and 7-vector: a float64 array with these strides has
+the kernels' number of dimensions and is C-contiguous (its shape is checked in the kernel)."""
+_ST_BAD_INPUT, _ST_UNREACHABLE, _ST_SINGULAR = K.ST_BAD_INPUT, K.ST_UNREACHABLE, K.ST_SINGULAR
 _STATUS = {K.ST_SOLVED: Status.SOLVED, K.ST_UNREACHABLE: Status.UNREACHABLE,
            K.ST_JOINT_LIMITS: Status.JOINT_LIMITS, K.ST_SINGULAR: Status.SOLVED,
            K.ST_NOT_CONVERGED: Status.NOT_CONVERGED}
@@ -83,6 +96,79 @@ _MESSAGES = {K.ST_SOLVED: "closed form", K.ST_UNREACHABLE: "wrist centre out of 
              K.ST_SINGULAR: "closed form at a singular configuration",
              K.ST_NOT_CONVERGED: "closed form of the idealised S-R-S geometry; its refinement "
              "on the true model did not reach the tolerance"}
+_CODES = (K.ST_SOLVED, K.ST_UNREACHABLE, K.ST_JOINT_LIMITS, K.ST_SINGULAR, K.ST_BAD_INPUT,
+          K.ST_NOT_CONVERGED)
+assert _CODES == tuple(range(6))  # the tables below are indexed by the kernel code
+_CLAIM = tuple(_STATUS.get(code) for code in _CODES)
+_MESSAGE = tuple(_MESSAGES.get(code, "") for code in _CODES)
+_REFINED_MESSAGE = tuple(m + "; refined on the true model" if c is Status.SOLVED else m
+                         for m, c in zip(_MESSAGE, _CLAIM))
+"""Message of a near-S-R-S arm's answer per kernel code (a claimed answer was refined)."""
+_BATCH_CODE = tuple(BATCH_CODES[Status.INVALID_INPUT] if c is None else BATCH_CODES[c]
+                    for c in _CLAIM)
+""":data:`solvers.base.BATCH_CODES` of each kernel code (singular is claimed as solved)."""
+
+
+def _solve_info(record: tuple) -> dict[str, Any]:
+    """``info`` of an answer from the record :func:`kernels.entry` returned for it."""
+    code, psi, s2, s4, s6, switched, feasible, mask = record
+    details = {"psi": psi, "branch": (s2, s4, s6), "branch_switched": switched == 1,
+               "dangerous_joints": mask, "singular": code == _ST_SINGULAR}
+    if switched:
+        details["feasible_branches"] = feasible
+    return details
+
+
+def _refined_info(record: tuple) -> dict[str, Any]:
+    """``info`` of a near-S-R-S arm's answer from (the kernel's record, refinement steps,
+    position and rotation errors, the geometry text)."""
+    entry, steps, perr, rerr, geometry = record
+    info = _solve_info(entry)
+    info["refine_steps"] = steps
+    info["true_position_error"] = perr
+    info["true_rotation_error"] = rerr
+    info["geometry"] = geometry
+    return info
+
+
+def _bound(name: str, dispatcher: Any) -> Any:
+    """A stand-in for the kernel ``dispatcher`` under the module name ``name``, which on its
+    first call puts in its place the kernel's compiled overload for C-contiguous, aligned,
+    writable float64 arrays (:meth:`numba.core.dispatcher.Dispatcher.get_overload`: numba's
+    wrapper that unboxes the arrays and runs the machine code, without resolving the argument
+    types again on every call: about 0.7 µs of a 4-array call on this project's host). The
+    first call goes through the dispatcher, which compiles the kernel or loads it from numba's
+    cache (for arguments of another layout, the overload is compiled explicitly, so no other
+    specialisation is ever made).
+
+    The overload reads any ndarray's data as its compiled type's: callers must pass float64
+    C-contiguous arrays with the kernel's numbers of dimensions (the solve paths check dtype
+    and strides, which fix both; read-only input is only read). Where no such overload can be
+    bound (not a numba dispatcher), the dispatcher itself takes its place."""
+
+    def first_call(*args: Any) -> Any:
+        try:
+            from numba import typeof
+
+            signature = tuple(typeof(np.empty((1,) * np.ndim(a))) for a in args)
+            if all(a.flags.carray for a in args):
+                result = dispatcher(*args)
+                overload = dispatcher.get_overload(signature)
+            else:
+                dispatcher.compile(signature)
+                overload = dispatcher.get_overload(signature)
+                result = overload(*args)
+        except AttributeError:  # not a numba dispatcher: call it as it is
+            globals()[name] = dispatcher
+            return dispatcher(*args)
+        globals()[name] = overload
+        return result
+
+    return first_call
+
+
+_entry = _bound("_entry", K.entry)
+_entry_into = _bound("_entry_into", K.entry_into)
 
 
 def _reject(target: NDArray[np.float64], seed: NDArray[np.float64]) -> None:
@@ -183,6 +269,7 @@ class ArmAngleSolver(Solver):
         self._geo[K.G_MODE:K.G_MODE + 2] = self._mode, 0.0
         self._iv_scratch = (np.empty(K.BUF_SIZE), np.empty(K.ROOTS_SIZE))
         self._neutral = np.array(robot.neutral)
+        self._scratch_q = np.empty(7)  # solve_into's answer for a q_out of another layout
         self.compile_seconds: float | None = None
         self.near_srs = not self.geometry.exact
         """Whether the robot is near-S-R-S (solved on the idealised geometry, refined on the
@@ -233,32 +320,76 @@ class ArmAngleSolver(Solver):
         ignored: the closed form (and the compiled grid scan of ``arm_angle_grid``, bounded by
         its step) ends in microseconds with no iteration to cut short.
 
-        A C-contiguous, aligned, writeable float64 array goes straight to the compiled kernel,
-        which applies the whole contract itself (``kernels.bad_input``, the same rules and
+        A C-contiguous float64 array goes straight to the compiled kernel, which applies the
+        whole contract itself (``kernels.bad_input``, the same rules and
         arithmetic as ``testbed.poses``); anything else is checked and copied once by
         :func:`testbed.poses.check_pose` / :func:`~testbed.poses.check_joints`, so every memory
-        layout runs the same compiled code."""
+        layout runs the same compiled code.
+
+        The whole solve is one compiled call (``kernels.entry``: input check, solve, answer
+        written into the new ``q``, its record returned as plain values); ``info`` (``psi``,
+        ``branch``, ``branch_switched``, ``dangerous_joints``, ``singular``, and
+        ``feasible_branches`` where the branch switched) is built from that record when it is
+        first read (:func:`solvers.base.deferred_result`). :meth:`solve_into` is the same call
+        without the result object."""
         if time_budget is not None:
             check_time_budget(time_budget)
-        if type(target) is not _NDARRAY or target.dtype is not _F64 or target.ndim != 2 \
-                or not target.flags.carray:
+        if type(target) is not _NDARRAY or target.dtype is not _F64 \
+                or target.strides != _STRIDES_POSE:
             target = check_pose(target, "target")
         if seed is None:
             seed = self._neutral
-        elif type(seed) is not _NDARRAY or seed.dtype is not _F64 or seed.ndim != 1 \
-                or not seed.flags.carray:
+        elif type(seed) is not _NDARRAY or seed.dtype is not _F64 \
+                or seed.strides != _STRIDES_JOINTS:
             seed = check_joints(seed, 7, "seed")
         q = _empty(7)
-        code, psi, s2, s4, s6, switched, feasible, mask = _entry(self._buffer, target, seed, q)
+        record = _entry(self._buffer, target, seed, q)
+        code = record[0]
+        if code == _ST_UNREACHABLE:
+            return IKResult(None, Status.UNREACHABLE, 0, _MESSAGE[code])
         if code == _ST_BAD_INPUT:
             _reject(target, seed)
-        if code == _ST_UNREACHABLE:
-            return IKResult(None, Status.UNREACHABLE, 0, _MESSAGES[code])
-        details = {"psi": psi, "branch": (s2, s4, s6), "branch_switched": switched == 1,
-                   "dangerous_joints": mask, "singular": code == _ST_SINGULAR}
-        if switched:
-            details["feasible_branches"] = feasible
-        return IKResult(q, _STATUS[code], 0, _MESSAGES[code], details)
+        return deferred_result(q, _CLAIM[code], 0, _MESSAGE[code], _solve_info, record)
+
+    def solve_into(self, target: ArrayLike, seed: ArrayLike | None,
+                   q_out: NDArray[np.float64], *, time_budget: float | None = None) -> int:
+        """Solve ``target`` (tip pose in the base frame, 4×4, m) from ``seed`` (rad; None:
+        mid-range) into ``q_out`` (rad) and return the status code: the answer of
+        :meth:`solve` for the same input, bit for bit, without building a result.
+
+        ``q_out`` is a writable C-contiguous float64 array of shape (7,) (else
+        :class:`~testbed.errors.InvalidInputError` naming ``q_out``); it may be ``seed``
+        itself (the seed is read before the answer is written). Codes are those of
+        :data:`solvers.base.BATCH_STATUSES`, as in :meth:`solve_batch`: 0 solved (an exact
+        singular answer included), 1 unreachable (``q_out`` NaN), 2 joint limits and 5 not
+        converged (``q_out`` holds the joints that :meth:`solve` returns with that status).
+        Input that breaks the contract raises as in :meth:`solve` (``q_out`` untouched).
+        ``time_budget`` is checked and ignored, as in :meth:`solve`.
+
+        One compiled call (``kernels.entry_into``: input check, solve, answer written into
+        ``q_out``); for float64 C-contiguous ``target`` and ``seed`` it allocates nothing."""
+        if time_budget is not None:
+            check_time_budget(time_budget)
+        if type(target) is not _NDARRAY or target.dtype is not _F64 \
+                or target.strides != _STRIDES_POSE:
+            target = check_pose(target, "target")
+        if seed is None:
+            seed = self._neutral
+        elif type(seed) is not _NDARRAY or seed.dtype is not _F64 \
+                or seed.strides != _STRIDES_JOINTS:
+            seed = check_joints(seed, 7, "seed")
+        if type(q_out) is _NDARRAY and q_out.dtype is _F64 and q_out.shape == _SHAPE7 \
+                and q_out.flags.carray:
+            code = _entry_into(self._buffer, target, seed, q_out)
+        else:  # any other writable float64 layout: through a scratch vector
+            output_joints(q_out, 7)
+            scratch = self._scratch_q
+            code = _entry_into(self._buffer, target, seed, scratch)
+            if code != _ST_BAD_INPUT:
+                q_out[:] = scratch
+        if code == _ST_BAD_INPUT:
+            _reject(target, seed)
+        return _BATCH_CODE[code]
 
     _solve = solve  # validated input takes the same path
     _mode = K.MODE_OPTIMAL  # what the compiled entry point computes (see kernels.entry)
@@ -306,21 +437,28 @@ class ArmAngleSolver(Solver):
         kernel computed them (infinite when no refined attempt was kept; the harness verifies
         independently) and ``geometry``: ψ,
         the branch and the feasible arm angles are those of the idealised geometry. (Kept
-        lean: it adds about 1 µs to the solve's Python part.)"""
-        result = type(self).solve(self, target, seed, time_budget=time_budget)
-        if result.q is None:
-            return result
+        lean: the same single compiled call as :meth:`solve`, ``info`` built when read.)"""
+        if time_budget is not None:
+            check_time_budget(time_budget)
+        if type(target) is not _NDARRAY or target.dtype is not _F64 \
+                or target.strides != _STRIDES_POSE:
+            target = check_pose(target, "target")
+        if seed is None:
+            seed = self._neutral
+        elif type(seed) is not _NDARRAY or seed.dtype is not _F64 \
+                or seed.strides != _STRIDES_JOINTS:
+            seed = check_joints(seed, 7, "seed")
+        q = _empty(7)
+        record = _entry(self._buffer, target, seed, q)
+        code = record[0]
+        if code == _ST_UNREACHABLE:
+            return IKResult(None, Status.UNREACHABLE, 0, _MESSAGE[code])
+        if code == _ST_BAD_INPUT:
+            _reject(target, seed)
         steps, perr, rerr = self._buffer[self._refine_slot].tolist()
         steps = int(steps)
-        info = result.info  # a fresh dict of this call
-        info["refine_steps"] = steps
-        info["true_position_error"] = perr
-        info["true_rotation_error"] = rerr
-        info["geometry"] = self._geometry_text
-        message = result.message
-        if result.status is Status.SOLVED:
-            message += "; refined on the true model"
-        return IKResult(result.q, result.status, steps, message, info)
+        return deferred_result(q, _CLAIM[code], steps, _REFINED_MESSAGE[code], _refined_info,
+                               (record, steps, perr, rerr, self._geometry_text))
 
     def _trajectory_near_srs(self, targets: Sequence[ArrayLike] | NDArray[np.float64],
                              seed: ArrayLike | None = None, continuity: str | None = None,
