@@ -427,6 +427,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         run_stream_bench(ROBOTS, args.n, _writable_dir(
             args.out if args.out != "results/bench" else "results/bench_stream", "--out"))
         return 0
+    if args.hot_path:
+        from testbed.hot_path_bench import run_hot_path_bench
+
+        _load_robot(args.robot)
+        run_hot_path_bench(args.robot, args.n, _writable_dir(
+            args.out if args.out != "results/bench" else "results/bench_hot_path", "--out"))
+        return 0
     if args.tracking:
         from testbed.tracking_bench import run_tracking_bench
 
@@ -649,6 +656,9 @@ def _args_bench(cmd: argparse.ArgumentParser) -> None:
                      "tracker, solve and warm-started peers (-n samples per robot)")
     cmd.add_argument("--tracking", action="store_true",
                      help="trajectory tracking: arm_angle's continuity modes vs baselines")
+    cmd.add_argument("--hot-path", action="store_true",
+                     help="arm_angle's solve, solve_into and kernel per call beside its "
+                     "compiled batch (-n targets, both seed policies) and per-call latency")
 
 
 def _args_reproduce(cmd: argparse.ArgumentParser) -> None:

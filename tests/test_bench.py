@@ -75,3 +75,28 @@ def test_every_built_in_solver_says_where_its_settings_come_from():
 def test_an_unknown_seed_policy_is_refused_with_the_choices(nero):
     with pytest.raises(InvalidInputError, match="seed policy must be one of"):
         policy_seeds(nero, 3, "sometimes")
+
+
+def test_hot_path_bench_prints_solve_beside_the_batch_for_both_seed_policies(tmp_path, capsys,
+                                                                              monkeypatch):
+    import testbed.hot_path_bench as hp
+
+    monkeypatch.setattr(hp, "BLOCK", 50)
+    monkeypatch.setattr(hp, "PASSES", 2)
+    monkeypatch.setattr(hp, "STREAM_SAMPLES", 60)
+    figures = hp.run_hot_path_bench("nero", 100, tmp_path)
+    for policy in SEED_POLICIES:
+        table = figures["per_target"][policy]
+        assert table["rounds"] == 4 and set(table["entries"]) == set(hp.ENTRIES)
+        assert table["entries"]["solve_batch"]["vs_batch"] == 1.0
+        assert all(r["median_us"] > 0 and len(r["rounds_us"]) == 4
+                   for r in table["entries"].values())
+    assert {"solve, random seed per call", "solve, control loop on the 1 kHz stream",
+            "solve_into, control loop on the 1 kHz stream"} <= set(figures["latency"])
+    assert figures["latency"]["solve, random seed per call"]["calls"] == 100
+    assert json.loads((tmp_path / "hot_path.json").read_text())["targets"] == 100
+    summary = (tmp_path / "summary.md").read_text()
+    printed = capsys.readouterr().out
+    for text in (summary, printed):
+        assert "solve ÷ batch per target, random seed per call" in text
+        assert "p99 ÷ p50" in text and "load average" in text
