@@ -154,6 +154,11 @@ def cases(robot: Any, n: int, rng_seed: int = 11) -> Iterator[tuple[str, Any, An
     yield "seed too large", good, np.full(7, 2e6)
     yield "seed of strings", good, ["a"] * 7
     yield "seed 2-D", good, seed[None].copy()
+    wide = np.zeros((4, 8))
+    wide[:, ::2] = good
+    yield "target as a strided view", wide[:, ::2], seed
+    yield "seed as a strided view", good, np.repeat(seed, 2)[::2]
+    yield "both strided, not contiguous", wide[:, ::2], np.repeat(seed, 2)[::2]
 
 
 def reference_solvers(folder: Path, variant: str = "arm_angle") -> dict[str, Any]:

@@ -625,7 +625,14 @@ def entry_into(buffer, target, seed, q_out):
     into ``q_out`` (7,) by the mode's kernel (the optimal arm angle, the seed's fixed ψ, or the
     grid scan), NaN when the wrist centre is out of reach. Returns the status code; ψ, the
     branch, whether it switched, the feasible branches and the dangerous-joint mask are in
-    the state's first 7 floats (S_INFO), the refinement's figures at S_REF."""
+    the state's first 7 floats (S_INFO), the refinement's figures at S_REF.
+
+    ``target`` and ``seed`` that are not laid out C-contiguously (strides (32, 8) and (8,)
+    bytes) are refused as ST_BAD_INPUT before any entry is read: the compiled overload that
+    ``solver.py`` binds is called on any float64 array of the right number of dimensions,
+    whose layout is checked here rather than in Python (the caller then copies and retries)."""
+    if target.strides[0] != 32 or target.strides[1] != 8 or seed.strides[0] != 8:
+        return ST_BAD_INPUT
     geo = buffer[:GEO_SIZE]
     state = buffer[GEO_SIZE:]
     mode = int(geo[G_MODE])

@@ -82,9 +82,6 @@ BRANCH_LABELS: tuple[BranchLabel, ...] = tuple(
 
 # names bound once for the per-solve path (each saves an attribute lookup)
 _F64, _NDARRAY, _empty, _SHAPE7 = np.dtype(np.float64), np.ndarray, np.empty, (7,)
-_STRIDES_POSE, _STRIDES_JOINTS = (32, 8), (8,)
-"""Strides of a C-contiguous float64 4×4 and 7-vector: a float64 array with these strides has
-the kernels' number of dimensions and is C-contiguous (its shape is checked in the kernel)."""
 _ST_BAD_INPUT, _ST_UNREACHABLE, _ST_SINGULAR = K.ST_BAD_INPUT, K.ST_UNREACHABLE, K.ST_SINGULAR
 _STATUS = {K.ST_SOLVED: Status.SOLVED, K.ST_UNREACHABLE: Status.UNREACHABLE,
            K.ST_JOINT_LIMITS: Status.JOINT_LIMITS, K.ST_SINGULAR: Status.SOLVED,
@@ -141,10 +138,12 @@ def _bound(name: str, dispatcher: Any) -> Any:
     cache (for arguments of another layout, the overload is compiled explicitly, so no other
     specialisation is ever made).
 
-    The overload reads any ndarray's data as its compiled type's: callers must pass float64
-    C-contiguous arrays with the kernel's numbers of dimensions (the solve paths check dtype
-    and strides, which fix both; read-only input is only read). Where no such overload can be
-    bound (not a numba dispatcher), the dispatcher itself takes its place."""
+    The overload reads any ndarray's data as its compiled type's (it checks only the item
+    size): callers must pass float64 arrays with the kernel's numbers of dimensions (the solve
+    paths check dtype and ``ndim`` in Python; ``kernels.entry_into`` refuses any layout but
+    C-contiguous before reading an entry; ``q_out`` is checked in full; read-only input is
+    only read). Where no such overload can be bound (not a numba dispatcher), the dispatcher
+    itself takes its place."""
 
     def first_call(*args: Any) -> Any:
         try:
@@ -171,13 +170,19 @@ _entry = _bound("_entry", K.entry)
 _entry_into = _bound("_entry_into", K.entry_into)
 
 
-def _reject(target: NDArray[np.float64], seed: NDArray[np.float64]) -> None:
-    """Raise the contract's error for an input the compiled check refused (the Python checks
-    use the same rules and arithmetic, so they name the reason)."""
-    check_pose(target, "target")
-    check_joints(seed, 7, "seed")
-    raise InvalidPoseError("target or seed: refused by the compiled input check although the "
-                           "Python check accepts it (please report this input)")
+def _resolve(entry: Any, buffer: NDArray[np.float64], target: NDArray[np.float64],
+             seed: NDArray[np.float64], q_out: NDArray[np.float64]) -> Any:
+    """What ``entry`` returns for an input the compiled call refused (``kernels.entry_into``
+    refuses a target or seed that breaks the contract, and one that is not C-contiguous): the
+    Python checks raise the contract's error naming the rule broken (they use the kernel's
+    rules and arithmetic); input they accept comes back from them as C-contiguous copies,
+    solved again."""
+    target, seed = check_pose(target, "target"), check_joints(seed, 7, "seed")
+    result = entry(buffer, target, seed, q_out)
+    if (result if type(result) is int else result[0]) == _ST_BAD_INPUT:
+        raise InvalidPoseError("target or seed: refused by the compiled input check although "
+                               "the Python check accepts it (please report this input)")
+    return result
 
 
 def arm_angles(values: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -320,11 +325,13 @@ class ArmAngleSolver(Solver):
         ignored: the closed form (and the compiled grid scan of ``arm_angle_grid``, bounded by
         its step) ends in microseconds with no iteration to cut short.
 
-        A C-contiguous float64 array goes straight to the compiled kernel, which applies the
-        whole contract itself (``kernels.bad_input``, the same rules and
-        arithmetic as ``testbed.poses``); anything else is checked and copied once by
+        A float64 array of the right number of dimensions goes straight to the compiled
+        kernel, which applies the whole contract itself (``kernels.bad_input``, the same rules
+        and arithmetic as ``testbed.poses``) and refuses a layout that is not C-contiguous;
+        anything else (and a refused input) is checked and copied once by
         :func:`testbed.poses.check_pose` / :func:`~testbed.poses.check_joints`, so every memory
-        layout runs the same compiled code.
+        layout runs the same compiled code and refused input raises the Python check's
+        error.
 
         The whole solve is one compiled call (``kernels.entry``: input check, solve, answer
         written into the new ``q``, its record returned as plain values); ``info`` (``psi``,
@@ -334,21 +341,20 @@ class ArmAngleSolver(Solver):
         without the result object."""
         if time_budget is not None:
             check_time_budget(time_budget)
-        if type(target) is not _NDARRAY or target.dtype is not _F64 \
-                or target.strides != _STRIDES_POSE:
+        if type(target) is not _NDARRAY or target.dtype is not _F64 or target.ndim != 2:
             target = check_pose(target, "target")
         if seed is None:
             seed = self._neutral
-        elif type(seed) is not _NDARRAY or seed.dtype is not _F64 \
-                or seed.strides != _STRIDES_JOINTS:
+        elif type(seed) is not _NDARRAY or seed.dtype is not _F64 or seed.ndim != 1:
             seed = check_joints(seed, 7, "seed")
         q = _empty(7)
         record = _entry(self._buffer, target, seed, q)
         code = record[0]
+        if code == _ST_BAD_INPUT:
+            record = _resolve(_entry, self._buffer, target, seed, q)
+            code = record[0]
         if code == _ST_UNREACHABLE:
             return IKResult(None, Status.UNREACHABLE, 0, _MESSAGE[code])
-        if code == _ST_BAD_INPUT:
-            _reject(target, seed)
         return deferred_result(q, _CLAIM[code], 0, _MESSAGE[code], _solve_info, record)
 
     def solve_into(self, target: ArrayLike, seed: ArrayLike | None,
@@ -370,25 +376,24 @@ class ArmAngleSolver(Solver):
         ``q_out``); for float64 C-contiguous ``target`` and ``seed`` it allocates nothing."""
         if time_budget is not None:
             check_time_budget(time_budget)
-        if type(target) is not _NDARRAY or target.dtype is not _F64 \
-                or target.strides != _STRIDES_POSE:
+        if type(target) is not _NDARRAY or target.dtype is not _F64 or target.ndim != 2:
             target = check_pose(target, "target")
         if seed is None:
             seed = self._neutral
-        elif type(seed) is not _NDARRAY or seed.dtype is not _F64 \
-                or seed.strides != _STRIDES_JOINTS:
+        elif type(seed) is not _NDARRAY or seed.dtype is not _F64 or seed.ndim != 1:
             seed = check_joints(seed, 7, "seed")
         if type(q_out) is _NDARRAY and q_out.dtype is _F64 and q_out.shape == _SHAPE7 \
                 and q_out.flags.carray:
             code = _entry_into(self._buffer, target, seed, q_out)
+            if code == _ST_BAD_INPUT:
+                code = _resolve(_entry_into, self._buffer, target, seed, q_out)
         else:  # any other writable float64 layout: through a scratch vector
             output_joints(q_out, 7)
             scratch = self._scratch_q
             code = _entry_into(self._buffer, target, seed, scratch)
-            if code != _ST_BAD_INPUT:
-                q_out[:] = scratch
-        if code == _ST_BAD_INPUT:
-            _reject(target, seed)
+            if code == _ST_BAD_INPUT:
+                code = _resolve(_entry_into, self._buffer, target, seed, scratch)
+            q_out[:] = scratch
         return _BATCH_CODE[code]
 
     _solve = solve  # validated input takes the same path
@@ -440,21 +445,20 @@ class ArmAngleSolver(Solver):
         lean: the same single compiled call as :meth:`solve`, ``info`` built when read.)"""
         if time_budget is not None:
             check_time_budget(time_budget)
-        if type(target) is not _NDARRAY or target.dtype is not _F64 \
-                or target.strides != _STRIDES_POSE:
+        if type(target) is not _NDARRAY or target.dtype is not _F64 or target.ndim != 2:
             target = check_pose(target, "target")
         if seed is None:
             seed = self._neutral
-        elif type(seed) is not _NDARRAY or seed.dtype is not _F64 \
-                or seed.strides != _STRIDES_JOINTS:
+        elif type(seed) is not _NDARRAY or seed.dtype is not _F64 or seed.ndim != 1:
             seed = check_joints(seed, 7, "seed")
         q = _empty(7)
         record = _entry(self._buffer, target, seed, q)
         code = record[0]
+        if code == _ST_BAD_INPUT:
+            record = _resolve(_entry, self._buffer, target, seed, q)
+            code = record[0]
         if code == _ST_UNREACHABLE:
             return IKResult(None, Status.UNREACHABLE, 0, _MESSAGE[code])
-        if code == _ST_BAD_INPUT:
-            _reject(target, seed)
         steps, perr, rerr = self._buffer[self._refine_slot].tolist()
         steps = int(steps)
         return deferred_result(q, _CLAIM[code], steps, _REFINED_MESSAGE[code], _refined_info,
