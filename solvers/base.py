@@ -125,7 +125,7 @@ class IKResult:
     same object whose ``info`` dict is built from a small record on first read (then kept).
     """
 
-    __slots__ = ("_info", "_iterations", "_message", "_q", "_record", "_status")
+    __slots__ = ("_build", "_info", "_iterations", "_message", "_q", "_record", "_status")
     __match_args__ = ("q", "status", "iterations", "message", "info")
 
     q = _frozen_field("_q", "joint vector (rad), or None when the solver returns none")
@@ -139,13 +139,12 @@ class IKResult:
         self._status = status
         self._iterations = iterations
         self._message = message
-        self._info = {} if info is None else info  # (_record is read only when it is None)
+        self._info = {} if info is None else info  # (_build, _record: read only when None)
 
     def _read_info(self) -> Mapping[str, Any]:
         info = self._info
-        if info is None:  # deferred: built from (builder, record) once, then kept
-            build, record = self._record
-            info = self._info = build(record)
+        if info is None:  # deferred: built from the record once, then kept
+            info = self._info = self._build(self._record)
             self._record = None
         return info
 
@@ -197,7 +196,8 @@ def deferred_result(q: NDArray[np.float64] | None, status: Status, iterations: i
     result._iterations = iterations
     result._message = message
     result._info = None
-    result._record = (build, record)
+    result._build = build
+    result._record = record
     return result
 
 
