@@ -76,10 +76,10 @@ _SEED = _int_in(0, 2**63 - 1)
 def _writable_dir(path: str | Path, argument: str) -> Path:
     """``path`` as a directory this process can write into (created if missing), or
     :class:`UsageError` naming ``argument``."""
-    out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"{argument} {str(out)[:200]}: exists and is not a directory")
+    out = _checked_path(path, argument)
     try:
+        if out.exists() and not out.is_dir():
+            raise UsageError(f"{argument} {str(out)[:200]}: exists and is not a directory")
         out.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=out):
             pass
@@ -87,6 +87,17 @@ def _writable_dir(path: str | Path, argument: str) -> Path:
         reason = getattr(exc, "strerror", None) or str(exc)
         raise UsageError(f"{argument} {str(out)[:200]}: cannot write there ({reason})") from None
     return out
+
+
+def _checked_path(path: str | Path, argument: str) -> Path:
+    """``path`` if no file system would refuse its length (a name of at most 255 bytes, a
+    path of at most 4 095), else :class:`UsageError` naming ``argument``."""
+    text = str(path)
+    longest = max((len(part.encode()) for part in Path(text).parts), default=0)
+    if len(text.encode()) > 4095 or longest > 255 or "\0" in text:
+        raise UsageError(f"{argument} {text[:60]}... ({len(text)} characters): not a usable "
+                         "path (a name may have 255 bytes, a path 4 095)")
+    return Path(text)
 
 
 def _writable_file(path: str | Path, argument: str) -> Path:
@@ -226,6 +237,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from testbed.config import load_config
     from testbed.runner import RunInterrupted, run_experiment
 
+    if args.repair:
+        return _cmd_repair(args)
+    if not args.config:
+        raise UsageError("give the experiment config (ik-testbed run CONFIG), or --repair DIR")
+    if args.dry_run and args.force:
+        raise UsageError("--dry-run writes nothing: it takes no --force")
+    if args.workers and args.scheduler:
+        raise UsageError("--workers and --scheduler exclude each other (--workers starts a "
+                         "local cluster, --scheduler uses an existing one)")
+    if args.scheduler:
+        from testbed.executors import check_scheduler
+
+        check_scheduler(args.scheduler)
+    if args.out:
+        _checked_path(args.out, "--out")
     config, text, digest = load_config(args.config, check_robots=not (args.base or args.tip))
     if args.base or args.tip:
         from testbed.config import validate_for_robots, with_links
@@ -238,21 +264,41 @@ def _cmd_run(args: argparse.Namespace) -> int:
             validate_for_robots(config)
         except TestbedError as exc:
             raise UsageError(f"{args.config}: {exc}") from None
-    out = _writable_dir(args.out if args.out else Path("results") / config.name, "--out")
-    if args.workers and args.scheduler:
-        raise UsageError("--workers and --scheduler exclude each other (--workers starts a "
-                         "local cluster, --scheduler uses an existing one)")
+    from testbed.plan import selected
+
+    selected(config, args.robot, args.solver, args.task)  # names checked before any work
+    out_path = Path(args.out) if args.out else Path("results") / config.name
+    if args.dry_run:
+        from testbed.dry_run import dry_run
+
+        print(dry_run(config, out_path, resume=args.resume, workers=args.workers or 0,
+                      robots=args.robot, variants=args.solver, tasks=args.task))
+        return 0
+    out = _writable_dir(out_path, "--out")
     start = time.perf_counter()
     try:
         run_experiment(config, out, text, digest, progress=not args.no_progress,
                        resume=args.resume, force=args.force, workers=args.workers or 0,
                        scheduler=args.scheduler, robots=args.robot, variants=args.solver,
-                       tasks=args.task)
+                       tasks=args.task, worker_timeout=args.worker_timeout)
     except RunInterrupted as exc:
         print(f"ik-testbed: {exc}", file=sys.stderr)
         return 130
     print(f"wrote {out / 'trials.parquet'} and {out / 'metadata.json'} "
           f"in {time.perf_counter() - start:.0f} s; next: ik-testbed report {out}")
+    return 0
+
+
+def _cmd_repair(args: argparse.Namespace) -> int:
+    """``run --repair DIR``: check every part of a run directory, rebuild its journal and
+    metadata (testbed.integrity.repair_run)."""
+    from testbed.integrity import describe, repair_run
+
+    if args.config:
+        raise UsageError("--repair DIR takes no CONFIG; to repair and continue the run: "
+                         "ik-testbed run CONFIG --out DIR --resume")
+    state, planned = repair_run(_checked_path(args.repair, "--repair"))
+    print(f"repaired {args.repair}: {describe(state, planned)}")
     return 0
 
 
@@ -478,7 +524,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=_SEED, default=0, help="seed of the random targets")
     _chain_arguments(demo)
     run = command("run", "run an experiment config (TOML)", _cmd_run)
-    run.add_argument("config", help="experiment config (TOML; keys: docs/configs.md, "
+    run.add_argument("config", nargs="?", help="experiment config (TOML; keys: docs/configs.md, "
                      "`ik-testbed config --schema`)")
     run.add_argument("--out", help="output directory (default results/<config name>); a "
                      "non-empty one needs --resume or --force")
@@ -496,6 +542,15 @@ def build_parser() -> argparse.ArgumentParser:
                      "(repeatable)")
     run.add_argument("--task", action="append", help="run only this task (repeatable)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("--dry-run", action="store_true",
+                     help="print the shards, solves per variant and the estimated time (a "
+                     "short calibration of each variant); write nothing")
+    run.add_argument("--repair", metavar="DIR",
+                     help="check every part of the run in DIR and rebuild its journal and "
+                     "metadata.json from the intact ones (no CONFIG; docs/runs.md)")
+    run.add_argument("--worker-timeout", type=_float_in(0.0, 86400.0), default=60.0,
+                     help="s a Dask run waits with no worker (or no scheduler) before it "
+                     "stops with the resume hint (default 60)")
     _chain_arguments(run, "of the one --robot given (it keeps its id)")
     check = command("verify", "re-verify every stored row of a run with a fresh model",
                     _cmd_verify)

@@ -20,8 +20,9 @@ Validation is strict and bounded, so that a run that starts also ends:
   :data:`MAX_TARGETS` samples; a key that only another path uses is refused (``PATH_KEYS``);
 * against each robot (:func:`validate_for_robots`, run by :func:`load_config`): a task's
   ``robots`` are among the config's; ``start_q`` and ``waypoints`` have the robot's joint count
-  (at most 1e6 rad), ``start_q`` within its limits (continuous joints take any angle;
-  ``waypoints`` may leave them on purpose); a ``random_joints`` path has at
+  (at most 1e6 rad), ``start_q`` and ``waypoints`` within its limits (continuous joints take
+  any angle; ``beyond_limits = true`` lets a path's waypoints leave them on purpose); a
+  ``random_joints`` path has at
   most :data:`MAX_TARGETS` samples and its ``margin`` leaves every joint some range;
   ``initial_psi`` needs an S-R-S robot and a first point within reach at that arm angle; on an
   S-R-S robot the first point of every pose trajectory must have a feasible arm angle on some
@@ -44,7 +45,9 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import os
 import re
+import stat
 import sys
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -71,6 +74,12 @@ else:  # pragma: no cover
 
 MAX_VARIANTS = 1000
 """Largest number of solver variants of one config."""
+MAX_CONFIG_BYTES = 16 << 20
+"""Largest config file read (10 000 joint waypoints of 64 values fit in 13 MB)."""
+MAX_URDF_BYTES = 64 << 20
+"""Largest URDF file a config may name (vendor files are below 1 MB; meshes are separate)."""
+MAX_NESTING = 32
+"""Deepest nesting of arrays and tables a config may have (real configs use at most 4)."""
 _Strict = Strict
 
 
@@ -173,6 +182,11 @@ def robot_refs(robots: list[str | RobotSpec], config_dir: Path | None = None,
             path = Path(spec.urdf).expanduser()
             if not path.is_absolute() and config_dir is not None:
                 path = config_dir / path
+            if check_files and _is_file(str(path)):
+                try:
+                    check_input_file(path, MAX_URDF_BYTES, "URDF file")
+                except ConfigError as exc:
+                    raise ConfigError(f"[{i}]: {exc}") from None
             if check_files and not _is_file(str(path)):
                 short = shown if len(shown) <= 60 else shown[:57] + "..."
                 where = f"; paths are relative to the config's folder {config_dir}" \
@@ -439,25 +453,132 @@ def validate_for_robots(config: ExperimentConfig) -> None:
                                                     config.seed)
 
 
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
+          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+          (stat.S_ISSOCK, "a socket"))
+
+
+def read_bounded(path: str | Path, limit: int, what: str) -> bytes:
+    """The bytes of ``path`` if it is a regular file of at most ``limit`` bytes, checked
+    before anything is read (opened non-blocking, so a FIFO never blocks; ``/dev/zero`` is
+    not a regular file); :class:`ConfigError` naming ``what`` and the path otherwise."""
+    shown = str(path) if len(str(path)) <= 200 else str(path)[:197] + "..."
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise ConfigError(f"cannot read {what} {shown}: {reason}") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            kind = next((name for test, name in _KINDS if test(info.st_mode)), "not a file")
+            raise ConfigError(f"{what} {shown}: is {kind}, expected a regular file")
+        if info.st_size > limit:
+            raise ConfigError(f"{what} {shown}: {info.st_size} bytes, more than the "
+                              f"{limit >> 20} MB a {what} may have")
+        chunks, size = [], 0
+        while size <= limit:
+            block = os.read(fd, min(1 << 20, limit + 1 - size))
+            if not block:
+                break
+            chunks.append(block)
+            size += len(block)
+        if size > limit:
+            raise ConfigError(f"{what} {shown}: more than the {limit >> 20} MB a {what} may "
+                              "have")
+        return b"".join(chunks)
+    except OSError as exc:
+        raise ConfigError(f"cannot read {what} {shown}: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
+
+
+def check_input_file(path: str | Path, limit: int, what: str) -> None:
+    """:func:`read_bounded`'s checks without reading: ``path`` is a regular file of at most
+    ``limit`` bytes (:class:`ConfigError` otherwise)."""
+    shown = str(path) if len(str(path)) <= 200 else str(path)[:197] + "..."
+    try:
+        info = os.stat(path)
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise ConfigError(f"cannot read {what} {shown}: {reason}") from None
+    if not stat.S_ISREG(info.st_mode):
+        kind = next((name for test, name in _KINDS if test(info.st_mode)), "not a file")
+        raise ConfigError(f"{what} {shown}: is {kind}, expected a regular file")
+    if info.st_size > limit:
+        raise ConfigError(f"{what} {shown}: {info.st_size} bytes, more than the "
+                          f"{limit >> 20} MB a {what} may have")
+
+
+def toml_depth(text: str) -> int:
+    """The deepest nesting of ``[``/``{`` outside strings and comments in TOML ``text`` (a
+    table header counts its dotted keys), found without parsing (the parser recurses)."""
+    depth = deepest = 0
+    i, n = 0, len(text)
+    line_start = True
+    while i < n:
+        ch = text[i]
+        if ch in "\"'":
+            quote = text[i:i + 3] if text[i:i + 3] in ('"""', "'''") else ch
+            i += len(quote)
+            while i < n and text[i:i + len(quote)] != quote:
+                if text[i] == "\\" and quote[0] == '"':
+                    i += 1
+                elif text[i] == "\n" and len(quote) == 1:
+                    break  # an unterminated single-line string: the parser says so
+                i += 1
+            i += len(quote)
+            line_start = False
+            continue
+        if ch == "#":
+            while i < n and text[i] != "\n":
+                i += 1
+            continue
+        if ch == "\n":
+            line_start = True
+        elif ch in "[{":
+            if line_start and depth == 0 and ch == "[":  # a table header: its dotted keys
+                end = text.find("\n", i)
+                header = text[i:end if end >= 0 else n]
+                deepest = max(deepest, header.count(".") + 1)
+                i = end if end >= 0 else n
+                continue
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in "]}":
+            depth = max(depth - 1, 0)
+        elif not ch.isspace():
+            line_start = False
+        if ch == "=":
+            line_start = False
+        i += 1
+    return deepest
+
+
 def load_config(path: str | Path, check_robots: bool = True
                 ) -> tuple[ExperimentConfig, str, str]:
     """Read and validate a TOML config (with :func:`validate_for_robots` unless
-    ``check_robots`` is False). Returns (config, raw text, sha256 of the text)."""
-    try:
-        path = Path(path)
-        data = path.read_bytes()
-    except (OSError, ValueError) as exc:
-        reason = getattr(exc, "strerror", None) or str(exc)
-        raise ConfigError(f"cannot read config {str(path)[:200]}: {reason}") from None
+    ``check_robots`` is False). Returns (config, raw text, sha256 of the text). The file is
+    bounded before it is read (:func:`read_bounded`: a regular file of at most
+    :data:`MAX_CONFIG_BYTES`, nested at most :data:`MAX_NESTING` deep)."""
+    path = Path(path)
+    data = read_bounded(path, MAX_CONFIG_BYTES, "config")
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{path}: not UTF-8 text (byte {data[exc.start]:#04x} at offset "
                           f"{exc.start})") from None
+    depth = toml_depth(text)
+    if depth > MAX_NESTING:
+        raise ConfigError(f"{path}: arrays or tables nested {depth} deep, more than the "
+                          f"{MAX_NESTING} a config may have")
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: nested too deeply to read (at most {MAX_NESTING} levels)") \
+            from None
     try:
         config = ExperimentConfig.model_validate(
             raw, context={"config_dir": path.resolve().parent})

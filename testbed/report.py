@@ -329,8 +329,8 @@ def _header(meta: dict, baseline: str | None) -> list[tuple[str, Any]]:
                                   " (the same targets)")),
         ("timing modes", ", ".join(get("timing_modes", ["blocked"]))),
         ("executor", get("executor", "serial")),
-        ("status", f"{get('status', 'complete')}, {len(get('shards', {}))} of "
-                   f"{len(get('planned_shards', [])) or '?'} shards"),
+        ("status", f"{get('status', 'complete')}, {len(get('shards') or {})} of "
+                   f"{_count(get('planned_shards')) or '?'} shards"),
         ("wall time", f"{get('wall_seconds', '–')} s"), ("baseline", baseline or "–"),
     ]
     header += robot_lines(meta)
@@ -339,6 +339,11 @@ def _header(meta: dict, baseline: str | None) -> list[tuple[str, Any]]:
         header.append(("modes not run", ", ".join(meta["modes_not_supported"])
                        + " (the task kind has no interleaved mode)"))
     return header
+
+
+def _count(planned: Any) -> int:
+    """Planned shards: a count, or (runs written before the journal) the list of their ids."""
+    return planned if isinstance(planned, int) else len(planned or [])
 
 
 def robot_lines(meta: dict) -> list[tuple[str, str]]:

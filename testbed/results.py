@@ -235,6 +235,61 @@ _PLOT_ROWS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 must hold one value for the selection to be one figure."""
 
 
+def run_metadata(run_dir: str | Path) -> dict[str, Any]:
+    """The metadata of a run directory (:func:`testbed.shards.read_metadata`: checked, the
+    journal folded in), after checking that its parts are exactly those its journal lists
+    (names and sizes; :class:`RunDataError` naming the first that is not, with the repair
+    command). Runs without a journal (written before it existed) are read as they are."""
+    from testbed.journal import read_journal
+    from testbed.shards import part_files, read_metadata
+
+    run_dir = Path(run_dir)
+    meta = read_metadata(run_dir)
+    journal = read_journal(run_dir)
+    if not journal.lines:
+        return meta
+    run_id = meta.get("run_id")
+    listed = {sid: line for sid, line in journal.shards.items()
+              if run_id is None or line.get("run_id") == run_id}
+    fix = f"check and repair it with: ik-testbed run --repair {run_dir}"
+    trials = run_dir / "trials.parquet"
+    if not trials.is_dir():
+        raise RunDataError(f"{trials}: not the run's folder of parts; {fix}")
+    on_disk = part_files(run_dir)
+    for sid, part in sorted(on_disk.items()):
+        line = listed.get(sid)
+        if line is None:
+            raise RunDataError(f"{part}: a part the run's journal does not list (a stray or "
+                               f"copied file, or a shard saved as the run was killed); {fix}")
+        try:
+            size = part.stat().st_size
+        except OSError as exc:
+            raise RunDataError(f"{part}: unreadable ({exc.strerror}); {fix}") from None
+        if size != line.get("bytes"):
+            raise RunDataError(f"{part}: {size} bytes, the journal lists {line.get('bytes')} "
+                               f"(damaged); {fix}")
+    missing = sorted(set(listed) - set(on_disk))
+    if missing:
+        raise RunDataError(f"{trials / (missing[0] + '.parquet')}: listed in the journal but "
+                           f"missing ({len(missing)} parts); {fix}")
+    return meta
+
+
+def read_table(path: str | Path, columns: list[str] | None = None) -> pa.Table:
+    """The trial table of a Parquet file or dataset directory (``columns``: only those), as
+    :data:`SCHEMA`; :class:`RunDataError` if it is not readable as one."""
+    import pyarrow.dataset as ds
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    try:
+        if path.is_dir():
+            return ds.dataset(path, format="parquet", schema=SCHEMA).to_table(columns=columns)
+        return pq.read_table(path, columns=columns)
+    except (OSError, pa.ArrowInvalid, FileNotFoundError, ValueError) as exc:
+        raise RunDataError(f"{path}: not a readable trial table ({str(exc)[:200]})") from None
+
+
 def _to_frame(table: pa.Table) -> pd.DataFrame:
     frame = table.to_pandas()
     for name in ("q", "seed_q"):
@@ -378,17 +433,13 @@ class Results:
 
     @classmethod
     def read(cls, path: str | Path) -> Results:
-        """Read a run directory (``DIR/trials.parquet`` + ``metadata.json``), a Parquet file or
-        dataset directory, or a CSV file."""
+        """Read a run directory (``DIR/trials.parquet`` + ``metadata.json``, checked against
+        the run's journal: :func:`run_metadata`), a Parquet file or dataset directory, or a
+        CSV file."""
         path = Path(path)
         meta: dict[str, Any] = {}
         if path.is_dir() and (path / "trials.parquet").exists():
-            meta_path = path / "metadata.json"
-            if meta_path.exists():
-                try:
-                    meta = json.loads(meta_path.read_text())
-                except (OSError, ValueError) as exc:
-                    raise RunDataError(f"{meta_path}: unreadable ({exc})") from None
+            meta = run_metadata(path)
             path = path / "trials.parquet"
         if path.suffix == ".csv":
             frame = pd.read_csv(path)
@@ -396,15 +447,7 @@ class Results:
                 frame[name] = [None if not isinstance(v, str) else np.asarray(json.loads(v))
                                for v in frame[name]]
             return cls(frame, meta)
-        try:
-            import pyarrow.dataset as ds
-            import pyarrow.parquet as pq
-
-            table = ds.dataset(path, format="parquet", schema=SCHEMA).to_table() \
-                if path.is_dir() else pq.read_table(path)
-        except (OSError, pa.ArrowInvalid, FileNotFoundError) as exc:
-            raise RunDataError(f"{path}: not a readable trial table ({exc})") from None
-        return cls(_to_frame(table), meta)
+        return cls(_to_frame(read_table(path)), meta)
 
     def write(self, path: str | Path) -> Path:
         """Write to a Parquet file or, for a ``.csv`` suffix, CSV (atomically)."""

@@ -239,7 +239,7 @@ def test_the_robot_travels_with_a_remote_shard(urdf_run, tmp_path):
     """A Dask task gets the URDF bytes with the shard: no file is read on the worker."""
     from dataclasses import asdict
 
-    from testbed.runner import _run_shard_remote, plan_shards, robot_sources
+    from testbed.runner import plan_shards, robot_sources, run_shard_remote
 
     config, _, _ = load_config(urdf_run / "config.toml")
     source = robot_sources(config)["sawyer"]
@@ -247,11 +247,13 @@ def test_the_robot_travels_with_a_remote_shard(urdf_run, tmp_path):
     shutil.move(urdf_run / "sawyer.urdf", tmp_path / "away.urdf")
     try:
         payload = {"ref": asdict(source.ref), "data": source.data, "sha256": source.sha256}
-        _, info = _run_shard_remote(config.model_dump_json(exclude_unset=True),
-                                    asdict(shard), payload)
+        result = run_shard_remote("run-1", "c0ffee", config.model_dump_json(
+            exclude_unset=True), asdict(shard), payload)
     finally:
         shutil.move(tmp_path / "away.urdf", urdf_run / "sawyer.urdf")
+    info = result["info"]
     assert info["rows"] == 15 and info["load"]["cpus_usable"] >= 1
+    assert (result["run_id"], result["shard"]) == ("run-1", shard.id)
 
 
 def test_base_and_tip_on_the_command_line(tmp_path, capsys):

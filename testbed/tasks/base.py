@@ -6,6 +6,9 @@ A task kind owns everything about its kind (qpbenchmark's ``TestSet`` is the mod
   documented field by field: ``ik-testbed config --schema`` prints it);
 * :meth:`TaskKind.build`: the concrete targets for one robot, deterministic from a seed;
 * :meth:`TaskKind.chunks`: how its targets split into shards (units of work);
+* :meth:`TaskKind.build_chunk`: the targets of one shard only, equal row by row to those of
+  :meth:`TaskKind.build` (so memory is bounded by the shard and a Dask worker builds only
+  its own shards; the default builds the whole task);
 * :meth:`TaskKind.run`: the timed run of one solver over one chunk, returning trial columns
   (:mod:`testbed.results`; the harness verifies them afterwards);
 * :meth:`TaskKind.summarize`: the aggregates of one (robot, variant, task) group, and
@@ -74,6 +77,10 @@ class TaskInstance:
     reachability: NDArray[np.str_] | None = None
     """Per target: "reachable", "unreachable" or "unknown" (:mod:`testbed.tasks.
     reachability`); None: not classified."""
+    offset: int = 0
+    """Task index of ``targets[0]``: 0 for a whole task, a chunk's start for the instance of
+    :meth:`TaskKind.build_chunk` (the spans given to :meth:`TaskKind.run` index
+    ``targets``; the rows' ``index`` column adds the offset)."""
 
 
 @dataclass(frozen=True)
@@ -145,6 +152,13 @@ class TaskKind(ABC):
     def build(self, robot: Robot, spec: Any, seed: int) -> TaskInstance:
         """The concrete task for ``robot``, deterministic from ``seed``."""
 
+    def build_chunk(self, robot: Robot, spec: Any, seed: int, span: tuple[int, int]
+                    ) -> TaskInstance:
+        """The targets ``span`` = [start, stop) of the task only, with ``offset`` = start,
+        equal row by row to those of :meth:`build` with the same seed. Default: the whole
+        task (offset 0), for kinds whose targets depend on each other (a path)."""
+        return self.build(robot, spec, seed)
+
     def validate_for_robot(self, robot: Robot, spec: Any, key: str, config_seed: int) -> None:
         """Check ``spec`` against ``robot`` (ConfigError naming ``key``); default: nothing."""
 
@@ -162,8 +176,10 @@ class TaskKind(ABC):
     @abstractmethod
     def run(self, solver: Any, inst: TaskInstance, span: tuple[int, int], ctx: RunContext
             ) -> dict[str, Any]:
-        """Time ``solver`` on targets ``span`` of ``inst``; trial columns (numpy arrays or
-        lists of equal length; keys of :data:`testbed.results.COLUMNS`)."""
+        """Time ``solver`` on targets ``span`` of ``inst`` (indices into ``inst.targets``);
+        trial columns (numpy arrays or lists of equal length; keys of
+        :data:`testbed.results.COLUMNS`; an ``index`` or ``_targets`` column indexes
+        ``inst.targets`` too, the runner adds ``inst.offset``)."""
 
     def run_interleaved(self, solvers: list[tuple[str, Any]], inst: TaskInstance,
                         span: tuple[int, int], ctx: RunContext) -> dict[str, dict[str, Any]]:

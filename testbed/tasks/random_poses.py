@@ -10,7 +10,6 @@ import pandas as pd
 from pydantic import Field
 
 from testbed.robots import Robot
-from testbed.targets import random_reachable_targets
 from testbed.tasks.base import (
     Count,
     Name,
@@ -24,6 +23,7 @@ from testbed.tasks.base import (
 )
 from testbed.tasks.common import result_columns, success_stats, time_stats
 from testbed.tasks.reachability import all_reachable
+from testbed.tasks.streams import normal_rows, uniform_rows
 
 
 class RandomPosesSpec(TaskSpec):
@@ -53,16 +53,30 @@ class RandomPoses(TaskKind):
         "spread_us", "sgm_us", "ratio_vs_baseline", "margin_median", "margin_min"]
 
     def build(self, robot: Robot, spec: Any, seed: int) -> TaskInstance:
-        targets, qs = random_reachable_targets(robot, spec.n, seed)
-        rng = np.random.default_rng([seed, 1])  # independent of the targets' generator
+        return self.build_chunk(robot, spec, seed, (0, spec.n))
+
+    def build_chunk(self, robot: Robot, spec: Any, seed: int, span: tuple[int, int]
+                    ) -> TaskInstance:
+        """Targets ``span`` only: target i is the FK of row i of
+        ``default_rng(seed).uniform(lower, upper, (n, nq))`` and its ``random`` seed row i of
+        the same draw from ``default_rng([seed, 1])`` (:func:`testbed.tasks.streams.
+        uniform_rows`: equal to the whole draw's rows bit for bit); the ``near`` policy adds
+        Gaussian noise of ``sigma`` made per row (:func:`testbed.tasks.streams.
+        normal_rows`, stream ``[seed, 2]``) to the generating q, clipped to the limits."""
+        from testbed.verify_batch import fk_rows
+
+        lo, hi = span
+        qs = uniform_rows(seed, robot.lower, robot.upper, lo, hi)
+        targets = fk_rows(robot, qs) if hi > lo else np.zeros((0, 4, 4))
         if spec.seed_policy == "neutral":
-            seeds = np.tile(robot.neutral, (spec.n, 1))
+            seeds = np.tile(robot.neutral, (hi - lo, 1))
         elif spec.seed_policy == "random":
-            seeds = robot.random_q(rng, spec.n)
+            seeds = uniform_rows([seed, 1], robot.lower, robot.upper, lo, hi)
         else:
-            seeds = np.clip(qs + rng.normal(0.0, spec.sigma, qs.shape), robot.lower, robot.upper)
+            noise = normal_rows([seed, 2], spec.sigma, robot.nq, lo, hi)
+            seeds = np.clip(qs + noise, robot.lower, robot.upper)
         return TaskInstance(spec.name, self.kind, targets, seed, seeds=seeds,
-                            reachability=all_reachable(spec.n))
+                            reachability=all_reachable(hi - lo), offset=lo)
 
     def run(self, solver: Any, inst: TaskInstance, span: tuple[int, int], ctx: RunContext
             ) -> dict[str, Any]:

@@ -11,7 +11,6 @@ from pydantic import Field, model_validator
 
 from testbed.metrics import joint_steps
 from testbed.robots import Robot
-from testbed.targets import random_reachable_targets
 from testbed.tasks.base import (
     MAX_TARGETS,
     Count,
@@ -22,6 +21,7 @@ from testbed.tasks.base import (
     TaskSpec,
 )
 from testbed.tasks.reachability import all_reachable
+from testbed.tasks.streams import uniform_rows
 
 
 class SelfMotionSpec(TaskSpec):
@@ -53,10 +53,20 @@ class SelfMotion(TaskKind):
         "drift_rot_max_rad", "max_step_rad", "sweep_us"]
 
     def build(self, robot: Robot, spec: Any, seed: int) -> TaskInstance:
-        targets, _ = random_reachable_targets(robot, spec.n, seed)
+        return self.build_chunk(robot, spec, seed, (0, spec.n))
+
+    def build_chunk(self, robot: Robot, spec: Any, seed: int, span: tuple[int, int]
+                    ) -> TaskInstance:
+        """Targets ``span`` only (rows of the seeded uniform draw of
+        :func:`testbed.tasks.streams.uniform_rows`, as :meth:`build` makes them)."""
+        from testbed.verify_batch import fk_rows
+
+        lo, hi = span
+        qs = uniform_rows(seed, robot.lower, robot.upper, lo, hi)
+        targets = fk_rows(robot, qs) if hi > lo else np.zeros((0, 4, 4))
         return TaskInstance(spec.name, self.kind, targets, seed,
                             extra={"psis": np.linspace(-np.pi, np.pi, spec.n_psi)},
-                            reachability=all_reachable(spec.n))
+                            reachability=all_reachable(hi - lo), offset=lo)
 
     def chunks(self, spec: Any, chunk_size: int) -> list[tuple[int, int]]:
         per = max(1, chunk_size // spec.n_psi)  # chunk_size counts sweep points

@@ -52,7 +52,8 @@ PATH_KEYS: dict[str, tuple[str, ...]] = {
     "acceleration_fraction": ("line", "arc"), "n": _POSE_PATHS, "start_q": _POSE_PATHS,
     "initial_psi": _POSE_PATHS, "initial_branch": _POSE_PATHS,
     "waypoints": ("joints",), "waypoint_count": ("random_joints",),
-    "margin": ("random_joints",), "max_step": ("joints", "random_joints")}
+    "margin": ("random_joints",), "max_step": ("joints", "random_joints"),
+    "beyond_limits": ("joints",)}
 """The paths that use each key of a trajectory task that not every path uses (a key given
 to another path is refused, not silently ignored)."""
 
@@ -68,7 +69,8 @@ class TrajectorySpec(TaskSpec):
     ``initial_psi`` (S-R-S robots): the first seed is the closed-form solution at the first
     target with that arm angle, on ``initial_branch`` (s2, s4, s6) or the branch of ``start_q``.
     ``joints``: the FK of the piecewise-linear joint path through ``waypoints`` sampled at
-    ``max_step`` (a continuous solution exists by construction; ``n`` is not used).
+    ``max_step`` (a continuous solution exists by construction; ``n`` is not used); waypoints
+    must be within the joint limits unless ``beyond_limits = true``.
     ``random_joints``: the same through ``waypoint_count`` random in-limit configurations.
     ``robots`` limits the task to some of the config's robots (joint values are per robot).
     """
@@ -99,6 +101,9 @@ class TrajectorySpec(TaskSpec):
     waypoints: list[Annotated[list[float], Field(min_length=1, max_length=64)]] | None = Field(
         None, max_length=10_000, description="path 'joints': configurations (rad) the joint "
         "path goes through; the first is the start")
+    beyond_limits: bool = Field(False, description="path 'joints': its waypoints may leave "
+                                "the joint limits on purpose (no in-limit solution is then "
+                                "guaranteed); otherwise a waypoint beyond a limit is refused")
     waypoint_count: int = Field(3, ge=2, le=1000, description="path 'random_joints': random "
                                 "in-limit configurations the joint path goes through")
     margin: float = Field(0.05, ge=0.0, le=10.0,
@@ -366,8 +371,15 @@ class Trajectory(TaskKind):
 
     def validate_for_robot(self, robot: Robot, spec: Any, key: str, config_seed: int) -> None:
         if spec.path == "joints":
-            for w, point in enumerate(spec.waypoints or []):  # may leave the limits
-                check_joints_for(point, robot, f"{key}.waypoints[{w}]", within_limits=False)
+            for w, point in enumerate(spec.waypoints or []):
+                try:
+                    check_joints_for(point, robot, f"{key}.waypoints[{w}]",
+                                     within_limits=not spec.beyond_limits)
+                except ConfigError as exc:
+                    if "limits" not in str(exc) or spec.beyond_limits:
+                        raise
+                    raise ConfigError(f"{exc}; set beyond_limits = true for a path that "
+                                      "leaves the limits on purpose") from None
             return  # reachable by construction (the FK of in-limit configurations)
         if spec.path == "random_joints":
             span = float(np.max(robot.upper - robot.lower))
