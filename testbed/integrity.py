@@ -279,8 +279,8 @@ def _planned_ids(run_dir: Path) -> tuple[set[str], int, list[str]] | None:
         except RunDataError:
             return None
     try:
-        config = ExperimentConfig.model_validate(meta["config_resolved"],
-                                                 context={"remote": True})
+        config = ExperimentConfig.model_validate_json(meta["config_json"],
+                                                      context={"remote": True})
         selection = meta.get("selection") or {}
         every = {s.id for s in plan_shards(config)}
         chosen = [s.id for s in plan_shards(config, selection.get("robots"),

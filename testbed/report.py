@@ -43,7 +43,6 @@ from testbed.group_stats import (
 )
 from testbed.metadata import load_warning
 from testbed.results import Results
-from testbed.shards import atomic_write_text
 from testbed.tasks import task_kind, task_kinds
 
 
@@ -236,22 +235,44 @@ class Report:
     def write(self, run_dir: str | Path) -> Path:
         """Write ``summary.{md,csv,tex}`` and every figure (PNG + SVG) into ``run_dir``
         (created if missing); returns the path of summary.md. Figures not drawn yet are drawn
-        and written one at a time, so memory holds one figure, not all."""
+        and written one at a time, so memory holds one figure, not all. Every file is written
+        into a hidden folder of ``run_dir`` first and renamed into place when all are
+        written, so each file is whole: the new one, or (a full disk, an error) the previous
+        one; :class:`~testbed.shards.DiskWriteError` names the file that could not be
+        written."""
+        import os
+        import secrets
+        import shutil
+
         from testbed.figures import VECTOR_FORMAT, iter_figures, save_figure
+        from testbed.shards import disk_error, file_mode
 
         run_dir = Path(run_dir)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        self.summary.to_csv(run_dir / "summary.csv", index=False)
-        (run_dir / "summary.tex").write_text(self.latex)
-        drawn = self._figures.items() if self._figures is not None else \
-            iter_figures(self.frame, self.meta)
-        stems = []
-        for stem, fig in drawn:
-            save_figure(fig, run_dir, stem, VECTOR_FORMAT)
-            stems.append(stem)
-        path = run_dir / "summary.md"
-        atomic_write_text(path, self._markdown or self._render(stems))
-        return path
+        staging = run_dir / f".report-{secrets.token_hex(6)}"
+        current = staging / "summary.csv"
+        try:
+            staging.mkdir(parents=True)
+            self.summary.to_csv(current, index=False)
+            current = staging / "summary.tex"
+            current.write_text(self.latex)
+            drawn = self._figures.items() if self._figures is not None else \
+                iter_figures(self.frame, self.meta)
+            stems = []
+            for stem, fig in drawn:
+                current = staging / f"{stem}.png"
+                save_figure(fig, staging, stem, VECTOR_FORMAT)
+                stems.append(stem)
+            current = staging / "summary.md"
+            current.write_text(self._markdown or self._render(stems))
+            mode = file_mode()
+            for item in sorted(staging.iterdir()):
+                os.chmod(item, mode)
+                os.replace(item, run_dir / item.name)
+        except OSError as exc:
+            raise disk_error(run_dir / current.name, exc) from None
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+        return run_dir / "summary.md"
 
     def _repr_html_(self) -> str:
         """The report's tables as HTML (a notebook shows this for a Report)."""

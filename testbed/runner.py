@@ -239,6 +239,7 @@ def _fresh_meta(config: ExperimentConfig, config_text: str, config_hash: str, ru
         "resample": config.resample, "timing_modes": config.timing,
         "chunk_size": config.chunk_size, "baseline": config.baseline,
         "config_resolved": json.loads(config.model_dump_json()),
+        "config_json": config.model_dump_json(exclude_unset=True),
         "selection": selection, "modes_not_supported": skipped_modes,
         "timing_rule": TIMING_RULE, "threadpools": threadpool_info(),
         "planned_shards": len(plan), "shards_journal": "shards.jsonl",
