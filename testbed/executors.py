@@ -249,12 +249,19 @@ class DaskExecutor:
             raise WorkersLost(f"{self.description}: {what} for {self.worker_timeout:g} s")
         return lost_since
 
-    @staticmethod
-    def _result(future: Any, shard: Shard) -> dict[str, Any]:
+    def _result(self, future: Any, shard: Shard) -> dict[str, Any]:
+        """The shard's returned part. A result that finished on a worker which died before it
+        was fetched is recomputed by the scheduler; meanwhile the cluster is watched as while
+        waiting (:meth:`_watch`), so a cluster with no worker left ends the run."""
         from distributed.scheduler import KilledWorker
 
+        lost_since: float | None = None
         try:
-            return future.result()
+            while True:
+                try:
+                    return future.result(timeout=POLL)
+                except TimeoutError:
+                    lost_since = self._watch(lost_since)
         except KilledWorker as exc:
             raise ShardCrashed(f"shard {shard.id} killed every Dask worker it ran on "
                                f"({str(exc)[:160]}); a solver crashes the process on it") \
