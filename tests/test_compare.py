@@ -57,11 +57,13 @@ def runs(tmp_path_factory) -> Path:
 
 
 def _edited(run: Path, out: Path, edit) -> Path:
-    """A copy of ``run`` whose trials ``edit(frame)`` changed (metadata kept)."""
+    """A copy of ``run`` whose trials ``edit(frame)`` changed (metadata kept; the shard
+    journal dropped, since the edited table is one file, not the journal's parts)."""
     shutil.copytree(run, out)
     frame = Results.read(out).frame
     frame = edit(frame.copy()) if edit else frame
     shutil.rmtree(out / "trials.parquet")
+    (out / "shards.jsonl").unlink(missing_ok=True)
     Results(frame).write(out / "trials.parquet")
     return out
 
