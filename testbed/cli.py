@@ -55,6 +55,21 @@ def _int_in(lo: int, hi: int) -> Callable[[str], int]:
     return parse
 
 
+def _int_list(lo: int, hi: int) -> Callable[[str], tuple[int, ...]]:
+    """An argparse type: comma-separated integers in [lo, hi] (at most 16)."""
+    one = _int_in(lo, hi)
+
+    def parse(text: str) -> tuple[int, ...]:
+        parts = [p for p in text.split(",") if p.strip()]
+        if not parts or len(parts) > 16:
+            raise argparse.ArgumentTypeError(f"expected 1-16 comma-separated integers, got "
+                                             f"{text[:60]!r}")
+        return tuple(one(p.strip()) for p in parts)
+
+    parse.__name__ = "integer list"
+    return parse
+
+
 def _float_in(lo: float, hi: float) -> Callable[[str], float]:
     """argparse type: a finite number in (lo, hi]."""
     def parse(text: str) -> float:
@@ -78,8 +93,12 @@ def _writable_dir(path: str | Path, argument: str) -> Path:
     :class:`UsageError` naming ``argument``."""
     out = _checked_path(path, argument)
     try:
-        if out.exists() and not out.is_dir():
-            raise UsageError(f"{argument} {str(out)[:200]}: exists and is not a directory")
+        exists_as_file = out.exists() and not out.is_dir()
+    except (OSError, ValueError):
+        exists_as_file = False
+    if exists_as_file:
+        raise UsageError(f"{argument} {str(out)[:200]}: exists and is not a directory")
+    try:
         out.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=out):
             pass
@@ -361,6 +380,13 @@ def _cmd_config(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from testbed.bench import run_bench
 
+    if args.grid:
+        from testbed.scale_bench import run_grid
+
+        run_grid(args.sizes, args.chunks, args.workers, _writable_dir(
+            args.out if args.out != "results/bench" else "results/scale", "--out"),
+            readers_at=max(args.sizes))
+        return 0
     if args.scaling:
         from testbed.scale_bench import run_scaling
 
@@ -587,6 +613,17 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--workers", type=_int_in(1, 64), default=2,
                        help="--scaling: Dask workers of the parallel runs")
     bench.add_argument("--sweep", help="--scaling: also this config, limited to --robot")
+    bench.add_argument("--grid", action="store_true",
+                       help="the harness's cost per target across --sizes and --chunks "
+                       "(arm_angle on NERO) against its bare solves; peak RSS of run, report "
+                       "and verify; --workers against the machine's ceiling")
+    bench.add_argument("--sizes", type=_int_list(1, 10**7), default=(1_000, 10_000, 100_000,
+                                                                     1_000_000),
+                       help="--grid: targets of the runs, comma-separated")
+    bench.add_argument("--chunks", type=_int_list(1, 10**7), default=(100, 1_000, 10_000,
+                                                                      100_000),
+                       help="--grid: chunk_size values, comma-separated (the default "
+                       "chunk_size is always added)")
     bench.add_argument("--tracking", action="store_true",
                        help="trajectory tracking: arm_angle's continuity modes vs baselines")
     repro = command("reproduce", "reproduce a paper's comparison (hu2020)", _cmd_reproduce)

@@ -467,7 +467,7 @@ def build_report(results: Results | str | Path, baseline: str | None = None,
     directory), nothing written. ``baseline``: the variant of the speed ratios (default: the
     config's); ``time_budget`` (s per solve): default the run's ``time_budget_s``."""
     if not isinstance(results, Results):
-        results = Results.read(results)
+        results = Results.read_summary_rows(results)
     return Report(results, baseline, time_budget)
 
 

@@ -18,7 +18,7 @@ shard, :mod:`testbed.shards`); both read with :func:`pandas.read_parquet` and wi
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -235,13 +235,15 @@ _PLOT_ROWS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 must hold one value for the selection to be one figure."""
 
 
-def run_metadata(run_dir: str | Path) -> dict[str, Any]:
+def run_metadata(run_dir: str | Path, checksums: bool = True) -> dict[str, Any]:
     """The metadata of a run directory (:func:`testbed.shards.read_metadata`: checked, the
     journal folded in), after checking that its parts are exactly those its journal lists
-    (names and sizes; :class:`RunDataError` naming the first that is not, with the repair
-    command). Runs without a journal (written before it existed) are read as they are."""
+    (names, sizes and, with ``checksums``, sha256; :class:`RunDataError` naming the first
+    that is not, with the repair command). Runs without a journal (written before it
+    existed) are read as they are. Readers that load only some columns need the checksums:
+    damage in a column they skip would go unseen."""
     from testbed.journal import read_journal
-    from testbed.shards import part_files, read_metadata
+    from testbed.shards import file_sha256, part_files, read_metadata
 
     run_dir = Path(run_dir)
     meta = read_metadata(run_dir)
@@ -268,6 +270,14 @@ def run_metadata(run_dir: str | Path) -> dict[str, Any]:
         if size != line.get("bytes"):
             raise RunDataError(f"{part}: {size} bytes, the journal lists {line.get('bytes')} "
                                f"(damaged); {fix}")
+        if checksums and line.get("sha256"):
+            try:
+                digest = file_sha256(part)
+            except OSError as exc:
+                raise RunDataError(f"{part}: unreadable ({exc.strerror}); {fix}") from None
+            if digest != line["sha256"]:
+                raise RunDataError(f"{part}: sha256 {digest[:12]} differs from the journal's "
+                                   f"{str(line['sha256'])[:12]} (damaged); {fix}")
     missing = sorted(set(listed) - set(on_disk))
     if missing:
         raise RunDataError(f"{trials / (missing[0] + '.parquet')}: listed in the journal but "
@@ -290,8 +300,68 @@ def read_table(path: str | Path, columns: list[str] | None = None) -> pa.Table:
         raise RunDataError(f"{path}: not a readable trial table ({str(exc)[:200]})") from None
 
 
-def _to_frame(table: pa.Table) -> pd.DataFrame:
-    frame = table.to_pandas()
+BATCH_ROWS = 65_536
+"""Rows per Arrow batch of the streaming readers (:func:`iter_tables`)."""
+
+
+def iter_tables(path: str | Path, columns: list[str] | None = None,
+                batch_rows: int = BATCH_ROWS) -> Iterator[pa.Table]:
+    """The trial table of a Parquet file or dataset directory as tables of at most
+    ``batch_rows`` rows (``columns``: only those), part after part and row group after row
+    group, so at most one batch is held at a time; :class:`RunDataError` if it is not
+    readable as a trial table."""
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    files = sorted(p for p in path.glob("*.parquet") if p.is_file()) if path.is_dir() \
+        else [path]
+    wanted = SCHEMA if columns is None else pa.schema([SCHEMA.field(c) for c in columns])
+    for file in files:
+        try:
+            with pq.ParquetFile(file) as part:
+                present = set(part.schema_arrow.names)
+                for batch in part.iter_batches(batch_size=batch_rows,
+                                               columns=[c for c in wanted.names
+                                                        if c in present],
+                                               use_threads=False):
+                    yield _conformed(pa.Table.from_batches([batch]), wanted)
+        except (OSError, pa.ArrowInvalid, KeyError, ValueError) as exc:
+            raise RunDataError(f"{file}: not a readable trial table "
+                               f"({str(exc)[:200]})") from None
+
+
+def _conformed(table: pa.Table, schema: pa.Schema) -> pa.Table:
+    """``table`` with exactly ``schema``'s columns, in order (columns a part of an older run
+    lacks, :data:`LATER_COLUMNS`, as nulls)."""
+    arrays = [table.column(f.name) if f.name in table.column_names
+              else pa.nulls(len(table), f.type) for f in schema]
+    return pa.Table.from_arrays(arrays, schema=schema) if table.schema.equals(schema) else \
+        pa.Table.from_arrays([a.cast(f.type) for a, f in zip(arrays, schema)], schema=schema)
+
+
+def vectors(column: pa.ChunkedArray | pa.Array, width: int) -> NDArray[np.float64]:
+    """A list column of joint vectors (``q``, ``seed_q``) as an ``(n, width)`` array, NaN rows
+    where a row holds no vector; :class:`RunDataError` if a vector has another length."""
+    if isinstance(column, pa.ChunkedArray):
+        column = column.combine_chunks()
+    n = len(column)
+    out = np.full((n, width), np.nan)
+    present = ~np.asarray(column.is_null().to_numpy(zero_copy_only=False), dtype=bool)
+    if not present.any():
+        return out
+    kept = column.filter(pa.array(present))
+    lengths = np.asarray(kept.value_lengths().to_numpy(zero_copy_only=False))
+    if (lengths != width).any():
+        raise RunDataError(f"a joint vector of {int(lengths[lengths != width][0])} values where "
+                           f"the robot has {width} joints")
+    out[present] = np.asarray(kept.flatten().to_numpy(zero_copy_only=False),
+                              dtype=np.float64).reshape(-1, width)
+    return out
+
+
+def _to_frame(table: pa.Table, self_destruct: bool = False) -> pd.DataFrame:
+    frame = table.to_pandas(self_destruct=True, split_blocks=True) if self_destruct \
+        else table.to_pandas()
     for name in ("q", "seed_q"):
         if name in frame:  # numpy arrays, not lists of Python floats
             frame[name] = [None if v is None else np.asarray(v, dtype=np.float64)
@@ -448,6 +518,41 @@ class Results:
                                for v in frame[name]]
             return cls(frame, meta)
         return cls(_to_frame(read_table(path)), meta)
+
+    @classmethod
+    def read_summary_rows(cls, path: str | Path) -> Results:
+        """:meth:`read` without the joint vectors a summary does not use: ``seed_q`` is null
+        on every row and ``q`` on every row but the trajectory rows (the only figures that
+        draw joint vectors). The table is read by Arrow batches (:func:`iter_tables`), so
+        what is held is the scalar columns: the report's memory, not the whole table's."""
+        import pyarrow.compute as pc
+
+        path = Path(path)
+        meta: dict[str, Any] = {}
+        if path.is_dir() and (path / "trials.parquet").exists():
+            meta = run_metadata(path)
+            path = path / "trials.parquet"
+        if path.suffix == ".csv":
+            return cls.read(path)
+        tables = []
+        for table in iter_tables(path):
+            trajectory = pc.equal(table.column("task_kind"), "trajectory")
+            q = table.column("q")
+            keep = pc.fill_null(trajectory, False)
+            if not pc.any(keep).as_py():
+                q = pa.nulls(len(table), q.type)
+            elif not pc.all(keep).as_py():
+                q = pc.if_else(keep, q, pa.scalar(None, q.type))
+            table = table.set_column(table.schema.get_field_index("q"), "q", q)
+            table = table.set_column(table.schema.get_field_index("seed_q"), "seed_q",
+                                     pa.nulls(len(table), q.type))
+            tables.append(table)
+        if not tables:
+            return cls(_to_frame(SCHEMA.empty_table()), meta)
+        table = pa.concat_tables(tables)
+        del tables
+        frame = _to_frame(table, self_destruct=True)
+        return cls(frame, meta)
 
     def write(self, path: str | Path) -> Path:
         """Write to a Parquet file or, for a ``.csv`` suffix, CSV (atomically)."""

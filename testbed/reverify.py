@@ -14,9 +14,10 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 
 from testbed.errors import RunDataError, TestbedError
-from testbed.results import Results, targets_of
+from testbed.results import targets_of
 from testbed.verify import TOLERANCES
 
 
@@ -55,36 +56,61 @@ def run_robots(run_dir: str | Path, meta: dict, names: set[str]
     return robots, notes
 
 
+_COLUMNS = ["robot", "variant", "task", "timing_mode", "repetition", "index", "verified",
+            "position_error", "rotation_error", "px", "py", "pz", "qw", "qx", "qy", "qz", "q"]
+"""The columns re-verification reads (no other column is loaded)."""
+
+
 def reverify(run_dir: str | Path, notes: list[str] | None = None) -> tuple[pd.DataFrame, int]:
     """(mismatching rows with both verdicts and errors, number of rows checked); ``notes``
-    (a list) receives a sentence per robot whose original file changed since the run."""
+    (a list) receives a sentence per robot whose original file changed since the run.
+
+    The trial table is read by Arrow batches (:func:`testbed.results.iter_tables`, only the
+    columns of :data:`_COLUMNS`), so the memory held is one batch's, however long the run."""
+    from testbed.results import iter_tables, run_metadata, vectors
     from testbed.tasks.common import verify_columns
 
-    results = Results.read(run_dir)
-    frame, meta = results.frame, results.meta
+    run_dir = Path(run_dir)
+    if run_dir.is_dir() and (run_dir / "trials.parquet").exists():
+        meta, trials = run_metadata(run_dir), run_dir / "trials.parquet"
+    else:  # a bare table: nothing to re-verify against but the built-in robots
+        meta, trials = {}, run_dir
     tol_name = (meta.get("tolerance") or {}).get("name", "default")
     tol = TOLERANCES.get(tol_name)
     if tol is None:
         raise RunDataError(f"unknown tolerance profile {tol_name!r} in the run's metadata")
-    rows = frame[(frame["index"] >= 0) & frame["qw"].notna()]
-    robots, found = run_robots(run_dir, meta, set(rows["robot"]))
-    if notes is not None:
-        notes.extend(found)
+    robots: dict[str, Any] | None = None
     out = []
-    for name, group in rows.groupby("robot", sort=False):
-        robot = robots[name]
-        qs = np.array([np.full(robot.nq, np.nan) if v is None else v for v in group["q"]],
-                      dtype=np.float64).reshape(len(group), robot.nq)
-        cols = verify_columns(robot, targets_of(group), qs, tol)
-        fresh = np.asarray(cols["verified"], dtype=bool)
-        stored = group["verified"].to_numpy(dtype=bool)
-        bad = fresh != stored
-        if bad.any():
-            part = group.loc[bad, ["robot", "variant", "task", "timing_mode", "repetition",
-                                   "index", "verified", "position_error", "rotation_error"]]
-            part = part.assign(reverified=fresh[bad],
-                               position_error_now=np.asarray(cols["position_error"])[bad],
-                               rotation_error_now=np.asarray(cols["rotation_error"])[bad])
-            out.append(part)
+    checked = 0
+    for table in iter_tables(trials, _COLUMNS):
+        frame = table.drop_columns(["q"]).to_pandas()
+        keep = ((frame["index"] >= 0) & frame["qw"].notna()).to_numpy()
+        if not keep.any():
+            continue
+        frame = frame[keep]
+        q_column = table.column("q").filter(pa.array(keep))
+        names = set(frame["robot"])
+        if robots is None or names - set(robots):
+            robots, found = run_robots(run_dir, meta, names | set(robots or {}))
+            if notes is not None:
+                notes.extend(n for n in found if n not in notes)
+        checked += len(frame)
+        for name in dict.fromkeys(frame["robot"]):
+            mask = (frame["robot"] == name).to_numpy()
+            group = frame[mask]
+            robot = robots[name]
+            qs = vectors(q_column.filter(pa.array(mask)), robot.nq)
+            cols = verify_columns(robot, targets_of(group), qs, tol)
+            fresh = np.asarray(cols["verified"], dtype=bool)
+            stored = group["verified"].to_numpy(dtype=bool)
+            bad = fresh != stored
+            if bad.any():
+                part = group.loc[bad, ["robot", "variant", "task", "timing_mode",
+                                       "repetition", "index", "verified", "position_error",
+                                       "rotation_error"]]
+                part = part.assign(reverified=fresh[bad],
+                                   position_error_now=np.asarray(cols["position_error"])[bad],
+                                   rotation_error_now=np.asarray(cols["rotation_error"])[bad])
+                out.append(part)
     mismatches = pd.concat(out) if out else pd.DataFrame()
-    return mismatches, len(rows)
+    return mismatches, checked

@@ -62,9 +62,13 @@ class RandomPoses(TaskKind):
         the same draw from ``default_rng([seed, 1])`` (:func:`testbed.tasks.streams.
         uniform_rows`: equal to the whole draw's rows bit for bit); the ``near`` policy adds
         Gaussian noise of ``sigma`` made per row (:func:`testbed.tasks.streams.
-        normal_rows`, stream ``[seed, 2]``) to the generating q, clipped to the limits."""
+        normal_rows`, stream ``[seed, 2]``) to the generating q, clipped to the limits. A
+        subclass that overrides :meth:`build` only (a plugin kind built on this one) gets its
+        whole task from it, as :meth:`TaskKind.build_chunk` does by default."""
         from testbed.verify_batch import fk_rows
 
+        if type(self).build is not RandomPoses.build:  # a subclass with targets of its own
+            return self.build(robot, spec, seed)  # the whole task (the default's contract)
         lo, hi = span
         qs = uniform_rows(seed, robot.lower, robot.upper, lo, hi)
         targets = fk_rows(robot, qs) if hi > lo else np.zeros((0, 4, 4))
