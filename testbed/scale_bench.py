@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -177,4 +178,135 @@ def run_scaling(workers: int = 2, sweep_config: str | None = None, robot: str = 
                   f"{serial['wall_s'] / parallel['wall_s']:.2f}×, ceiling "
                   f"{figures['ceiling']['speedup']:.2f}×)")
     (out / "scaling.json").write_text(json.dumps(figures, indent=2))
+    return figures
+
+
+# ------------------------------------------------------------------ the bookkeeping grid
+GRID_SIZES = (1_000, 10_000, 100_000, 1_000_000)
+"""Targets of the runs of :func:`run_grid` (default)."""
+GRID_CHUNKS = (100, 1_000, 10_000, 100_000)
+"""``chunk_size`` values of the runs of :func:`run_grid` (default; 0: the config default)."""
+
+
+def grid_config(n: int, chunk: int | None) -> str:
+    """The config text of a grid run: ``n`` random reachable NERO targets solved by
+    arm_angle alone (neutral seeds, as :func:`bare_arm_angle`), ``chunk`` targets per shard
+    (None: the config's default ``chunk_size``)."""
+    chunk_line = f"chunk_size = {chunk}\n" if chunk else ""
+    return (f'name = "scale_grid"\nrobots = ["nero"]\ntime_budget = 0.05\nseed = 7\n'
+            f'{chunk_line}[[solvers]]\nname = "arm_angle"\n[[tasks]]\nkind = "random_poses"\n'
+            f"n = {n}\n")
+
+
+def _session_seconds(run_dir: Path) -> tuple[float, float]:
+    """(the run's own wall seconds from its metadata, its solvers' set-up seconds)."""
+    meta = json.loads((run_dir / "metadata.json").read_text())
+    setup = sum(float(v) for per in (meta.get("setup_seconds") or {}).values()
+                for v in per.values() if isinstance(v, (int, float)))
+    return float(meta.get("wall_seconds") or 0.0), setup
+
+
+def _reader(command: str, run_dir: Path) -> dict[str, Any]:
+    """Wall time and peak RSS (MB) of ``ik-testbed report|verify RUN_DIR``."""
+    return _timed_run([command, str(run_dir)])
+
+
+def run_grid(sizes: tuple[int, ...] = GRID_SIZES, chunks: tuple[int, ...] = GRID_CHUNKS,
+             workers: int = 2, out: str | Path = "results/scale",
+             readers_at: int | None = None) -> dict[str, Any]:
+    """The harness's cost per target across run sizes and chunk sizes, against the bare
+    ``solve`` loop; peak RSS of each run, of ``report`` and ``verify`` on the run of
+    ``readers_at`` targets (default: the largest size) with the default chunk size, and
+    ``--workers`` against the machine's ceiling (:func:`ceiling`) on that run. Every run is
+    ``ik-testbed run`` in a fresh process (:func:`child_usage`); prints the table and writes
+    ``grid.json`` and ``grid.md`` into ``out``.
+
+    Columns: the process's wall time (imports included), the run's own wall time
+    (``metadata.json`` → ``wall_seconds``), the solvers' set-up (construction and JIT,
+    ``setup_seconds``), and per target the run's wall time less the set-up over the targets,
+    as µs and as a multiple of the bare loop's time per target."""
+    from testbed.config import ExperimentConfig
+
+    default_chunk = int(ExperimentConfig.model_fields["chunk_size"].default)
+    readers_at = max(sizes) if readers_at is None else readers_at
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    lines: list[str] = []
+
+    def say(line: str = "") -> None:
+        print(line, flush=True)
+        lines.append(line)
+
+    bare_n = 200_000
+    bare = [bare_arm_angle(bare_n) / bare_n]
+    figures: dict[str, Any] = {"default_chunk_size": default_chunk, "workers": workers,
+                               "runs": []}
+    say(f"bare arm_angle solve loop (NERO, neutral seed, {bare_n} solves): "
+        f"{bare[0] * 1e6:.2f} µs per target")
+    say()
+    say("| targets | chunk_size | shards | process wall s | run wall s | set-up s | "
+        "µs per target | × bare | peak RSS MB |")
+    say("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    readers_dir: Path | None = None
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in sizes:
+            for chunk in sorted({*chunks, default_chunk}):
+                if chunk > n and chunk != default_chunk:
+                    continue
+                config = Path(tmp) / f"grid_{n}_{chunk}.toml"
+                config.write_text(grid_config(n, None if chunk == default_chunk else chunk))
+                run_dir = Path(tmp) / f"run_{n}_{chunk}"
+                usage = _timed_run(["run", str(config), "--out", str(run_dir),
+                                    "--no-progress"])
+                wall, setup = _session_seconds(run_dir)
+                per = max(wall - setup, 0.0) / n
+                row = {"n": n, "chunk_size": chunk, "shards": -(-n // chunk),
+                       "default": chunk == default_chunk, **usage, "run_wall_s": wall,
+                       "setup_s": setup, "us_per_target": per * 1e6,
+                       "ratio_vs_bare": per / bare[0]}
+                figures["runs"].append(row)
+                mark = " (default)" if chunk == default_chunk else ""
+                say(f"| {n} | {chunk}{mark} | {row['shards']} | {usage['wall_s']:.1f} | "
+                    f"{wall:.1f} | {setup:.1f} | {per * 1e6:.2f} | {per / bare[0]:.2f} | "
+                    f"{usage['peak_rss_mb']:.0f} |")
+                if n == readers_at and chunk == default_chunk:
+                    readers_dir = Path(tmp) / "readers"
+                    run_dir.rename(readers_dir)
+                else:
+                    shutil.rmtree(run_dir)
+        bare.append(bare_arm_angle(bare_n) / bare_n)
+        figures["bare_us_per_target"] = [b * 1e6 for b in bare]
+        say()
+        say(f"bare solve loop again at the end: {bare[1] * 1e6:.2f} µs per target (ratios "
+            "above use the first figure)")
+        if readers_dir is not None:
+            run_row = next(r for r in figures["runs"]
+                           if r["n"] == readers_at and r["default"])
+            report = _reader("report", readers_dir)
+            verify = _reader("verify", readers_dir)
+            figures["readers"] = {"n": readers_at, "run": run_row["peak_rss_mb"],
+                                  "report": report, "verify": verify}
+            say()
+            say(f"peak RSS on the {readers_at}-target run (chunk_size {default_chunk}): run "
+                f"{run_row['peak_rss_mb']:.0f} MB, report {report['peak_rss_mb']:.0f} MB "
+                f"({report['wall_s']:.1f} s), verify {verify['peak_rss_mb']:.0f} MB "
+                f"({verify['wall_s']:.1f} s)")
+            top = ceiling(workers)
+            config = Path(tmp) / f"grid_{readers_at}_{default_chunk}.toml"
+            serial = _timed_run(["run", str(config), "--out", f"{tmp}/serial",
+                                 "--no-progress"])
+            parallel = _timed_run(["run", str(config), "--out", f"{tmp}/parallel",
+                                   "--no-progress", "--workers", str(workers)])
+            speedup = serial["wall_s"] / parallel["wall_s"]
+            figures["workers_run"] = {"ceiling": top, "serial": serial, "workers": parallel,
+                                      "speedup": speedup,
+                                      "of_ceiling": speedup / top["speedup"]}
+            say(f"--workers {workers} on the {readers_at}-target run: serial "
+                f"{serial['wall_s']:.1f} s, --workers {workers} {parallel['wall_s']:.1f} s "
+                f"(peak RSS {parallel['peak_rss_mb']:.0f} MB per process at most): speed-up "
+                f"{speedup:.2f}×; the machine's {workers}-process ceiling {top['speedup']:.2f}× "
+                f"(a CPU-bound loop {top['one_s']:.2f} s alone, {top['many_s']:.2f} s as "
+                f"{workers} processes): {100 * speedup / top['speedup']:.0f} % of it")
+    (out / "grid.json").write_text(json.dumps(figures, indent=2))
+    (out / "grid.md").write_text("\n".join(lines) + "\n")
     return figures
