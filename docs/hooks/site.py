@@ -40,6 +40,7 @@ REGENERATE = {
     "fuzz": "IK_FUZZ_SCALE=50 IK_FUZZ_REPORT=results/fuzz/counts.json "
             "python -m pytest tests/test_fuzz.py",
     "hu2020": "ik-testbed reproduce hu2020",
+    "scale": "ik-testbed bench --grid --workers 2",
     "simulate": "ik-testbed simulate --self-motion --robot nero; "
                 "ik-testbed simulate results/hu2020 --variant arm_angle --task arc",
     "viewer": "python -m testbed.viewer.browser --out results/viewer",
