@@ -97,6 +97,21 @@ def _int_in(lo: int, hi: int) -> Callable[[str], int]:
     return parse
 
 
+def _int_list(lo: int, hi: int) -> Callable[[str], tuple[int, ...]]:
+    """An argparse type: comma-separated integers in [lo, hi] (at most 16)."""
+    one = _int_in(lo, hi)
+
+    def parse(text: str) -> tuple[int, ...]:
+        parts = [p for p in text.split(",") if p.strip()]
+        if not parts or len(parts) > 16:
+            raise argparse.ArgumentTypeError(f"expected 1-16 comma-separated integers, got "
+                                             f"{text[:60]!r}")
+        return tuple(one(p.strip()) for p in parts)
+
+    parse.__name__ = "integer list"
+    return parse
+
+
 def _float_in(lo: float, hi: float) -> Callable[[str], float]:
     """argparse type: a finite number in (lo, hi]."""
     def parse(text: str) -> float:
@@ -118,8 +133,12 @@ _SEED = _int_in(0, 2**63 - 1)
 def _writable_dir(path: str | Path, argument: str) -> Path:
     """``path`` as a directory this process can write into (created if missing), or
     :class:`UsageError` naming ``argument``."""
-    out = Path(path)
-    if out.exists() and not out.is_dir():
+    out = _checked_path(path, argument)
+    try:
+        exists_as_file = out.exists() and not out.is_dir()
+    except (OSError, ValueError):
+        exists_as_file = False
+    if exists_as_file:
         raise UsageError(f"{argument} {str(out)[:200]}: exists and is not a directory")
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -129,6 +148,17 @@ def _writable_dir(path: str | Path, argument: str) -> Path:
         reason = getattr(exc, "strerror", None) or str(exc)
         raise UsageError(f"{argument} {str(out)[:200]}: cannot write there ({reason})") from None
     return out
+
+
+def _checked_path(path: str | Path, argument: str) -> Path:
+    """``path`` if no file system would refuse its length (a name of at most 255 bytes, a
+    path of at most 4 095), else :class:`UsageError` naming ``argument``."""
+    text = str(path)
+    longest = max((len(part.encode()) for part in Path(text).parts), default=0)
+    if len(text.encode()) > 4095 or longest > 255 or "\0" in text:
+        raise UsageError(f"{argument} {text[:60]}... ({len(text)} characters): not a usable "
+                         "path (a name may have 255 bytes, a path 4 095)")
+    return Path(text)
 
 
 def _writable_file(path: str | Path, argument: str) -> Path:
@@ -305,6 +335,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from testbed.config import load_config
     from testbed.runner import RunInterrupted, run_experiment
 
+    if args.repair:
+        return _cmd_repair(args)
+    if not args.config:
+        raise UsageError("give the experiment config (ik-testbed run CONFIG), or --repair DIR")
+    if args.dry_run and args.force:
+        raise UsageError("--dry-run writes nothing: it takes no --force")
+    if args.workers and args.scheduler:
+        raise UsageError("--workers and --scheduler exclude each other (--workers starts a "
+                         "local cluster, --scheduler uses an existing one)")
+    if args.scheduler:
+        from testbed.executors import check_scheduler
+
+        check_scheduler(args.scheduler)
+    if args.out:
+        _checked_path(args.out, "--out")
     config, text, digest = load_config(args.config, check_robots=not (args.base or args.tip))
     if args.base or args.tip:
         from testbed.config import validate_for_robots, with_links
@@ -317,10 +362,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
             validate_for_robots(config)
         except TestbedError as exc:
             raise UsageError(f"{args.config}: {exc}") from None
-    out = _writable_dir(args.out if args.out else Path("results") / config.name, "--out")
-    if args.workers and args.scheduler:
-        raise UsageError("--workers and --scheduler exclude each other (--workers starts a "
-                         "local cluster, --scheduler uses an existing one)")
+    from testbed.plan import selected
+
+    selected(config, args.robot, args.solver, args.task)  # names checked before any work
+    out_path = Path(args.out) if args.out else Path("results") / config.name
+    if args.dry_run:
+        from testbed.dry_run import dry_run
+
+        print(dry_run(config, out_path, resume=args.resume, workers=args.workers or 0,
+                      robots=args.robot, variants=args.solver, tasks=args.task))
+        return 0
+    out = _writable_dir(out_path, "--out")
     if args.workers or args.scheduler:
         from solvers.arm_angle.compile_notice import cold_cache_notice
 
@@ -330,7 +382,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         run_experiment(config, out, text, digest, progress=not args.no_progress,
                        resume=args.resume, force=args.force, workers=args.workers or 0,
                        scheduler=args.scheduler, robots=args.robot, variants=args.solver,
-                       tasks=args.task)
+                       tasks=args.task, worker_timeout=args.worker_timeout)
     except RunInterrupted as exc:
         print(f"ik-testbed: {exc}", file=sys.stderr)
         return 130
@@ -344,6 +396,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
                           f"{out / 'trials.parquet'})")
     print(f"wrote {out / 'trials.parquet'} and {out / 'metadata.json'} "
           f"in {time.perf_counter() - start:.0f} s; next: ik-testbed report {out}")
+    return 0
+
+
+def _cmd_repair(args: argparse.Namespace) -> int:
+    """``run --repair DIR``: check every part of a run directory, rebuild its journal and
+    metadata (testbed.integrity.repair_run)."""
+    from testbed.integrity import describe, repair_run
+
+    if args.config:
+        raise UsageError("--repair DIR takes no CONFIG; to repair and continue the run: "
+                         "ik-testbed run CONFIG --out DIR --resume")
+    state, planned = repair_run(_checked_path(args.repair, "--repair"))
+    print(f"repaired {args.repair}: {describe(state, planned)}")
     return 0
 
 
@@ -417,6 +482,13 @@ def _cmd_config(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from testbed.bench import run_bench
 
+    if args.grid:
+        from testbed.scale_bench import run_grid
+
+        run_grid(args.sizes, args.chunks, args.workers, _writable_dir(
+            args.out if args.out != "results/bench" else "results/scale", "--out"),
+            readers_at=max(args.sizes))
+        return 0
     if args.scaling:
         from testbed.scale_bench import run_scaling
 
@@ -587,7 +659,7 @@ def _args_demo(cmd: argparse.ArgumentParser) -> None:
 
 
 def _args_run(cmd: argparse.ArgumentParser) -> None:
-    cmd.add_argument("config", help="experiment config (TOML; keys: docs/configs.md, "
+    cmd.add_argument("config", nargs="?", help="experiment config (TOML; keys: docs/configs.md, "
                      "`ik-testbed config --schema`; a template: `ik-testbed config init`)")
     cmd.add_argument("--out", help="output directory (default results/<config name>); a "
                      "non-empty one needs --resume or --force")
@@ -606,6 +678,15 @@ def _args_run(cmd: argparse.ArgumentParser) -> None:
                      "(repeatable)")
     cmd.add_argument("--task", action="append", help="run only this task (repeatable)")
     cmd.add_argument("--no-progress", action="store_true", help="no progress bar")
+    cmd.add_argument("--dry-run", action="store_true",
+                     help="print the shards, solves per variant and the estimated time (a "
+                     "short calibration of each variant); write nothing")
+    cmd.add_argument("--repair", metavar="DIR",
+                     help="check every part of the run in DIR and rebuild its journal and "
+                     "metadata.json from the intact ones (no CONFIG; docs/runs.md)")
+    cmd.add_argument("--worker-timeout", type=_float_in(0.0, 86400.0), default=60.0,
+                     help="s a Dask run waits with no worker (or no scheduler) before it "
+                     "stops with the resume hint")
     _chain_arguments(cmd, "of the one --robot given (it keeps its id)")
 
 
@@ -653,6 +734,17 @@ def _args_bench(cmd: argparse.ArgumentParser) -> None:
     cmd.add_argument("--workers", type=_int_in(1, 64), default=2,
                      help="--scaling: Dask workers of the parallel runs")
     cmd.add_argument("--sweep", help="--scaling: also this config, limited to --robot")
+    cmd.add_argument("--grid", action="store_true",
+                     help="the harness's cost per target across --sizes and --chunks "
+                     "(arm_angle on NERO) against its bare solves; peak RSS of run, report "
+                     "and verify; --workers against the machine's ceiling")
+    cmd.add_argument("--sizes", type=_int_list(1, 10**7), default=(1_000, 10_000, 100_000,
+                                                                   1_000_000),
+                     help="--grid: targets of the runs, comma-separated")
+    cmd.add_argument("--chunks", type=_int_list(1, 10**7), default=(100, 1_000, 10_000,
+                                                                    100_000),
+                     help="--grid: chunk_size values, comma-separated (the default "
+                     "chunk_size is always added)")
     cmd.add_argument("--stream", action="store_true",
                      help="one call per sample of a 1 kHz joint stream: the arm-angle "
                      "tracker, solve and warm-started peers (-n samples per robot)")
