@@ -216,12 +216,16 @@ class DaskExecutor:
             while futures:
                 try:
                     item = arrived.get(timeout=POLL)
-                except queue.Empty:
-                    lost_since = self._watch(lost_since)
-                    continue
+                except queue.Empty:  # a finished future as_completed has not announced
+                    item = next((f for f, _ in futures.values() if f.done()), None)
+                    if item is None:
+                        lost_since = self._watch(lost_since)
+                        continue
                 if isinstance(item, Exception):
                     raise WorkersLost(f"{self.description}: the connection ended "
                                       f"({type(item).__name__}: {str(item)[:120]})")
+                if item.key not in futures:  # announced after it was taken above
+                    continue
                 future, shard = futures.pop(item.key)
                 result = self._result(future, shard)
                 future.release()  # saved: never recomputed when a worker dies later
