@@ -414,9 +414,11 @@ def _cmd_repair(args: argparse.Namespace) -> int:
 
 def _cmd_report(args: argparse.Namespace) -> int:
     from testbed.report import write_report
+    from testbed.results import run_metadata
 
     run_dir = _run_dir(args.run_dir)
     _writable_dir(run_dir, "RUN_DIR")
+    run_metadata(run_dir)  # a damaged run is refused (one line) before anything is announced
     frame = _trial_columns(run_dir, ["variant", "task"])
     if frame.empty:
         raise RunDataError(f"{run_dir / 'trials.parquet'}: no trials")
@@ -436,9 +438,11 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
+    from testbed.results import run_metadata
     from testbed.reverify import reverify
 
     run_dir = _run_dir(args.run_dir)
+    run_metadata(run_dir)  # a damaged run is refused (one line) before anything is announced
     rows = len(_trial_columns(run_dir, ["index"]))
     notice(f"re-verifying the {rows} stored rows of {run_dir} with a fresh model")
     notes: list[str] = []
