@@ -6,6 +6,15 @@ compiles without numba's reference-counting runtime: the kernels only read and w
 their caller owns and never allocate, and dropping the per-call reference counting of array
 arguments (atomic operations) made a solve about 1.7× faster when measured here.
 
+A kernel is compiled once per tuple of argument *types*, never per constant: numba would
+otherwise compile a kernel called from another kernel with a literal argument (``vec(a, 31)``,
+``_pair(tab, 2, …)``, a ``True`` flag) once for every distinct value (the type
+``Literal[int](31)``), and then every kernel it calls with that value, each specialisation a
+full compilation of the same machine code up to folded constants. :class:`KernelDispatcher`
+types such a call with the constant's plain type (``int64``, ``bool``), so every call site
+shares one compiled kernel; the arithmetic is the same (no fast-math, nothing reassociated),
+so the answers are bit for bit those of per-constant code.
+
 numba keys a cached kernel on its own file's contents, yet the compiled code of a kernel also
 contains the kernels and constants it uses from the package's other files: after an edit there,
 the cache would silently serve the old code. Every kernel is therefore registered here, and
@@ -21,19 +30,34 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from numba import njit
+from numba.core import types
+from numba.core.registry import CPUDispatcher
 
 KERNEL_SOURCES = ("jit.py", "linalg.py", "closed_form.py", "intervals.py", "refine.py",
                   "kernels.py", "tracking.py", "online.py")
 KERNELS: list[Any] = []
 """Every dispatcher made by :func:`kernel` (and :func:`register`)."""
 
-_compile = njit(cache=True, error_model="numpy", _nrt=False)
+OPTIONS = {"nopython": True, "boundscheck": None, "error_model": "numpy", "_nrt": False}
+"""numba's target options of every kernel (those of ``njit(error_model="numpy", _nrt=False)``)."""
+
+
+class KernelDispatcher(CPUDispatcher):
+    """numba's CPU dispatcher, except that a call from compiled code is typed with the plain
+    types of its literal arguments (module docstring): one specialisation per argument types."""
+
+    def get_call_template(self, args, kws):
+        args = tuple(types.unliteral(a) for a in args)
+        kws = {k: types.unliteral(v) for k, v in kws.items()}
+        return super().get_call_template(args, kws)
 
 
 def kernel(function):
-    """Decorator of a compiled kernel (see the module docstring)."""
-    return register(_compile(function))
+    """Decorator of a compiled kernel (see the module docstring): lazily compiled on its first
+    call, cached on disk (``cache=True``)."""
+    dispatcher = KernelDispatcher(py_func=function, locals={}, targetoptions=dict(OPTIONS))
+    dispatcher.enable_caching()
+    return register(dispatcher)
 
 
 def register(dispatcher):

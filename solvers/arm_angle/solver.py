@@ -209,19 +209,16 @@ class ArmAngleSolver(Solver):
         srs_geometry(robot, tol)
 
     def warmup(self) -> None:
-        """Compile (or load from the numba cache) every kernel once; the time is recorded in
-        ``compile_seconds`` and kept out of the per-solve figures."""
+        """Compile (or load from the numba cache) the kernels of :meth:`solve`, the one method
+        every command calls; the time is recorded in ``compile_seconds`` and kept out of the
+        per-solve figures. Every other method compiles (or loads) its own kernels on its first
+        call, so a command pays only for what it uses: ``solve_batch`` its parallel batch
+        kernel, ``solve_trajectory`` and :meth:`tracker` the tracking kernels, the closed-form
+        tools (``branches``, ``sweep``, ``feasible_intervals``, ``self_motion``) theirs, small
+        beside the solve's. A timed caller of those makes one untimed call first, as the
+        harness's tasks do."""
         start = time.perf_counter()
-        target = self.robot.fk(self.robot.neutral)
-        self.solve(target, self.robot.neutral)
-        self.solve_batch(target[None], self.robot.neutral[None])
-        self.feasible_intervals(target)
-        self.branches(target, 0.0)
-        self.self_motion(target, np.zeros(1))  # its sweep kernel
-        if self._mode == K.MODE_OPTIMAL:  # the tracking kernels of solve_trajectory
-            path = np.stack([target, self.robot.fk(self.robot.neutral + 0.01)])
-            for mode in ("greedy", "global"):
-                self.solve_trajectory(path, self.robot.neutral, continuity=mode)
+        self.solve(self.robot.fk(self.robot.neutral), self.robot.neutral)
         self.compile_seconds = time.perf_counter() - start
 
     # ------------------------------------------------------------------ solving
