@@ -161,7 +161,7 @@ def _pair(tab, row, a, b, u):
     tab[3 * row + 2] = au * ub
 
 
-@kernel
+@kernel(inline=True)
 def branch_tables(geo, target, sigma4, tab):
     """Fill the ψ-table ``tab`` (:data:`TAB_SIZE`) of elbow branch ``sigma4`` for ``target``
     (:func:`tables_for` without the bent start)."""

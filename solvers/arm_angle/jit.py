@@ -15,6 +15,14 @@ types such a call with the constant's plain type (``int64``, ``bool``), so every
 shares one compiled kernel; the arithmetic is the same (no fast-math, nothing reassociated),
 so the answers are bit for bit those of per-constant code.
 
+Each kernel compiled apart is a library whose final LLVM module holds its own code and that of
+every kernel it calls, optimised and turned into machine code again; a thin kernel (a few
+lines around calls of big ones, such as a mode's wrapper) would repeat all of its callees'
+work. Such kernels are declared ``@kernel(inline=True)``: numba inlines their body into each
+kernel that calls them (``inline="always"``), and compiles them apart only when Python calls
+them. Inlining a kernel of any size would multiply its own compile work by its call sites, so
+it is kept to the thin ones.
+
 numba keys a cached kernel on its own file's contents, yet the compiled code of a kernel also
 contains the kernels and constants it uses from the package's other files: after an edit there,
 the cache would silently serve the old code. Every kernel is therefore registered here, and
@@ -38,8 +46,11 @@ KERNEL_SOURCES = ("jit.py", "linalg.py", "closed_form.py", "intervals.py", "refi
 KERNELS: list[Any] = []
 """Every dispatcher made by :func:`kernel` (and :func:`register`)."""
 
-OPTIONS = {"nopython": True, "boundscheck": None, "error_model": "numpy", "_nrt": False}
-"""numba's target options of every kernel (those of ``njit(error_model="numpy", _nrt=False)``)."""
+OPTIONS = {"nopython": True, "boundscheck": None, "error_model": "numpy", "_nrt": False,
+           "no_cfunc_wrapper": True}
+"""numba's target options of every kernel: those of ``njit(error_model="numpy", _nrt=False)``,
+without the C-callable wrapper (``no_cfunc_wrapper``: used only where a kernel is passed as a
+first-class function value, which none is)."""
 
 
 class KernelDispatcher(CPUDispatcher):
@@ -52,10 +63,14 @@ class KernelDispatcher(CPUDispatcher):
         return super().get_call_template(args, kws)
 
 
-def kernel(function):
-    """Decorator of a compiled kernel (see the module docstring): lazily compiled on its first
-    call, cached on disk (``cache=True``)."""
-    dispatcher = KernelDispatcher(py_func=function, locals={}, targetoptions=dict(OPTIONS))
+def kernel(function=None, *, inline: bool = False):
+    """Decorator of a compiled kernel (see the module docstring): compiled on its first call,
+    cached on disk (``cache=True``). ``@kernel(inline=True)``: a thin kernel, inlined into
+    every kernel that calls it instead of compiled apart."""
+    if function is None:
+        return lambda f: kernel(f, inline=inline)
+    options = dict(OPTIONS, inline="always") if inline else dict(OPTIONS)
+    dispatcher = KernelDispatcher(py_func=function, locals={}, targetoptions=options)
     dispatcher.enable_caching()
     return register(dispatcher)
 

@@ -338,7 +338,7 @@ def _grid_branch(tab, geo, s2, s6, seed, weights, psi_prev, step, flat, q_out, c
     return found, best_psi
 
 
-@kernel
+@kernel(inline=True)
 def _branch_answer(mode, tab, geo, s2, s6, seed, weights, psi_prev, step, flat, q_out, state,
                    other):
     """One branch's answer: the optimal feasible ψ (MODE_OPTIMAL) or the best grid sample
@@ -411,7 +411,7 @@ def _search(mode, geo, target, seed, step, q_out, state):
     return status
 
 
-@kernel
+@kernel(inline=True)
 def solve_one(geo, target, seed, q_out, state):
     """Full arm-angle solve from the seed's branch and arm angle (Hu 2020 Sec. 3).
 
@@ -568,7 +568,7 @@ def solve_many(geo, targets, seeds, q_out, status):
 
 
 # ------------------------------------------------------------------ comparison baselines
-@kernel
+@kernel(inline=True)
 def fixed_one(geo, target, seed, q_out, state):
     """Closed-form joints at the seed's own arm angle and branch, limits ignored (the
     "non-optimised" column of Hu 2020 Table 2). Returns ST_SOLVED, ST_JOINT_LIMITS (q_out is
@@ -602,7 +602,7 @@ def _fixed(geo, target, seed, q_out, state):
     return ST_SINGULAR if sing else ST_SOLVED
 
 
-@kernel
+@kernel(inline=True)
 def grid_one(geo, target, seed, step, q_out, state):
     """The sampled counterpart of :func:`solve_one` (as the vendor's NERO solver searches):
     scan ψ on a grid of ``step`` for the seed's branch, keep within-limits samples, take the
