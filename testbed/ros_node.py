@@ -178,6 +178,8 @@ class IKNode:
         self.solver = solvers.make(get("solver").value, self.robot,
                                    **json.loads(get("solver_options").value))
         self.solver.warmup()
+        neutral = self.robot.neutral
+        self._new_tracker(neutral).step(self.robot.fk(neutral))  # compiles the stream's kernels
         self.reach = reach_bound(self.robot)
         self.tree = FrameTree(self.robot)
         self._scene_solver = arm_angle_solver(self.robot)[0]  # markers, whatever the solver

@@ -1,12 +1,16 @@
 """The notice of the first numba compilation of the arm-angle kernels (and the project's other
-kernels): a first compilation takes minutes, so it is announced.
+kernels): a first compilation takes tens of seconds, so it is announced.
 
-:func:`compile_notice` says so the moment numba starts compiling one of the project's kernels
-(numba's ``numba:compile`` event, sent on a cache miss only: a kernel loaded from the cache is
-silent); :func:`cold_cache_notice` says so up front for processes that will compile elsewhere
-(Dask workers), from numba's cache index of every registered kernel (:data:`jit.KERNELS`).
+The arm-angle kernels compile in groups, each on the first call that needs it (a command pays
+only for what it uses; see :meth:`ArmAngleSolver.warmup`): the **solve** kernels (``solve``
+and the closed-form tools), the parallel **batch** kernels (``solve_batch``) and the
+**tracking** kernels (``solve_trajectory``, ``tracker``). :func:`compile_notice` says so the
+moment numba starts compiling a group's first kernel (numba's ``numba:compile`` event, sent on a
+cache miss only: a kernel loaded from the cache is silent), once per group, with the group's
+measured compile time; :func:`cold_cache_notice` says so up front for processes that will
+compile elsewhere (Dask workers), from numba's cache index of the solve kernels.
 
-This module is not a kernel source (:data:`jit.KERNEL_SOURCES`): editing its text or estimate
+This module is not a kernel source (:data:`jit.KERNEL_SOURCES`): editing its text or estimates
 does not empty the kernels' cache.
 """
 
@@ -18,45 +22,91 @@ from typing import Any
 
 from solvers.arm_angle.jit import KERNELS
 
-COLD_COMPILE_SECONDS = 200
-"""Seconds of the first ``ik-testbed demo`` with an empty cache: 197 CPU-seconds measured by
-``tests/compile_profile.py`` on the 2-core development machine (189 of them in numba's
-compiler, 96 % arm-angle kernels); compilation is single-threaded, so on an idle machine the
-wall time is about the CPU time, and longer on a loaded one."""
+COLD_COMPILE_SECONDS = {"solve": 40, "batch": 15, "tracking": 35}
+"""CPU-seconds of each group's first compilation with an empty cache, measured on the 2-core
+development machine (docs/performance.md, "First run: compilation"): ``solve`` the arm-angle
+solver's warm-up (the solve kernels, most of a cold ``ik-testbed demo``'s compilation),
+``batch`` the first ``solve_batch`` after it (its two parallel kernels, one per mode family),
+``tracking`` the first greedy and global ``solve_trajectory`` and tracker step after it.
+Compilation is single-threaded: on an idle machine the wall time is about the CPU time, longer
+on a loaded one. A group compiled before the solve kernels also compiles the solve kernels it
+calls (:data:`SOLVE_FIRST_SECONDS` is said then)."""
+SOLVE_FIRST_SECONDS = {"batch": 50, "tracking": 70}
+"""CPU-seconds of the batch and tracking groups compiled with no solve kernel compiled or cached
+(measured as :data:`COLD_COMPILE_SECONDS`)."""
+GROUP_NAMES = {"solve": "arm-angle", "batch": "arm-angle batch", "tracking": "arm-angle tracking"}
+"""How the notice names each group."""
+BATCH_KERNELS = ("solve_many", "solve_many_modes")
+TRACKING_MODULES = ("solvers.arm_angle.online", "solvers.arm_angle.tracking",
+                    "solvers.arm_angle.planning")
 PROJECT_MODULES = ("solvers.", "testbed.")
 """Kernels of these packages are announced (other libraries' numba code is not)."""
 
 
-def compile_message(module: str) -> str:
-    """The notice for a compilation that starts in ``module``."""
-    if module.startswith("solvers.arm_angle"):
-        what = f"the arm-angle kernels once, about {COLD_COMPILE_SECONDS} s"
-    else:
-        what = f"the numba kernels of {module} once, a few seconds"
-    return f"compiling {what}; later runs load them from the cache"
+def kernel_group(module: str, name: str = "") -> str | None:
+    """The group (:data:`COLD_COMPILE_SECONDS`) of an arm-angle kernel ``module.name``; None
+    outside :mod:`solvers.arm_angle`."""
+    if not module.startswith("solvers.arm_angle"):
+        return None
+    if module.startswith(TRACKING_MODULES):
+        return "tracking"
+    return "batch" if name in BATCH_KERNELS else "solve"
+
+
+def solve_kernels_ready() -> bool:
+    """Whether the solve kernels other groups call are compiled in this process or in the disk
+    cache (their search kernel stands for them all)."""
+    from solvers.arm_angle import kernels
+
+    search = kernels._search
+    return bool(search.overloads) or cached_kernels([search])[0] == 1
+
+
+def compile_message(module: str, name: str = "", solve_ready: bool = True) -> str:
+    """The notice for a compilation that starts with kernel ``name`` of ``module`` (the group's
+    estimate; with ``solve_ready`` False, a batch or tracking group's estimate includes the solve
+    kernels it compiles too)."""
+    group = kernel_group(module, name)
+    if group is None:
+        return f"compiling the numba kernels of {module} once, a few seconds; later runs load " \
+               "them from the cache"
+    seconds = COLD_COMPILE_SECONDS[group] if solve_ready or group == "solve" else \
+        SOLVE_FIRST_SECONDS[group]
+    return f"compiling the {GROUP_NAMES[group]} kernels once, about {seconds} s; later runs " \
+           "load them from the cache"
 
 
 @contextmanager
 def compile_notice(write: Callable[[str], None]) -> Iterator[None]:
-    """Within the block, call ``write(message)`` once the moment numba starts compiling a
-    kernel of the project (numba's ``numba:compile`` event: a cache miss), once more for the
-    arm-angle kernels if a kernel of another module compiled first."""
+    """Within the block, call ``write(message)`` the moment numba starts compiling a kernel of
+    the project (numba's ``numba:compile`` event: a cache miss): once for the project's other
+    modules, and once per arm-angle group (:func:`kernel_group` of the outermost kernel being
+    compiled, so the solve kernels a tracking kernel compiles inside it are part of its
+    notice)."""
     from numba.core import event
 
-    told = {"any": False, "arm_angle": False}
+    told: set[str] = set()
+    depth = [0]
 
     class _Notice(event.Listener):
         def on_start(self, ev: Any) -> None:
-            module = getattr(ev.data["dispatcher"].py_func, "__module__", "") or ""
+            depth[0] += 1
+            if depth[0] > 1:  # compiled inside another kernel: that kernel's group
+                return
+            func = ev.data["dispatcher"].py_func
+            module = getattr(func, "__module__", "") or ""
             if not module.startswith(PROJECT_MODULES):
                 return
-            key = "arm_angle" if module.startswith("solvers.arm_angle") else "any"
-            if not told[key]:
-                told.update({key: True, "any": True})
-                write(compile_message(module))
+            name = getattr(func, "__name__", "")
+            key = kernel_group(module, name) or "other"
+            if key in told:
+                return
+            told.add(key)
+            write(compile_message(module, name, key not in ("batch", "tracking")
+                                  or solve_kernels_ready()))
 
         def on_end(self, ev: Any) -> None:
-            pass
+            depth[0] -= 1
 
     with event.install_listener("numba:compile", _Notice()):
         yield
@@ -76,12 +126,12 @@ def cached_kernels(kernels: Iterable[Any] | None = None) -> tuple[int, int]:
 
 
 def cold_cache_notice(write: Callable[[str], None], where: str = "") -> bool:
-    """Call ``write`` with the compile notice when the disk cache is cold (fewer than half of
-    the registered kernels have a compiled specialisation there: a fresh checkout, or every
-    kernel flushed after a source change; a few kernels that no command has used yet do not
-    count); returns whether it did."""
-    found, total = cached_kernels()
-    if 2 * found >= total:
+    """Call ``write`` with the solve kernels' compile notice when the disk cache is cold (the
+    solve's entry kernel has no compiled specialisation there: a fresh checkout, or every
+    kernel flushed after a source change); returns whether it did."""
+    from solvers.arm_angle import kernels
+
+    if cached_kernels([kernels.entry])[0]:
         return False
     text = compile_message("solvers.arm_angle")
     write(text.replace(" once,", f" once{' ' + where if where else ''},", 1))
