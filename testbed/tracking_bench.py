@@ -76,6 +76,8 @@ def run_tracking_bench(robots: tuple[str, ...], out: str | Path, seed: int = 7) 
         arm = solvers.make("arm_angle", robot)
         began = time.perf_counter()
         arm.warmup()
+        for mode in MODES:  # the tracking kernels compile (or load) on first use
+            arm.solve_trajectory(targets[:2], start, continuity=mode)
         compile_s = time.perf_counter() - began
         entries = [(f"arm_angle[{m}]", arm, {"continuity": m}) for m in MODES]
         for baseline_name in names[1:]:

@@ -123,8 +123,8 @@ def test_the_notice_comes_the_moment_a_project_kernel_compiles():
     with compile_notice(said.append):
         assert said == []
         assert kernel(1.5) == 3.0
-        assert said == [f"compiling the arm-angle kernels once, about {COLD_COMPILE_SECONDS} "
-                        "s; later runs load them from the cache"]
+        assert said == [f"compiling the arm-angle kernels once, about "
+                        f"{COLD_COMPILE_SECONDS['solve']} s; later runs load them from the cache"]
         other(1.0)
         kernel(1.0)
     assert len(said) == 1  # once per process block, whatever compiles next
@@ -146,12 +146,39 @@ def test_other_modules_are_named_and_foreign_numba_code_is_silent():
     assert said == []
 
 
+def test_each_arm_angle_group_is_announced_once_by_its_outermost_kernel():
+    """A tracking kernel that compiles a solve kernel inside it is announced as tracking only;
+    the solve group is announced when one of its own kernels is the outermost compile."""
+    from numba import njit
+
+    from solvers.arm_angle import compile_notice as notice
+
+    inner = _fresh_kernel("solvers.arm_angle.probe_inner")
+
+    def outer(x):
+        return inner(x) + 1.0
+
+    outer.__module__ = "solvers.arm_angle.online"
+    said = []
+    with notice.compile_notice(said.append):
+        assert njit(cache=False)(outer)(1.0) == 3.0
+        _fresh_kernel("solvers.arm_angle.tracking")(1.0)  # the same group: said already
+        _fresh_kernel("solvers.arm_angle.probe5")(1.0)
+    assert len(said) == 2, said
+    assert said[0].startswith("compiling the arm-angle tracking kernels once, about")
+    assert said[1].startswith("compiling the arm-angle kernels once, about")
+    assert notice.kernel_group("solvers.arm_angle.kernels", "solve_many") == "batch"
+    assert notice.kernel_group("solvers.arm_angle.kernels", "entry") == "solve"
+    assert notice.kernel_group("testbed.verify_batch", "_fk_rows") is None
+
+
 def test_a_cold_cache_is_seen_before_anything_compiles():
     """The up-front check (for Dask workers, which compile in their own processes): a kernel
     that was never compiled has nothing in the cache; an already compiled one has."""
     from numba import njit
 
     from solvers.arm_angle import compile_notice as notice
+    from solvers.arm_angle import kernels
     from solvers.arm_angle.jit import KERNELS
 
     def thrice(x):
@@ -162,7 +189,8 @@ def test_a_cold_cache_is_seen_before_anything_compiles():
     found, total = notice.cached_kernels()
     assert total == len(KERNELS) > 0 and 0 <= found <= total
     said = []
-    assert notice.cold_cache_notice(said.append, "in each worker") == (2 * found < total)
+    cold = notice.cached_kernels([kernels.entry]) == (0, 1)
+    assert notice.cold_cache_notice(said.append, "in each worker") == cold
     if said:
         assert said[0].startswith("compiling the arm-angle kernels once in each worker, about")
 
