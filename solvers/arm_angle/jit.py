@@ -13,7 +13,9 @@ otherwise compile a kernel called from another kernel with a literal argument (`
 full compilation of the same machine code up to folded constants. :class:`KernelDispatcher`
 types such a call with the constant's plain type (``int64``, ``bool``), so every call site
 shares one compiled kernel; the arithmetic is the same (no fast-math, nothing reassociated),
-so the answers are bit for bit those of per-constant code.
+so the answers are bit for bit those of per-constant code. A kernel's mode argument can keep
+its specialisation per value (``@kernel(literal=("mode",))``: the solve's search, whose
+optimal and grid modes then each compile without the other's code).
 
 Each kernel compiled apart is a library whose final LLVM module holds its own code and that of
 every kernel it calls, optimised and turned into machine code again; a thin kernel (a few
@@ -33,6 +35,7 @@ when any kernel source changed since the last import.
 from __future__ import annotations
 
 import hashlib
+import inspect
 import os
 from collections.abc import Iterable
 from pathlib import Path
@@ -55,22 +58,32 @@ first-class function value, which none is)."""
 
 class KernelDispatcher(CPUDispatcher):
     """numba's CPU dispatcher, except that a call from compiled code is typed with the plain
-    types of its literal arguments (module docstring): one specialisation per argument types."""
+    types of its literal arguments (module docstring): one specialisation per argument types;
+    the arguments at :attr:`literal_positions` keep their literal type (a specialisation per
+    value, for a mode whose branches the compiler then drops)."""
+
+    literal_positions: frozenset[int] = frozenset()
 
     def get_call_template(self, args, kws):
-        args = tuple(types.unliteral(a) for a in args)
+        keep = self.literal_positions
+        args = tuple(a if i in keep else types.unliteral(a) for i, a in enumerate(args))
         kws = {k: types.unliteral(v) for k, v in kws.items()}
         return super().get_call_template(args, kws)
 
 
-def kernel(function=None, *, inline: bool = False):
+def kernel(function=None, *, inline: bool = False, literal: tuple[str, ...] = ()):
     """Decorator of a compiled kernel (see the module docstring): compiled on its first call,
     cached on disk (``cache=True``). ``@kernel(inline=True)``: a thin kernel, inlined into
-    every kernel that calls it instead of compiled apart."""
+    every kernel that calls it instead of compiled apart. ``literal``: names of arguments
+    that keep a specialisation per constant value (a mode: the other modes' code is dropped
+    from each specialisation)."""
     if function is None:
-        return lambda f: kernel(f, inline=inline)
+        return lambda f: kernel(f, inline=inline, literal=literal)
     options = dict(OPTIONS, inline="always") if inline else dict(OPTIONS)
     dispatcher = KernelDispatcher(py_func=function, locals={}, targetoptions=options)
+    if literal:
+        names = list(inspect.signature(function).parameters)
+        dispatcher.literal_positions = frozenset(names.index(name) for name in literal)
     dispatcher.enable_caching()
     return register(dispatcher)
 

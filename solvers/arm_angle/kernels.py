@@ -351,7 +351,7 @@ def _branch_answer(mode, tab, geo, s2, s6, seed, weights, psi_prev, step, flat, 
     return branch_solution(tab, geo, s2, s6, seed, weights, psi_prev, q_out, state, other)
 
 
-@kernel
+@kernel(literal=("mode",))
 def _search(mode, geo, target, seed, step, q_out, state):
     """The seed's branch first; if it has no feasible answer, the feasible branch whose answer
     is nearest the seed (reported in the info part of ``state``). Shared by the optimal and the
