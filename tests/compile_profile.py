@@ -10,6 +10,14 @@ specialisation, and the total against the child's CPU and wall time::
 
     python tests/compile_profile.py                      # demo
     python tests/compile_profile.py -- run experiments/self_motion.toml --out /tmp/x --force
+    python tests/compile_profile.py --groups solve,batch,tracking,tools
+
+``--groups`` instead times the arm-angle kernel groups of
+:mod:`solvers.arm_angle.compile_notice` on NERO, in the order given, in one child process with
+an empty cache: ``solve`` the warm-up of ``arm_angle`` and ``arm_angle_fixed``, ``batch`` their
+first ``solve_batch``, ``tracking`` a greedy and a global ``solve_trajectory`` and a tracker
+step, ``tools`` ``feasible_intervals``, ``branches``, ``self_motion`` and ``sweep`` (the CPU
+seconds of each step; a group timed first also compiles the solve kernels it calls).
 
 Read the figures as shares: CPU seconds differ between machines.
 """
@@ -83,6 +91,42 @@ print("PROFILE " + json.dumps({"records": records, "code": code,
 """
 
 
+GROUPS_CHILD = r"""
+import sys, time
+import numpy as np
+import solvers
+from testbed.robots import load_robot
+
+robot = load_robot("nero")
+arm, fixed = solvers.make("arm_angle", robot), solvers.make("arm_angle_fixed", robot)
+target, seed = robot.fk(robot.neutral), robot.neutral
+path = np.stack([target, robot.fk(seed + 0.01)])
+steps = {
+    "solve": lambda: (arm.warmup(), fixed.warmup()),
+    "batch": lambda: [s.solve_batch(target[None], seed[None]) for s in (arm, fixed)],
+    "tracking": lambda: ([arm.solve_trajectory(path, seed, continuity=m)
+                          for m in ("greedy", "global")], arm.tracker(seed).step(target)),
+    "tools": lambda: (arm.feasible_intervals(target), arm.branches(target, 0.0),
+                      arm.self_motion(target, np.zeros(3)), arm.sweep(target, [0.0], (1, 1, 1))),
+}
+for name in sys.argv[1].split(","):
+    start = time.process_time()
+    steps[name]()
+    print(f"{name}: {time.process_time() - start:.1f} CPU-s", flush=True)
+"""
+
+
+def group_times(order: str) -> str:
+    """The CPU seconds of each arm-angle kernel group in ``order`` (module docstring)."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(ROOT)}
+        proc = subprocess.run([sys.executable, "-c", GROUPS_CHILD, order], cwd=ROOT, env=env,
+                              capture_output=True, text=True)
+    if proc.returncode:
+        raise SystemExit(f"the child failed:\n{proc.stderr[-2000:]}")
+    return proc.stdout
+
+
 def profile(argv: list[str]) -> dict:
     """The compile records of ``ik-testbed ARGV`` run with an empty numba cache."""
     with tempfile.TemporaryDirectory() as cache:
@@ -106,7 +150,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("command", nargs="*", default=["demo", "-n", "5"],
                         help="the ik-testbed command line to profile (after --)")
     parser.add_argument("--json", help="also write the records to this file")
+    parser.add_argument("--groups", help="time these arm-angle kernel groups in order instead "
+                        "(solve, batch, tracking, tools; comma-separated)")
     args = parser.parse_args(argv)
+    if args.groups:
+        print(group_times(args.groups), end="")
+        return 0
     result = profile(args.command)
     records = result["records"]
     total = sum(r["exclusive"] for r in records)
