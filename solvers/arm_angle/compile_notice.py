@@ -22,16 +22,17 @@ from typing import Any
 
 from solvers.arm_angle.jit import KERNELS
 
-COLD_COMPILE_SECONDS = {"solve": 40, "batch": 15, "tracking": 35}
+COLD_COMPILE_SECONDS = {"solve": 50, "batch": 20, "tracking": 30}
 """CPU-seconds of each group's first compilation with an empty cache, measured on the 2-core
-development machine (docs/performance.md, "First run: compilation"): ``solve`` the arm-angle
-solver's warm-up (the solve kernels, most of a cold ``ik-testbed demo``'s compilation),
+development machine (``tests/compile_profile.py --groups``; docs/performance.md, "First run:
+compilation"): ``solve`` the warm-up of the arm-angle solver and its baselines (42-59 CPU-s
+over five runs; most of a cold ``ik-testbed demo``'s compilation, 88 CPU-s in all),
 ``batch`` the first ``solve_batch`` after it (its two parallel kernels, one per mode family),
 ``tracking`` the first greedy and global ``solve_trajectory`` and tracker step after it.
 Compilation is single-threaded: on an idle machine the wall time is about the CPU time, longer
 on a loaded one. A group compiled before the solve kernels also compiles the solve kernels it
 calls (:data:`SOLVE_FIRST_SECONDS` is said then)."""
-SOLVE_FIRST_SECONDS = {"batch": 50, "tracking": 70}
+SOLVE_FIRST_SECONDS = {"batch": 55, "tracking": 65}
 """CPU-seconds of the batch and tracking groups compiled with no solve kernel compiled or cached
 (measured as :data:`COLD_COMPILE_SECONDS`)."""
 GROUP_NAMES = {"solve": "arm-angle", "batch": "arm-angle batch", "tracking": "arm-angle tracking"}
