@@ -6,6 +6,25 @@ compiles without numba's reference-counting runtime: the kernels only read and w
 their caller owns and never allocate, and dropping the per-call reference counting of array
 arguments (atomic operations) made a solve about 1.7× faster when measured here.
 
+A kernel is compiled once per tuple of argument *types*, never per constant: numba would
+otherwise compile a kernel called from another kernel with a literal argument (``vec(a, 31)``,
+``_pair(tab, 2, …)``, a ``True`` flag) once for every distinct value (the type
+``Literal[int](31)``), and then every kernel it calls with that value, each specialisation a
+full compilation of the same machine code up to folded constants. :class:`KernelDispatcher`
+types such a call with the constant's plain type (``int64``, ``bool``), so every call site
+shares one compiled kernel; the arithmetic is the same (no fast-math, nothing reassociated),
+so the answers are bit for bit those of per-constant code. A kernel's mode argument can keep
+its specialisation per value (``@kernel(literal=("mode",))``: the solve's search, whose
+optimal and grid modes then each compile without the other's code).
+
+Each kernel compiled apart is a library whose final LLVM module holds its own code and that of
+every kernel it calls, optimised and turned into machine code again; a thin kernel (a few
+lines around calls of big ones, such as a mode's wrapper) would repeat all of its callees'
+work. Such kernels are declared ``@kernel(inline=True)``: numba inlines their body into each
+kernel that calls them (``inline="always"``), and compiles them apart only when Python calls
+them. Inlining a kernel of any size would multiply its own compile work by its call sites, so
+it is kept to the thin ones.
+
 numba keys a cached kernel on its own file's contents, yet the compiled code of a kernel also
 contains the kernels and constants it uses from the package's other files: after an edit there,
 the cache would silently serve the old code. Every kernel is therefore registered here, and
@@ -16,24 +35,57 @@ when any kernel source changed since the last import.
 from __future__ import annotations
 
 import hashlib
+import inspect
 import os
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from numba import njit
+from numba.core import types
+from numba.core.registry import CPUDispatcher
 
 KERNEL_SOURCES = ("jit.py", "linalg.py", "closed_form.py", "intervals.py", "refine.py",
                   "kernels.py", "tracking.py", "online.py")
 KERNELS: list[Any] = []
 """Every dispatcher made by :func:`kernel` (and :func:`register`)."""
 
-_compile = njit(cache=True, error_model="numpy", _nrt=False)
+OPTIONS = {"nopython": True, "boundscheck": None, "error_model": "numpy", "_nrt": False,
+           "no_cfunc_wrapper": True}
+"""numba's target options of every kernel: those of ``njit(error_model="numpy", _nrt=False)``,
+without the C-callable wrapper (``no_cfunc_wrapper``: used only where a kernel is passed as a
+first-class function value, which none is)."""
 
 
-def kernel(function):
-    """Decorator of a compiled kernel (see the module docstring)."""
-    return register(_compile(function))
+class KernelDispatcher(CPUDispatcher):
+    """numba's CPU dispatcher, except that a call from compiled code is typed with the plain
+    types of its literal arguments (module docstring): one specialisation per argument types;
+    the arguments at :attr:`literal_positions` keep their literal type (a specialisation per
+    value, for a mode whose branches the compiler then drops)."""
+
+    literal_positions: frozenset[int] = frozenset()
+
+    def get_call_template(self, args, kws):
+        keep = self.literal_positions
+        args = tuple(a if i in keep else types.unliteral(a) for i, a in enumerate(args))
+        kws = {k: types.unliteral(v) for k, v in kws.items()}
+        return super().get_call_template(args, kws)
+
+
+def kernel(function=None, *, inline: bool = False, literal: tuple[str, ...] = ()):
+    """Decorator of a compiled kernel (see the module docstring): compiled on its first call,
+    cached on disk (``cache=True``). ``@kernel(inline=True)``: a thin kernel, inlined into
+    every kernel that calls it instead of compiled apart. ``literal``: names of arguments
+    that keep a specialisation per constant value (a mode: the other modes' code is dropped
+    from each specialisation)."""
+    if function is None:
+        return lambda f: kernel(f, inline=inline, literal=literal)
+    options = dict(OPTIONS, inline="always") if inline else dict(OPTIONS)
+    dispatcher = KernelDispatcher(py_func=function, locals={}, targetoptions=options)
+    if literal:
+        names = list(inspect.signature(function).parameters)
+        dispatcher.literal_positions = frozenset(names.index(name) for name in literal)
+    dispatcher.enable_caching()
+    return register(dispatcher)
 
 
 def register(dispatcher):
