@@ -77,11 +77,11 @@ def check_scheduler(address: str) -> str:
 
     try:
         info = json.loads(read_bounded(path, 1 << 20, "--scheduler file"))
-        if not isinstance(info, dict) or not isinstance(info.get("address"), str):
-            raise ValueError("no 'address'")
     except (TestbedError, ValueError) as exc:
         raise TestbedError(f"--scheduler {shown!r}: not a Dask scheduler file "
                            f"({str(exc)[:100]})") from None
+    if not isinstance(info, dict) or not isinstance(info.get("address"), str):
+        raise TestbedError(f"--scheduler {shown!r}: not a Dask scheduler file (no 'address')")
     return address
 
 

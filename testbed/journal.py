@@ -154,10 +154,10 @@ class Journal:
         data = (json.dumps(line, separators=(",", ":"), default=str) + "\n").encode()
         try:
             written = os.write(self.fd, data)
-            if written != len(data):
-                raise OSError(28, "short write")
         except OSError as exc:
             raise disk_error(self.path, exc) from None
+        if written != len(data):
+            raise disk_error(self.path, OSError(28, "short write"))
 
     def sync(self) -> None:
         """fsync the journal (at the end of a session)."""

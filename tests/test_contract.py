@@ -438,6 +438,9 @@ ALLOWED = {
     ("testbed/cli.py", "SystemExit"): "argparse's protocol for a usage error (exit code 2)",
     ("testbed/__init__.py", "AttributeError"):
         "the protocol of a module's __getattr__ (PEP 562) for a name it does not have",
+    ("testbed/runner.py", "KeyboardInterrupt"):
+        "the SIGINT handler's protocol: Ctrl-C becomes Python's own interrupt, deferred while a "
+        "shard is being saved",
     ("testbed/viewer/browser.py", "SystemExit"): "a script's exit code (raise SystemExit(main()))",
     ("testbed/viewer/browser.py", "RuntimeError"):
         "the measurement tool's environment check (no system Chromium), not bad input",
