@@ -469,13 +469,7 @@ def read_bounded(path: str | Path, limit: int, what: str) -> bytes:
         reason = getattr(exc, "strerror", None) or str(exc)
         raise ConfigError(f"cannot read {what} {shown}: {reason}") from None
     try:
-        info = os.fstat(fd)
-        if not stat.S_ISREG(info.st_mode):
-            kind = next((name for test, name in _KINDS if test(info.st_mode)), "not a file")
-            raise ConfigError(f"{what} {shown}: is {kind}, expected a regular file")
-        if info.st_size > limit:
-            raise ConfigError(f"{what} {shown}: {info.st_size} bytes, more than the "
-                              f"{limit >> 20} MB a {what} may have")
+        _check_file_status(os.fstat(fd), shown, limit, what)
         chunks, size = [], 0
         while size <= limit:
             block = os.read(fd, min(1 << 20, limit + 1 - size))
@@ -502,6 +496,12 @@ def check_input_file(path: str | Path, limit: int, what: str) -> None:
     except (OSError, ValueError) as exc:
         reason = getattr(exc, "strerror", None) or str(exc)
         raise ConfigError(f"cannot read {what} {shown}: {reason}") from None
+    _check_file_status(info, shown, limit, what)
+
+
+def _check_file_status(info: os.stat_result, shown: str, limit: int, what: str) -> None:
+    """The bounds of an input file from its status: a regular file of at most ``limit``
+    bytes (:class:`ConfigError` naming ``what`` and ``shown`` otherwise)."""
     if not stat.S_ISREG(info.st_mode):
         kind = next((name for test, name in _KINDS if test(info.st_mode)), "not a file")
         raise ConfigError(f"{what} {shown}: is {kind}, expected a regular file")
