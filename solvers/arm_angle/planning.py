@@ -57,6 +57,9 @@ MAX_REPAIRS = 64  # repair attempts per path (each large step is tried once)
 REPAIR_DOUBLINGS = 4  # d of a repair: twice the median step, doubled at most this often
 REPAIR_BISECTIONS = 3  # after a repair at a doubled d, bisections between it and the failed one
 REPAIR_BUDGET = 8  # reachable-set samples a path's repairs may compute, × its length
+REPAIR_DEPTH = 2  # a continuation's new dead end repaired in turn, at most this deep
+REPAIR_EXTENSIONS = 3  # a window extended forward over its continuation's new dead end
+LONGER_FACTOR = 4.0  # a window crossed only above this × the first threshold: try longer ones
 HOT_ROUNDS = 2000  # smoothing: passes over the samples next to the largest steps
 
 
@@ -169,6 +172,100 @@ def _repair_window(geo, tabs, path, info, seed, lo, hi, d, s: _Scratch) -> tuple
     return True, count
 
 
+def repair_window_at(geo, tabs, path, info, seed, lo, hi, d, cap, budget, s: _Scratch
+               ) -> tuple[float, int]:
+    """Repair samples ``lo … hi − 1`` at the smallest threshold that crosses them: from ``d``,
+    doubled at most :data:`REPAIR_DOUBLINGS` times while below ``cap`` and the ``budget``
+    lasts, then :data:`REPAIR_BISECTIONS` bisections between the last two. Returns (the
+    threshold of the replaced window — ``inf`` where none crossed and nothing changed —, the
+    reachable-set samples spent)."""
+    radius, failed, spent, done = d, 0.0, 0, False
+    for _ in range(REPAIR_DOUBLINGS + 1):
+        if radius >= cap or spent >= budget:
+            break
+        done, cost = _repair_window(geo, tabs, path, info, seed, lo, hi, radius, s)
+        spent += cost
+        if done:
+            break
+        failed, radius = radius, 2.0 * radius
+    if not done:
+        return np.inf, spent
+    for _ in range(REPAIR_BISECTIONS if failed > 0.0 else 0):
+        mid = 0.5 * (failed + radius)  # a smaller d that still crosses the window
+        better, cost = _repair_window(geo, tabs, path, info, seed, lo, hi, mid, s)
+        spent += cost
+        failed, radius = (failed, mid) if better else (mid, radius)
+    return radius, spent
+
+
+def _continue_online(solver, targets, path, info, seed, hi, options) -> None:
+    """Re-run the online tracker over ``hi …`` from the (repaired) sample before it, in place;
+    the old tail is kept where the tracker fails (not expected)."""
+    if hi >= len(path):
+        return
+    prev2 = path[hi - 2] if hi >= 2 else seed
+    q, codes, out = _online_rest(solver, np.ascontiguousarray(targets[hi:]), path[hi - 1],
+                                 prev2, options)
+    ok = (codes == K.ST_SOLVED) | (codes == K.ST_SINGULAR)
+    q[~ok] = path[hi:][~ok]
+    path[hi:] = q
+    info[hi:] = _info_rows(out, codes)
+
+
+def _repair_at(solver, targets, tabs, path, info, seed, bound, options, k, typical, budget,
+               s: _Scratch, depth: int = 0) -> tuple[bool, int]:
+    """Try to remove the large step into sample ``k`` (module docstring, item 2). A window is
+    kept only when the whole path's largest step does not grow: where the online tracker's
+    continuation after the window runs into a new, larger step, that step is repaired in
+    turn (at most :data:`REPAIR_DEPTH` deep), else the window is extended forward over it (at
+    most :data:`REPAIR_EXTENSIONS` times) and tried again; and where a
+    window crossed only at a threshold above :data:`LONGER_FACTOR` × the first one tried,
+    longer windows (the start moved back ×4) are tried for a smaller one. Returns (whether
+    the path changed, the reachable-set samples spent)."""
+    geo = solver._geo
+    count = len(path)
+    steps = _steps(geo, seed, path)
+    largest = float(steps.max())
+    hi = min(count, k + REPAIR_AHEAD)
+    d = max(2.0 * typical, 1.01 * float(bound[max(0, k - REPAIR_BACK):hi].max()),
+            4 * TR.STEP_RESOLUTION)
+    best: tuple[float, NDArray, NDArray] | None = None  # (largest step, path, info)
+    spent, back, extensions = 0, REPAIR_BACK, 0
+    while spent < budget:
+        lo = max(0, k - back)
+        cap = float(steps[k:min(count, hi + REPAIR_AHEAD)].max())  # d stays below this
+        trial_path, trial_info = path.copy(), info.copy()
+        radius, cost = repair_window_at(geo, tabs, trial_path, trial_info, seed, lo, hi, d, cap,
+                                  budget - spent, s)
+        spent += cost
+        if np.isfinite(radius):
+            _continue_online(solver, targets, trial_path, trial_info, seed, hi, options)
+            trial_steps = _steps(geo, seed, trial_path)
+            trial_largest = float(trial_steps.max())
+            if trial_largest > largest and depth < REPAIR_DEPTH:
+                worse = int(np.argmax(trial_steps[hi:] > largest)) + hi
+                _, cost = _repair_at(solver, targets, tabs, trial_path, trial_info, seed,
+                                     bound, options, worse, typical, budget - spent, s,
+                                     depth + 1)
+                spent += cost
+                trial_steps = _steps(geo, seed, trial_path)
+                trial_largest = float(trial_steps.max())
+            if trial_largest <= largest and (best is None or trial_largest < best[0]):
+                best = (trial_largest, trial_path, trial_info)
+            elif trial_largest > largest and extensions < REPAIR_EXTENSIONS:
+                worse = int(np.argmax(trial_steps[hi:] > largest)) + hi
+                if worse > hi:  # the continuation's new dead end: cover it and retry
+                    hi, extensions = min(count, worse + REPAIR_AHEAD), extensions + 1
+                    continue
+        if lo == 0 or (best is not None and radius <= LONGER_FACTOR * d):
+            break
+        back *= 4
+    if best is None:
+        return False, spent
+    path[:], info[:] = best[1], best[2]
+    return True, spent
+
+
 def _repair(solver, targets, tabs, path, info, seed, bound, options, s: _Scratch) -> int:
     """Repair the large steps of ``path`` in place (module docstring, item 2): a pass in path
     order, then one over what remains, the largest first; returns how many windows were
@@ -190,45 +287,14 @@ def _repair(solver, targets, tabs, path, info, seed, bound, options, s: _Scratch
                 return repaired
             largest_first, tried = True, set()
             continue
+        if budget <= 0:
+            return repaired
         k = max(bad, key=lambda i: steps[i]) if largest_first else bad[0]
         tried.add(k)
-        hi = min(count, k + REPAIR_AHEAD)
-        cap = float(steps[k:min(count, hi + REPAIR_AHEAD)].max())  # d stays below this
-        d = max(2.0 * typical, 1.01 * float(bound[max(0, k - REPAIR_BACK):hi].max()),
-                4 * TR.STEP_RESOLUTION)
-        done = False
-        back = REPAIR_BACK  # short windows first, each at growing d (cheap where it fails)
-        while not done and budget > 0:
-            lo = max(0, k - back)
-            radius, failed = d, 0.0
-            for _ in range(REPAIR_DOUBLINGS + 1):
-                if radius >= cap or budget <= 0:
-                    break
-                done, cost = _repair_window(geo, tabs, path, info, seed, lo, hi, radius, s)
-                budget -= cost
-                if done:
-                    break
-                failed, radius = radius, 2.0 * radius
-            for _ in range(REPAIR_BISECTIONS if done and failed > 0.0 else 0):
-                mid = 0.5 * (failed + radius)  # a smaller d that still crosses the window
-                better, cost = _repair_window(geo, tabs, path, info, seed, lo, hi, mid, s)
-                budget -= cost
-                failed, radius = (failed, mid) if better else (mid, radius)
-            if lo == 0:
-                break
-            back *= 4
-        if not done:
-            continue
-        repaired += 1
-        if hi < count:  # the online tracker continues from the repaired window's end
-            prev2 = path[hi - 2] if hi >= 2 else seed
-            q, codes, out = _online_rest(solver, np.ascontiguousarray(targets[hi:]),
-                                         path[hi - 1], prev2, options)
-            ok = (codes == K.ST_SOLVED) | (codes == K.ST_SINGULAR)
-            if not ok.all():  # keep the old tail where the tracker fails (not expected)
-                q[~ok] = path[hi:][~ok]
-            path[hi:] = q
-            info[hi:] = _info_rows(out, codes)
+        changed, spent = _repair_at(solver, targets, tabs, path, info, seed, bound, options,
+                                    k, typical, budget, s)
+        budget -= spent
+        repaired += changed
     return repaired
 
 

@@ -56,6 +56,7 @@ from solvers.arm_angle.geometry import (
     SRSGeometry,
     srs_geometry,
 )
+from solvers.arm_angle.lookahead import LookaheadTracker, lookahead_results
 from solvers.arm_angle.tracker import ArmAngleTracker
 from solvers.arm_angle.trajectory import MODES as TRACKING_MODES
 from solvers.base import (
@@ -245,6 +246,11 @@ class ArmAngleOptions:
     jump_threshold: float = option(
         0.1, "rad: a step above this is flagged (info['discontinuity'], the message), in "
         "every continuity mode but 'none'", bounds=(1e-6, 7.0))
+    lookahead: int = option(
+        0, "samples of foresight of continuity 'greedy' (solve_trajectory, lookahead_tracker): "
+        "each answer is given out once the target this many samples after it is tracked, and "
+        "a large step ahead is repaired on the pending window first (solvers.arm_angle."
+        "lookahead); 0: the online tracker as it is", bounds=(0, 100_000))
 
 
 class ArmAngleSolver(Solver):
@@ -536,6 +542,8 @@ class ArmAngleSolver(Solver):
         start = self._neutral if seed is None else check_joints(seed, self.robot.nq, "seed")
         opt = self.options
         options = (opt.tie_relative, opt.tie_tolerance, opt.jump_threshold)
+        if mode == "greedy" and opt.lookahead > 0:
+            return lookahead_results(self, arr, start, opt.lookahead, options)
         online = tracking.online_arrays(self, arr, start, *options)
         if mode == "greedy":
             return tracking.results_from_arrays(self, *online)
@@ -554,6 +562,19 @@ class ArmAngleSolver(Solver):
                                    if jump_threshold is None else jump_threshold)
         return ArmAngleTracker(self, seed, tie_relative=tie_relative,
                                tie_tolerance=tie_tolerance, jump_threshold=jump_threshold)
+
+    def lookahead_tracker(self, seed: ArrayLike | None = None, *, lookahead: int | None = None,
+                          tie_relative: float | None = None, tie_tolerance: float | None = None,
+                          jump_threshold: float | None = None) -> LookaheadTracker:
+        """A streaming tracker with ``lookahead`` samples of foresight (default: the
+        ``lookahead`` option): ``push(target)`` returns the answer of the target ``lookahead``
+        pushes earlier (None before), ``flush()`` the rest (:mod:`solvers.arm_angle.
+        lookahead`). Its answers equal ``solve_trajectory``'s with the same ``lookahead``."""
+        if self._mode != K.MODE_OPTIMAL:
+            raise SolverError(f"{self.name}: lookahead_tracker needs the arm-angle solver's "
+                              "optimal mode (this variant picks ψ by another rule)")
+        return LookaheadTracker(self, seed, lookahead=lookahead, tie_relative=tie_relative,
+                                tie_tolerance=tie_tolerance, jump_threshold=jump_threshold)
 
     # ------------------------------------------------------------------ closed-form tools
     def _table(self, target: NDArray[np.float64], s4: int) -> NDArray[np.float64] | None:
