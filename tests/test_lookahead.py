@@ -44,7 +44,7 @@ def test_lookahead_zero_is_the_online_tracker(nero, stream):
 
 
 def test_solve_trajectory_option_equals_the_tracker(nero, stream):
-    start, targets = stream[0], stream[1][7600:7900]
+    targets = stream[1][7600:7900]
     seeded = solvers.make("arm_angle", nero).solve(stream[1][7599], None).q
     solver = solvers.make("arm_angle", nero, lookahead=32)
     planned = solver.solve_trajectory(targets, seeded)

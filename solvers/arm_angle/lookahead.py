@@ -16,7 +16,10 @@ answers when its largest step is smaller than the step it repairs.
 Trigger (the ``global`` mode's rule, per sample): a step above :data:`planning.BAD_FACTOR` ×
 the median of the recent steps (the last :data:`RECENT` steps), above twice the certified
 lower bound of any path's step between the two targets (:func:`planning.path_lower_bound`),
-and above 4 × the bisection resolution (the median is recomputed every :data:`MEDIAN_EVERY`
+above :data:`TRIGGER_FRACTION` × ``jump_threshold`` (a path the online tracker follows
+within half the flagging threshold is left as it is: a repair of a small step can steer into
+a dead end further ahead, as measured on the iiwa14 stream without this floor), and above 4 ×
+the bisection resolution (the median is recomputed every :data:`MEDIAN_EVERY`
 pushes).
 
 Guarantees: with ``L = 0`` (or where no repair is triggered) the answers are the online
@@ -59,6 +62,7 @@ from testbed.poses import check_joints, check_pose
 
 RECENT = 256  # steps in the recent median of the trigger
 MEDIAN_EVERY = 32  # pushes between two computations of that median
+TRIGGER_FRACTION = 0.5  # a step is repaired only above this × jump_threshold
 MAX_LOOKAHEAD = 100_000  # samples: the largest lookahead accepted
 _OK = (K.ST_SOLVED, K.ST_SINGULAR)
 
@@ -147,7 +151,8 @@ class LookaheadTracker:
         if code in _OK:
             step = float(sample.out[ON.O_STEP])
             if self.lookahead > 0 and len(self._pending) > 1 and \
-                    step > max(PL.BAD_FACTOR * self._typical(), 4 * TR.STEP_RESOLUTION) and \
+                    step > max(PL.BAD_FACTOR * self._typical(), 4 * TR.STEP_RESOLUTION,
+                               TRIGGER_FRACTION * self._options[2]) and \
                     step > 2.0 * self._pair_bound(self._pending[-2].target, target):
                 self._repair()
             self._recent.append(float(self._pending[-1].out[ON.O_STEP]))

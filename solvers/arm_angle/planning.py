@@ -20,7 +20,12 @@ Steps are L∞ joint distances (rad; :func:`tracking.joint_step`). The algorithm
    then the window's start moves back (×4) up to the path's start, all within a budget of
    :data:`REPAIR_BUDGET` × the path's length reachable-set samples. A path read
    back through the sets (every step checked exactly) replaces the window, and the online
-   tracker continues from its end.
+   tracker continues from its end; the result is kept only when the whole path's largest
+   step does not grow (a new, larger step of the continuation is repaired in turn, at most
+   :data:`REPAIR_DEPTH` deep, else the window is extended forward over it, at most
+   :data:`REPAIR_EXTENSIONS` times), and a window crossed only above :data:`LONGER_FACTOR`
+   × its first threshold is retried with longer windows for a smaller one
+   (:func:`_repair_at`).
 3. **Smoothing**: each sample next to the largest steps is moved to the configuration that
    minimises the larger of its two steps (exact, :func:`tracking.smooth_path`), which never
    raises the largest step.
