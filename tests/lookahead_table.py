@@ -25,11 +25,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 HARSH = ROOT / "experiments" / "harsh_paths.toml"
 STREAM_SAMPLES = 8000
+VENDOR_NERO = "tests/data/nero_description.urdf"  # the vendor's NERO URDF (near-S-R-S)
 
 
 def joint_paths() -> list[tuple[str, str, np.ndarray, np.ndarray]]:
     """(robot, path name, targets, start) of every joint-defined trajectory task of the harsh
-    config, then the 8 s streams of NERO and iiwa14."""
+    config, then the 8 s streams of NERO, iiwa14 and the vendor's NERO URDF."""
     from testbed.config import load_config
     from testbed.robots import load_robot
     from testbed.runner import build_task
@@ -44,7 +45,7 @@ def joint_paths() -> list[tuple[str, str, np.ndarray, np.ndarray]]:
             robot = load_robot(name)
             inst = build_task(robot, task, config.seed)
             cases.append((name, task.name, inst.targets, inst.start))
-    for name in ("nero", "iiwa14"):
+    for name in ("nero", "iiwa14", VENDOR_NERO):
         robot = load_robot(name)
         joints = sine_stream(robot, STREAM_SAMPLES)
         targets = np.stack([robot.fk(q) for q in joints[1:]])

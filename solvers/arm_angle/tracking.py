@@ -411,6 +411,7 @@ MAX_R = 6  # intervals kept per branch and target (the narrowest are dropped bey
 # a piece: branch, lo, hi, point flag, joints (7)
 PC_B, PC_LO, PC_HI, PC_PT, PC_Q = 0, 1, 2, 3, 4
 PC_SIZE = 11
+INTERIOR_PROBES = 3  # interior points of an interval probed besides its ends
 NEAR_SINGULAR = 0.95  # |x| = |cos(q_mid + φ)| above which an interval's least singular point
 #                       is probed too: branch flips happen only there
 
@@ -609,7 +610,11 @@ def reach_forward(geo, tabs_all, seed, d, d_first, anchor, anchor_info, sets, co
     configurations of a reference path ``anchor`` (T, 7, NaN where none; ``anchor_info``: ψ,
     branch, singular) are added as points wherever they are within ``d`` of the previous set:
     it carries narrow passages (near-singular crossings) that the ends of the intervals
-    straddle. Returns the first target with an empty set, or −1."""
+    straddle. :data:`INTERIOR_PROBES` evenly spaced interior points of every interval are
+    probed too: near a singular crossing the joints turn fast along ψ, and a passage that
+    opens from the middle of an interval is not in the hull of its ends' box sets (the 8 s
+    NERO stream at samples 7 726-7 736 without them). Returns the first target with an empty
+    set, or −1."""
     count = tabs_all.shape[0]
     for j in range(7):
         cand[j] = seed[j]
@@ -643,6 +648,13 @@ def reach_forward(geo, tabs_all, seed, d, d_first, anchor, anchor_info, sets, co
                         psi, x = _least_singular(tab_here, k)
                         if x >= NEAR_SINGULAR and _in_interval(psi, lo, hi):
                             joints_at(tab_here, geo, s2, s6, psi, cand[7:14])
+                            n = _probe(geo, tabs, cand[7:14], d, e, centre, hull, pieces, n,
+                                       work, buf, roots, cand)
+                    for k in range(1, INTERIOR_PROBES + 1):
+                        psi = lo + (hi - lo) * k / (INTERIOR_PROBES + 1)
+                        ok, _ = joints_at(tab_here, geo, s2, s6, psi, cand[7:14])
+                        if ok:
+                            nearest_representatives(geo, r[R_QLO:R_QLO + 7], cand[7:14])
                             n = _probe(geo, tabs, cand[7:14], d, e, centre, hull, pieces, n,
                                        work, buf, roots, cand)
                 n = _hull_pieces(hull, 0, e, pieces, n, cand)
