@@ -29,16 +29,12 @@ from typing import Any, NamedTuple, NoReturn
 import numpy as np
 
 from testbed import __version__
-from testbed.errors import RunDataError, SolverError, TestbedError
+from testbed.errors import RunDataError, SolverError, TestbedError, UsageError
 from testbed.suggest import did_you_mean
 
 DESCRIPTION = "The ik-testbed command line: a comparative inverse-kinematics testbed."
 MAX_COUNT = 1_000_000
 """Largest count of targets a command accepts (the config bound, testbed.config.MAX_TARGETS)."""
-
-
-class UsageError(TestbedError, ValueError):
-    """A command-line argument is malformed (exit code 2)."""
 
 
 def _count(n: int, noun: str) -> str:

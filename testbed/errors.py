@@ -53,3 +53,21 @@ class ConfigError(TestbedError, ValueError):
 class RunDataError(TestbedError, ValueError):
     """A run directory (``trials.parquet``, ``metadata.json``) is missing, unreadable or has no
     rows of the kind asked for."""
+
+
+class RunDirectoryError(TestbedError, ValueError):
+    """The run directory cannot be used as asked (exists without ``--resume``/``--force``,
+    belongs to another config, or is locked by another run)."""
+
+
+class DiskWriteError(TestbedError):
+    """A file of the run could not be written (a full disk, a quota, an I/O error); the
+    message names the file. Exit code 2."""
+
+
+class RunInterrupted(TestbedError):
+    """The run was interrupted (SIGINT); finished shards are saved (exit code 130)."""
+
+
+class UsageError(TestbedError, ValueError):
+    """A command-line argument is malformed (exit code 2)."""

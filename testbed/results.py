@@ -123,15 +123,6 @@ TIME_COLUMNS = ("time_ns", "within_budget", "host", "shard", "deadline_hit")
 deterministic solvers)."""
 
 
-def glossary_markdown(names: Iterable[str] | None = None) -> str:
-    """A Markdown table of the columns ``names`` (default: all) with units and meaning."""
-    rows = ["| column | unit | meaning |", "|---|---|---|"]
-    for name in names or BY_NAME:
-        col = BY_NAME[name]
-        rows.append(f"| `{col.name}` | {col.unit or '–'} | {col.doc} |")
-    return "\n".join(rows)
-
-
 def quaternions(rotations: ArrayLike) -> NDArray[np.float64]:
     """Unit quaternions (w, x, y, z), w ≥ 0, of rotation matrices (n, 3, 3) (Shepperd's
     method: the largest of the four squared components is taken first)."""
@@ -497,12 +488,6 @@ class Results:
         tail = f"<p>… {more} more groups (<code>results.summary()</code>)</p>" if more > 0 \
             else ""
         return f"<p>{head}</p>{body}{tail}"
-
-    @classmethod
-    def from_tables(cls, tables: Iterable[pa.Table], meta: dict | None = None) -> Results:
-        tables = list(tables)
-        table = pa.concat_tables(tables) if tables else SCHEMA.empty_table()
-        return cls(_to_frame(table), meta)
 
     @classmethod
     def read(cls, path: str | Path) -> Results:

@@ -38,7 +38,7 @@ from typing import Any
 from threadpoolctl import threadpool_info
 
 from testbed.config import ExperimentConfig
-from testbed.errors import TestbedError
+from testbed.errors import RunInterrupted, TestbedError
 from testbed.executors import WORKER_TIMEOUT, make_executor
 from testbed.journal import Journal, read_journal
 from testbed.metadata import host_load, system_metadata
@@ -110,10 +110,6 @@ __all__ = [
     "task_seed",
     "variant_options",
 ]
-
-
-class RunInterrupted(TestbedError):
-    """The run was interrupted (SIGINT); finished shards are saved (exit code 130)."""
 
 
 def new_run_id(config_sha256: str, out_dir: Path) -> str:

@@ -150,8 +150,10 @@ def solver_of(config: ExperimentConfig, source: RobotSource, variant: str
             return _SOLVERS[key]
         try:
             solver.warmup()
-        except Exception as exc:
-            solver.warmup_error = repr(exc)
+        except Exception as exc:  # a solver that cannot warm up is refused, with the reason
+            reason = f"warm-up failed: {type(exc).__name__}: {exc}"
+            _SOLVERS[key] = (reason, f"refused: {reason}")
+            return _SOLVERS[key]
         _SOLVERS[key] = (solver, time.perf_counter() - start)
     return _SOLVERS[key]
 

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from testbed.errors import RunDataError, TestbedError
+from testbed.errors import DiskWriteError, RunDataError, RunDirectoryError, TestbedError
 
 TRIALS = "trials.parquet"
 METADATA = "metadata.json"
@@ -54,16 +54,6 @@ RUN_FILES = (TRIALS, METADATA, "shards.jsonl", "robots", "summary.md", "summary.
              "summary.tex", QUARANTINE)
 """Entries of a run directory that belong to its run (with the figures): what ``--force``
 replaces. Other files (notes, a benchmark's JSON) stay."""
-
-
-class RunDirectoryError(TestbedError, ValueError):
-    """The run directory cannot be used as asked (exists without ``--resume``/``--force``,
-    belongs to another config, or is locked by another run)."""
-
-
-class DiskWriteError(TestbedError):
-    """A file of the run could not be written (a full disk, a quota, an I/O error); the
-    message names the file. Exit code 2."""
 
 
 def file_mode() -> int:

@@ -113,6 +113,34 @@ def test_runner_recomputes_verdicts_and_survives_errors(tmp_path, doubles):
     assert (out / "summary.tex").is_file() and list(out.glob("times_*.png"))
 
 
+class ColdSolver(Solver):
+    """Its warm-up fails (a test double)."""
+
+    name = "cold"
+    description = "cannot warm up"
+    Options = _NoOptions
+
+    def warmup(self):
+        raise RuntimeError("no compiler")
+
+    def _solve(self, target, seed):
+        return IKResult(None, Status.NOT_CONVERGED, 0, "never reached")
+
+
+def test_a_solver_whose_warm_up_fails_is_refused_with_the_reason(tmp_path):
+    solvers.register("cold", ColdSolver)
+    try:
+        text = 'name = "t"\nrobots = ["nero"]\n[[solvers]]\nname = "cold"\n' \
+               '[[tasks]]\nkind = "random_poses"\nn = 3\n'
+        config, text, digest = load_config(_write(tmp_path, text))
+        out = run_experiment(config, tmp_path / "run", text, digest, progress=False)
+    finally:
+        solvers.unregister("cold")
+    frame = pd.read_parquet(out / "trials.parquet")
+    assert list(frame["status"]) == ["refused"]
+    assert frame["message"].iloc[0] == "warm-up failed: RuntimeError: no compiler"
+
+
 def test_continuity_metrics_on_a_hand_made_path(nero):
     path = np.zeros((5, 7))
     path[3:, 1] = 0.5  # one jump of joint 2 by 0.5 rad between steps 2 and 3

@@ -118,7 +118,6 @@ class ComparisonWorker:
         self._pending: tuple[int, NDArray, NDArray, tuple[str, ...]] | None = None
         self._wake = threading.Condition()
         self._stopped = False
-        self._busy = False
         self._thread = threading.Thread(target=self._loop, name="viewer-solvers", daemon=True)
         self._thread.start()
 
@@ -128,11 +127,6 @@ class ComparisonWorker:
         with self._wake:
             self._pending = (request_id, np.array(target), np.array(seed), tuple(names))
             self._wake.notify()
-
-    def idle(self) -> bool:
-        """True when no request is queued or running."""
-        with self._wake:
-            return self._pending is None and not self._busy
 
     def stop(self) -> None:
         with self._wake:
@@ -149,12 +143,8 @@ class ComparisonWorker:
                     return
                 request_id, target, seed, names = self._pending
                 self._pending = None
-                self._busy = True
             try:
                 answers = [self.pool.answer(name, target, seed) for name in names]
                 self.on_answers(request_id, answers)
             except Exception as exc:  # shown, and the worker goes on with the next request
                 print(f"ik-testbed viewer: solver comparison failed: {exc!r}", file=sys.stderr)
-            finally:
-                with self._wake:
-                    self._busy = False

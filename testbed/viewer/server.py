@@ -145,10 +145,6 @@ class Viewer:
             box.value = name in names
         self._compare()
 
-    def comparison_idle(self) -> bool:
-        """True when no comparison is queued or running."""
-        return self.worker.idle()
-
     def show_frame(self, track: int, frame: int) -> ArmView:
         """Show frame ``frame`` of replay track ``track``."""
         self._stop_playing()
