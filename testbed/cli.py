@@ -205,8 +205,8 @@ def _run_dir(path: str, argument: str = "RUN_DIR") -> Path:
 
 def _run_robot(run_dir: str | Path, robot_id: str) -> Any:
     """The robot ``robot_id`` of a run, rebuilt from the URDF copy the run stored."""
+    from testbed.journal import read_metadata
     from testbed.reverify import run_robots
-    from testbed.shards import read_metadata
 
     robots, _ = run_robots(run_dir, read_metadata(Path(run_dir)), {robot_id})
     return robots[robot_id]

@@ -45,9 +45,7 @@ from __future__ import annotations
 
 import hashlib
 import itertools
-import os
 import re
-import stat
 import sys
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -62,6 +60,7 @@ from pydantic import (
 )
 
 from testbed.errors import ConfigError, SolverError, TestbedError
+from testbed.files import check_input_file, read_bounded
 from testbed.tasks import RandomPosesSpec, SelfMotionSpec, TrajectorySpec, task_kind, task_kinds
 from testbed.tasks.base import MAX_TARGETS, Name, Strict
 from testbed.verify import TOLERANCES
@@ -451,63 +450,6 @@ def validate_for_robots(config: ExperimentConfig) -> None:
                 continue
             task_kind(task.kind).validate_for_robot(robot, task, f"config key 'tasks[{t}]",
                                                     config.seed)
-
-
-_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
-          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
-          (stat.S_ISSOCK, "a socket"))
-
-
-def read_bounded(path: str | Path, limit: int, what: str) -> bytes:
-    """The bytes of ``path`` if it is a regular file of at most ``limit`` bytes, checked
-    before anything is read (opened non-blocking, so a FIFO never blocks; ``/dev/zero`` is
-    not a regular file); :class:`ConfigError` naming ``what`` and the path otherwise."""
-    shown = str(path) if len(str(path)) <= 200 else str(path)[:197] + "..."
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
-    except (OSError, ValueError) as exc:
-        reason = getattr(exc, "strerror", None) or str(exc)
-        raise ConfigError(f"cannot read {what} {shown}: {reason}") from None
-    try:
-        _check_file_status(os.fstat(fd), shown, limit, what)
-        chunks, size = [], 0
-        while size <= limit:
-            block = os.read(fd, min(1 << 20, limit + 1 - size))
-            if not block:
-                break
-            chunks.append(block)
-            size += len(block)
-        if size > limit:
-            raise ConfigError(f"{what} {shown}: more than the {limit >> 20} MB a {what} may "
-                              "have")
-        return b"".join(chunks)
-    except OSError as exc:
-        raise ConfigError(f"cannot read {what} {shown}: {exc.strerror or exc}") from None
-    finally:
-        os.close(fd)
-
-
-def check_input_file(path: str | Path, limit: int, what: str) -> None:
-    """:func:`read_bounded`'s checks without reading: ``path`` is a regular file of at most
-    ``limit`` bytes (:class:`ConfigError` otherwise)."""
-    shown = str(path) if len(str(path)) <= 200 else str(path)[:197] + "..."
-    try:
-        info = os.stat(path)
-    except (OSError, ValueError) as exc:
-        reason = getattr(exc, "strerror", None) or str(exc)
-        raise ConfigError(f"cannot read {what} {shown}: {reason}") from None
-    _check_file_status(info, shown, limit, what)
-
-
-def _check_file_status(info: os.stat_result, shown: str, limit: int, what: str) -> None:
-    """The bounds of an input file from its status: a regular file of at most ``limit``
-    bytes (:class:`ConfigError` naming ``what`` and ``shown`` otherwise)."""
-    if not stat.S_ISREG(info.st_mode):
-        kind = next((name for test, name in _KINDS if test(info.st_mode)), "not a file")
-        raise ConfigError(f"{what} {shown}: is {kind}, expected a regular file")
-    if info.st_size > limit:
-        raise ConfigError(f"{what} {shown}: {info.st_size} bytes, more than the "
-                          f"{limit >> 20} MB a {what} may have")
 
 
 def toml_depth(text: str) -> int:

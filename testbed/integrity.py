@@ -157,7 +157,9 @@ def _verdict(path: Path, sid: str, journal: JournalContents, legacy: dict[str, A
                                          file_sha256(path))
             return None
         return "damaged (does not read as a part of this run)"
-    record, why = check_unlisted_part(path, sid, run_id, str(meta.get("config_sha256")))
+    from testbed.results import SCHEMA
+
+    record, why = check_unlisted_part(path, sid, run_id, str(meta.get("config_sha256")), SCHEMA)
     if record is None:
         return why
     state.done[sid] = record

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from testbed.shards import PartRecord, disk_error
+from testbed.shards import METADATA, PartRecord, disk_error, load_metadata_file
 
 JOURNAL = "shards.jsonl"
 MAX_LINE = 1 << 20
@@ -122,6 +122,18 @@ def fold(meta: dict[str, Any], journal: JournalContents) -> dict[str, Any]:
             variants.setdefault(variant, {})[robot] = about
     out.update(shards=shards, setup_seconds=setup, variants=variants)
     return out
+
+
+def read_metadata(run_dir: Path) -> dict[str, Any]:
+    """``metadata.json`` of a run directory ({} if absent) with the journal's records folded
+    in (:func:`fold`); :class:`~testbed.errors.RunDataError` if it is unreadable or not a
+    run's metadata (:func:`testbed.shards.check_metadata`)."""
+    path = Path(run_dir) / METADATA
+    if not path.exists():
+        return {}
+    meta = load_metadata_file(path)
+    journal = read_journal(run_dir)
+    return fold(meta, journal) if journal.lines else meta
 
 
 class Journal:

@@ -5,8 +5,8 @@ variant) — an interleaved shard holds every variant. Its id names all of it, t
 unique id (:mod:`testbed.robots.identity`), so two robots never share a shard, whatever their
 files are called; the plan refuses ids that would still collide (also on a file system that
 ignores case). A shard's targets depend only on (config seed, robot id, task name, the
-repetition when ``resample``, and the chunk's target indices): :func:`task_seed` and
-:meth:`testbed.tasks.base.TaskKind.build_chunk`.
+repetition when ``resample``, and the chunk's target indices):
+:func:`testbed.targets.task_seed` and :meth:`testbed.tasks.base.TaskKind.build_chunk`.
 
 The same plan gives the progress bar's remaining time and ``ik-testbed run --dry-run``'s
 estimate (:func:`estimate_seconds`): solves per shard times each variant's seconds per solve
@@ -24,13 +24,8 @@ import numpy as np
 
 from testbed.errors import TestbedError
 from testbed.shards import safe_id
+from testbed.targets import task_seed as task_seed  # re-exported: the shards' seeds
 from testbed.tasks import task_kind
-
-
-def task_seed(base: int, robot: str, task: str, repetition: int = 0) -> int:
-    """Seed of a task's targets for one robot (and, with ``resample``, one repetition)."""
-    words = [base, *map(ord, robot + "/" + task)] + ([repetition] if repetition else [])
-    return int(np.random.SeedSequence(words).generate_state(1)[0])
 
 
 @dataclass(frozen=True)

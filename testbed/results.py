@@ -230,14 +230,14 @@ must hold one value for the selection to be one figure."""
 
 
 def run_metadata(run_dir: str | Path, checksums: bool = True) -> dict[str, Any]:
-    """The metadata of a run directory (:func:`testbed.shards.read_metadata`: checked, the
+    """The metadata of a run directory (:func:`testbed.journal.read_metadata`: checked, the
     journal folded in), after checking that its parts are exactly those its journal lists
     (names, sizes and, with ``checksums``, sha256; :class:`RunDataError` naming the first
     that is not, with the repair command). Runs without a journal (written before it
     existed) are read as they are. Readers that load only some columns need the checksums:
     damage in a column they skip would go unseen."""
-    from testbed.journal import read_journal
-    from testbed.shards import file_sha256, part_files, read_metadata
+    from testbed.journal import read_journal, read_metadata
+    from testbed.shards import file_sha256, part_files
 
     run_dir = Path(run_dir)
     meta = read_metadata(run_dir)

@@ -23,20 +23,32 @@ Nothing here knows what a shard computes (:mod:`testbed.runner` does).
 from __future__ import annotations
 
 import contextlib
-import errno
 import fcntl
 import hashlib
 import json
 import os
 import re
 import shutil
-import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from testbed.errors import DiskWriteError, RunDataError, RunDirectoryError, TestbedError
+from testbed.errors import (  # noqa: F401 (DiskWriteError: still importable from here)
+    DiskWriteError,
+    RunDataError,
+    RunDirectoryError,
+    TestbedError,
+)
+from testbed.files import (  # noqa: F401 (part of this module's face: the run's writes)
+    TEMP_SUFFIX,
+    atomic_write_bytes,
+    atomic_write_text,
+    disk_error,
+    file_mode,
+    file_sha256,
+    read_bounded,
+)
 
 TRIALS = "trials.parquet"
 METADATA = "metadata.json"
@@ -46,7 +58,6 @@ QUARANTINE = "quarantine"
 duplicated or foreign files), kept for inspection instead of being deleted."""
 PART_KEY = b"ik_testbed.part"
 """Key of a part's Parquet footer metadata: JSON ``{run_id, shard, config_sha256, rows}``."""
-TEMP_SUFFIX = ".tmp"
 FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
 """Top-level files of these suffixes are a run's figures (``ik-testbed report``); ``--force``
 replaces them with the run."""
@@ -54,71 +65,6 @@ RUN_FILES = (TRIALS, METADATA, "shards.jsonl", "robots", "summary.md", "summary.
              "summary.tex", QUARANTINE)
 """Entries of a run directory that belong to its run (with the figures): what ``--force``
 replaces. Other files (notes, a benchmark's JSON) stay."""
-
-
-def file_mode() -> int:
-    """Mode of every file a run writes: what ``open`` gives under the process's umask now
-    (``0666 & ~umask``)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def disk_error(path: str | Path, exc: OSError) -> DiskWriteError:
-    """A :class:`DiskWriteError` naming ``path`` and the reason (``No space left on device``
-    for a full disk)."""
-    reason = exc.strerror or str(exc)
-    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
-        reason += " (the disk or quota is full)"
-    return DiskWriteError(f"cannot write {str(path)[:300]}: {reason}")
-
-
-def atomic_write_bytes(path: str | Path, data: bytes, fsync: bool = True) -> Path:
-    """Write ``data`` to ``path`` atomically: a hidden temporary file beside it (mode
-    :func:`file_mode`), fsync, rename. :class:`DiskWriteError` naming ``path`` if the disk
-    refuses (the previous file, if any, is left as it was)."""
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.",
-                                   suffix=TEMP_SUFFIX)
-    except OSError as exc:
-        raise disk_error(path, exc) from None
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            os.fchmod(handle.fileno(), file_mode())
-            handle.write(data)
-            handle.flush()
-            if fsync:
-                os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException as exc:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        if isinstance(exc, OSError):
-            raise disk_error(path, exc) from None
-        raise
-    if fsync:
-        _fsync_dir(path.parent)
-    return path
-
-
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """:func:`atomic_write_bytes` of UTF-8 text."""
-    return atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def shard_file(run_dir: Path, shard_id: str) -> Path:
@@ -151,16 +97,16 @@ def encode_part(table: Any, run_id: str, shard_id: str, config_sha256: str
     :data:`PART_KEY` naming run, shard, config and rows) and its :class:`PartRecord`."""
     import io
 
+    import pyarrow as pa
     import pyarrow.parquet as pq
-
-    from testbed.results import DICTIONARY_COLUMNS
 
     about = {"run_id": run_id, "shard": shard_id, "config_sha256": config_sha256,
              "rows": table.num_rows}
     table = table.replace_schema_metadata({PART_KEY: json.dumps(about).encode()})
     buffer = io.BytesIO()
+    strings = [f.name for f in table.schema if pa.types.is_string(f.type)]  # dictionary-coded
     pq.write_table(table, buffer, compression="zstd", write_page_checksum=True,
-                   use_dictionary=[c for c in DICTIONARY_COLUMNS if c in table.column_names])
+                   use_dictionary=strings)
     data = buffer.getvalue()
     return data, PartRecord(shard_id, table.num_rows, len(data),
                             hashlib.sha256(data).hexdigest())
@@ -177,15 +123,6 @@ def write_shard(run_dir: Path, shard_id: str, table: Any, run_id: str = "",
     data, record = encode_part(table, run_id, shard_id, config_sha256)
     write_part(run_dir, shard_id, data)
     return record
-
-
-def file_sha256(path: Path) -> str:
-    """Hex sha256 of a file, read in 1 MB blocks."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def part_identity(path: Path) -> dict[str, Any] | None:
@@ -223,14 +160,12 @@ def check_listed_part(path: Path, record: PartRecord) -> str | None:
 
 
 def check_unlisted_part(path: Path, shard_id: str, run_id: str | None,
-                        config_sha256: str) -> tuple[PartRecord | None, str]:
+                        config_sha256: str, schema: Any) -> tuple[PartRecord | None, str]:
     """(record, "") if a part the journal does not list can be adopted — its footer names
     this shard and this run (or, when the run id is unknown, this config), its rows all
-    read with every page checksum verified and its schema is the trial schema — else
-    (None, why not)."""
+    read with every page checksum verified and its schema is ``schema`` (the trial schema,
+    :data:`testbed.results.SCHEMA`) — else (None, why not)."""
     import pyarrow.parquet as pq
-
-    from testbed.results import SCHEMA
 
     about = part_identity(path)
     if about is None:
@@ -245,7 +180,7 @@ def check_unlisted_part(path: Path, shard_id: str, run_id: str | None,
         table = pq.read_table(path, page_checksum_verification=True)
     except Exception as exc:  # damaged pages: pyarrow's OSError/ArrowInvalid/...
         return None, f"damaged ({type(exc).__name__}: {str(exc)[:80]})"
-    if table.num_rows != about["rows"] or not table.schema.remove_metadata().equals(SCHEMA):
+    if table.num_rows != about["rows"] or not table.schema.remove_metadata().equals(schema):
         return None, "rows or columns differ from its footer record"
     if table.num_rows and set(table.column("shard").unique().to_pylist()) != {shard_id}:
         return None, "its rows name another shard"
@@ -289,28 +224,12 @@ def quarantine(run_dir: Path, path: Path, why: str) -> Path:
 
 
 # ------------------------------------------------------------------ metadata
-def read_metadata(run_dir: Path) -> dict[str, Any]:
-    """``metadata.json`` of a run directory ({} if absent) with the journal's records folded
-    in (:func:`testbed.journal.fold`); :class:`RunDataError` if it is unreadable or not a
-    run's metadata (:func:`check_metadata`)."""
-    from testbed.journal import fold, read_journal
-
-    path = Path(run_dir) / METADATA
-    if not path.exists():
-        return {}
-    meta = load_metadata_file(path)
-    journal = read_journal(run_dir)
-    return fold(meta, journal) if journal.lines else meta
-
-
 MAX_METADATA_BYTES = 256 << 20
 """Largest ``metadata.json`` read (a run of 10⁵ shards writes a few MB)."""
 
 
 def load_metadata_file(path: Path) -> dict[str, Any]:
     """One ``metadata.json``, bounded and checked (:func:`check_metadata`)."""
-    from testbed.config import read_bounded
-
     try:
         data = read_bounded(path, MAX_METADATA_BYTES, "metadata.json")
         meta = json.loads(data)

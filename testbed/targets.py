@@ -1,4 +1,5 @@
-"""Generators of reachable targets: a solution exists by construction (the generating q)."""
+"""Generators of reachable targets: a solution exists by construction (the generating q);
+the seed of a task's targets (:func:`task_seed`)."""
 
 from __future__ import annotations
 
@@ -27,3 +28,9 @@ def random_reachable_targets(
 
     targets = fk_rows(robot, qs)  # batched FK, equal to robot.fk to 1e-14 (its tests)
     return targets, qs
+
+
+def task_seed(base: int, robot: str, task: str, repetition: int = 0) -> int:
+    """Seed of a task's targets for one robot (and, with ``resample``, one repetition)."""
+    words = [base, *map(ord, robot + "/" + task)] + ([repetition] if repetition else [])
+    return int(np.random.SeedSequence(words).generate_state(1)[0])

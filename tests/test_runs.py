@@ -161,7 +161,7 @@ def test_sigkill_during_a_write_keeps_the_previous_results(tmp_path, crash_at):
     3rd (metadata.json again), after the data is written and before the rename: what was on
     disk before still reads, unchanged."""
     import testbed
-    from testbed.shards import read_metadata
+    from testbed.journal import read_metadata
 
     run_dir = tmp_path / "run"
     testbed.run(_config(tmp_path), out=run_dir, solvers=["arm_angle"], tasks=["random_poses"])
@@ -201,7 +201,8 @@ def test_sigint_saves_finished_shards_and_exits_130(tmp_path):
     _, err = proc.communicate(timeout=900)
     assert proc.returncode == 130, err
     assert "--resume" in err and "Traceback" not in err
-    from testbed.shards import finished_shards, read_metadata
+    from testbed.journal import read_metadata
+    from testbed.shards import finished_shards
 
     meta = read_metadata(run_dir)
     assert meta["status"] == "interrupted"

@@ -16,6 +16,7 @@ from testbed.metrics import joint_steps, verified_elbow_steps, verified_steps
 from testbed.paths import arc_path, circle_path, joint_space_path, line_path, random_waypoints
 from testbed.poses import wrap_angle
 from testbed.robots import Robot
+from testbed.targets import task_seed
 from testbed.tasks.base import (
     MAX_TARGETS,
     Matrix3,
@@ -404,8 +405,6 @@ class Trajectory(TaskKind):
                     raise ConfigError(f"{key}.initial_psi': needs an S-R-S robot; {exc}") \
                         from None
             return
-        from testbed.runner import task_seed
-
         seed = task_seed(config_seed, robot.name, spec.name, 0)
         try:
             probe = spec.model_copy(update={"n": 2, "initial_psi": None})
