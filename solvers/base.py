@@ -45,176 +45,46 @@ The contract around ``_solve`` (kept by this base class, so a subclass needs non
 
 from __future__ import annotations
 
-import ctypes
-import dataclasses
 import functools
 import importlib
-import io
 import math
-import os
-import sys
-import tempfile
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
-from enum import Enum
-from operator import attrgetter
+from collections.abc import Sequence
 from types import ModuleType
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from testbed.errors import InvalidInputError, SolverError, TestbedError
+from solvers.capture import CapturedOutput, captured_summary
+from solvers.deadlines import MAX_TIME_BUDGET, check_time_budget
+from solvers.options import NoOptions, check_options, option, parse_options
+from solvers.result import BATCH_CODES, BATCH_STATUSES, IKResult, Status, deferred_result
+from testbed.errors import SolverError, TestbedError
 from testbed.poses import check_joints, check_pose, check_poses, valid_joint_rows, valid_pose_rows
 from testbed.robots import Robot
 
-
-class Status(str, Enum):
-    """Outcome claimed by a solver (the harness verifies ``SOLVED`` independently)."""
-
-    SOLVED = "solved"
-    UNREACHABLE = "unreachable"
-    JOINT_LIMITS = "joint_limits"
-    NOT_CONVERGED = "not_converged"
-    SINGULAR = "singular"
-    ERROR = "error"
-    INVALID_INPUT = "invalid_input"
-    """Only in batches: the row's target or seed breaks the input contract."""
-
-
-BATCH_STATUSES: tuple[Status, ...] = (
-    Status.SOLVED, Status.UNREACHABLE, Status.JOINT_LIMITS, Status.SINGULAR,
-    Status.INVALID_INPUT, Status.NOT_CONVERGED, Status.ERROR)
-"""Status of each code of :meth:`Solver.solve_batch` (code = index): 0 solved, 1 unreachable,
-2 joint limits, 3 singular, 4 invalid input, 5 not converged, 6 error (0-4 are also the
-arm-angle kernels' codes)."""
-BATCH_CODES: dict[Status, int] = {status: code for code, status in enumerate(BATCH_STATUSES)}
-"""Code of each status in :meth:`Solver.solve_batch`."""
-
-
-def _frozen_field(slot: str, doc: str) -> property:
-    """A read-only attribute of :class:`IKResult` over its private slot ``slot``: reading is
-    one C-level slot read; assigning raises :class:`dataclasses.FrozenInstanceError`, as a
-    frozen dataclass does."""
-    name = slot[1:]
-
-    def refuse(self: IKResult, value: Any) -> None:
-        raise dataclasses.FrozenInstanceError(f"cannot assign to field {name!r}")
-
-    return property(attrgetter(slot), refuse, None, doc)
-
-
-class IKResult:
-    """One solver answer (immutable).
-
-    Attributes:
-        q: joint vector (rad), or None when the solver returns no configuration.
-        status: the solver's claim.
-        iterations: iterations (or restarts × iterations) spent; 0 for closed forms.
-        message: human-readable detail.
-        info: solver-specific extras (branch, arm angle, restarts, ...): a dict, one per
-            answer (a caller may add to it).
-
-    Built as ``IKResult(q, status, iterations=0, message="", info=None)``. It behaves as a
-    frozen dataclass of those five fields (the same ``repr``, ``==`` comparing the fields in
-    order, unhashable while ``info`` is a dict, assigning a field raises
-    :class:`dataclasses.FrozenInstanceError`), kept in slots so that building one costs a few
-    hundred nanoseconds. A solver on a hot path may return :func:`deferred_result` instead: the
-    same object whose ``info`` dict is built from a small record on first read (then kept).
-    """
-
-    __slots__ = ("_build", "_info", "_iterations", "_message", "_q", "_record", "_status")
-    __match_args__ = ("q", "status", "iterations", "message", "info")
-
-    q = _frozen_field("_q", "joint vector (rad), or None when the solver returns none")
-    status = _frozen_field("_status", "the solver's claim (:class:`Status`)")
-    iterations = _frozen_field("_iterations", "iterations spent; 0 for closed forms")
-    message = _frozen_field("_message", "human-readable detail")
-
-    def __init__(self, q: NDArray[np.float64] | None, status: Status, iterations: int = 0,
-                 message: str = "", info: Mapping[str, Any] | None = None) -> None:
-        self._q = q
-        self._status = status
-        self._iterations = iterations
-        self._message = message
-        self._info = {} if info is None else info  # (_build, _record: read only when None)
-
-    def _read_info(self) -> Mapping[str, Any]:
-        info = self._info
-        if info is None:  # deferred: built from the record once, then kept
-            info = self._info = self._build(self._record)
-            self._record = None
-        return info
-
-    def _refuse_info(self, value: Any) -> None:
-        raise dataclasses.FrozenInstanceError("cannot assign to field 'info'")
-
-    info = property(_read_info, _refuse_info, None,
-                    "solver-specific extras (a dict; built on first read for a deferred "
-                    "result)")
-
-    @property
-    def success(self) -> bool:
-        """The solver's own claim: ``status == SOLVED`` (not verified)."""
-        return self._status is Status.SOLVED
-
-    def _fields(self) -> tuple[Any, ...]:
-        return (self._q, self._status, self._iterations, self._message, self.info)
-
-    def __repr__(self) -> str:
-        return (f"{type(self).__qualname__}(q={self._q!r}, status={self._status!r}, "
-                f"iterations={self._iterations!r}, message={self._message!r}, "
-                f"info={self.info!r})")
-
-    def __eq__(self, other: object) -> bool:
-        if other.__class__ is self.__class__:
-            return self._fields() == other._fields()  # type: ignore[attr-defined]
-        return NotImplemented
-
-    def __hash__(self) -> int:
-        return hash(self._fields())
-
-    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
-        return type(self), self._fields()
-
-
-_new_result = object.__new__
-
-
-def deferred_result(q: NDArray[np.float64] | None, status: Status, iterations: int,
-                    message: str, build: Callable[[Any], Mapping[str, Any]], record: Any
-                    ) -> IKResult:
-    """An :class:`IKResult` whose ``info`` is ``build(record)``, called on the first read of
-    ``info`` (and by ``repr``, ``==`` and pickling), so that a caller who reads only ``q`` and
-    ``status`` never pays for the dict. ``record`` must not change afterwards (a tuple of the
-    compiled call's outputs, say); ``build`` must return a new dict on every call."""
-    result = _new_result(IKResult)
-    result._q = q
-    result._status = status
-    result._iterations = iterations
-    result._message = message
-    result._info = None
-    result._build = build
-    result._record = record
-    return result
-
-
-@dataclass(frozen=True)
-class NoOptions:
-    """Options of a solver that has none."""
-
-
-def option(default: Any, help: str, choices: Sequence[Any] | None = None,
-           bounds: tuple[float | None, float | None] | None = None) -> Any:
-    """Declare a solver option: a dataclass field with a help text, optional choices and
-    optional inclusive ``bounds=(lo, hi)`` (None for an open end). The bounds are appended to
-    the help text; every float option must be finite whatever its bounds."""
-    if bounds is not None:
-        help = f"{help}; {_span('value', bounds)}"
-    return field(default=default, metadata={"help": help, "choices": choices,
-                                            "bounds": bounds})
+__all__ = [
+    "BATCH_CODES",
+    "BATCH_STATUSES",
+    "MAX_TIME_BUDGET",
+    "CapturedOutput",
+    "IKResult",
+    "NoOptions",
+    "Solver",
+    "Status",
+    "check_target",
+    "check_time_budget",
+    "deferred_result",
+    "missing_package",
+    "option",
+    "optional_import",
+]
+"""The public names: :class:`Solver` and ``optional_import``/``missing_package``/
+``check_target`` are defined here; the others by the modules that hold one job each
+(:mod:`solvers.result`, :mod:`solvers.options`, :mod:`solvers.deadlines`,
+:mod:`solvers.capture`), re-exported so that ``solvers.base`` keeps its face."""
 
 
 def optional_import(module: str) -> tuple[ModuleType | None, str | None]:
@@ -234,6 +104,7 @@ def missing_package(pip_name: str, error: str | None) -> str | None:
 
 
 _clock = time.perf_counter
+"""The clock of every deadline (:func:`time.perf_counter`, seconds); tests may replace it."""
 _NDARRAY, _F64, _POSE_SHAPE = np.ndarray, np.dtype(np.float64), (4, 4)
 _contract_ok: Any = None
 """:func:`solvers.fast_contract.contract_ok` once loaded (:func:`_load_contract_ok`)."""
@@ -255,102 +126,11 @@ try:  # numpy ≥ 2: the error state is a context variable; ignoring all is one 
         _IGNORE_ALL = _extobj_contextvar.get()
 except (ImportError, AttributeError):  # pragma: no cover - numpy 1.x: np.errstate each time
     _extobj_contextvar = _IGNORE_ALL = None
-"""The clock of every deadline (:func:`time.perf_counter`, seconds); tests may replace it."""
-
-MAX_TIME_BUDGET = 3600.0
-"""Largest ``time_budget`` (s) a solve accepts (the experiment configuration's bound)."""
-
-
-def check_time_budget(time_budget: Any) -> float | None:
-    """A solve's ``time_budget`` (s) as a float, or None for no budget.
-
-    Raises :class:`~testbed.errors.InvalidInputError` naming ``time_budget`` unless it is None
-    or a real number (not a bool) that is finite, > 0 and ≤ :data:`MAX_TIME_BUDGET`."""
-    if type(time_budget) is float and 0.0 < time_budget <= MAX_TIME_BUDGET:
-        return time_budget  # the common case, fast (NaN and inf fail the comparison)
-    if time_budget is None:
-        return None
-    if isinstance(time_budget, (bool, np.bool_)) or not isinstance(
-            time_budget, (int, float, np.integer, np.floating)):
-        raise InvalidInputError(f"time_budget must be a number of seconds or None, got "
-                                f"{type(time_budget).__name__} {time_budget!r}")
-    value = float(time_budget)
-    if not (math.isfinite(value) and 0.0 < value <= MAX_TIME_BUDGET):
-        raise InvalidInputError(f"time_budget must be finite, > 0 and ≤ {MAX_TIME_BUDGET:g} s, "
-                                f"got {time_budget!r}")
-    return value
 
 
 def check_target(target: ArrayLike) -> NDArray[np.float64]:
     """The target contract (:func:`testbed.poses.check_pose`) under the name ``target``."""
     return check_pose(target, "target")
-
-
-try:  # C stdio of this process, to flush what a library printed before an fd is restored
-    _LIBC: ctypes.CDLL | None = ctypes.CDLL(None)
-except OSError:  # pragma: no cover - no C library to flush (not on Linux or macOS)
-    _LIBC = None
-
-
-class CapturedOutput:
-    """Capture what is written to the process's stdout (and stderr with ``stderr=True``) while
-    the block runs, by C and C++ libraries as well as by Python code: file descriptor 1 (and 2)
-    is redirected to a temporary file (``os.dup2``), C stdio is flushed before it is restored,
-    and ``sys.stdout`` (``sys.stderr``) writes into a buffer meanwhile. The text is in ``.text``
-    after the block.
-
-    The redirect is process-wide: output of other threads during the block is captured too.
-    One instance can be entered many times (not concurrently); each use costs a few µs of
-    system calls.
-    """
-
-    def __init__(self, stderr: bool = False) -> None:
-        self._fds = (1, 2) if stderr else (1,)
-        self._file = tempfile.TemporaryFile()
-        self._saved: list[int] = []
-        self._streams: list[Any] = []
-        self._buffer = io.StringIO()
-        self.text = ""
-
-    def __enter__(self) -> CapturedOutput:
-        for stream in (sys.stdout, sys.stderr):
-            if stream is not None:
-                stream.flush()
-        if _LIBC is not None:
-            _LIBC.fflush(None)
-        self._file.seek(0)
-        self._file.truncate()
-        self._buffer.seek(0)
-        self._buffer.truncate()
-        self._saved = [os.dup(fd) for fd in self._fds]
-        for fd in self._fds:
-            os.dup2(self._file.fileno(), fd)
-        self._streams = [sys.stdout, sys.stderr]
-        sys.stdout = self._buffer
-        if 2 in self._fds:
-            sys.stderr = self._buffer
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        sys.stdout, sys.stderr = self._streams
-        self._streams = []
-        if _LIBC is not None:
-            _LIBC.fflush(None)
-        for fd, saved in zip(self._fds, self._saved):
-            os.dup2(saved, fd)
-            os.close(saved)
-        self._saved = []
-        size = self._file.tell()
-        self._file.seek(0)
-        self.text = self._file.read(size).decode(errors="replace") + self._buffer.getvalue()
-
-
-def _captured_summary(text: str, limit: int = 600) -> str:
-    """The captured text, cut to ``limit`` characters with the count of lines left out."""
-    if len(text) <= limit:
-        return text
-    lines = text.count("\n")
-    return f"{text[:limit]}... [{len(text)} characters, {lines} lines in all]"
 
 
 class Solver(ABC):
@@ -397,9 +177,7 @@ class Solver(ABC):
         self.check_robot(robot)
         self.robot = robot
         self.options = options if options is not None else self.Options()
-        for f in dataclasses.fields(self.options):  # bounds hold however Options was built
-            _check_bounds(self.name, f.name, getattr(self.options, f.name),
-                          f.metadata.get("bounds"))
+        check_options(self.name, self.options)  # bounds hold however Options was built
 
     # -------------------------------------------------------------- class-level hooks
     @classmethod
@@ -418,23 +196,7 @@ class Solver(ABC):
         Unknown names, wrong types, values outside an option's ``bounds`` and non-finite floats
         raise :class:`SolverError` naming the option and what it expects.
         """
-        fields = {f.name: f for f in dataclasses.fields(cls.Options)}
-        unknown = sorted(set(options) - set(fields))
-        if unknown:
-            valid = ", ".join(f"{n} (default {f.default!r})" for n, f in fields.items()) or "none"
-            raise SolverError(f"solver {cls.name!r}: unknown option(s) {unknown}; valid: {valid}")
-        values = {}
-        for key, value in options.items():
-            default = fields[key].default
-            choices = fields[key].metadata.get("choices")
-            if choices is not None and value not in choices:
-                raise SolverError(
-                    f"solver {cls.name!r}: option {key}={value!r} is not one of {list(choices)}"
-                )
-            values[key] = _coerce(cls.name, key, value, default,
-                                  fields[key].metadata.get("bounds") is not None)
-            _check_bounds(cls.name, key, values[key], fields[key].metadata.get("bounds"))
-        return cls.Options(**values)
+        return parse_options(cls.name, cls.Options, options)
 
     # -------------------------------------------------------------- time budget
     def option_time_budget(self) -> float | None:
@@ -583,12 +345,12 @@ class Solver(ABC):
         except Exception as exc:  # the solver's failure, not the caller's: a result
             info = {"exception": type(exc).__name__}
             if capture is not None and capture.text:
-                info["stdout"] = _captured_summary(capture.text)
+                info["stdout"] = captured_summary(capture.text)
             return IKResult(None, Status.ERROR, 0, f"{type(exc).__name__}: {exc}", info)
         result = _checked_result(result, self.robot.nq)
         if capture is not None and capture.text:
             result = IKResult(result.q, result.status, result.iterations, result.message,
-                              {**result.info, "stdout": _captured_summary(capture.text)})
+                              {**result.info, "stdout": captured_summary(capture.text)})
         return result
 
     @abstractmethod
@@ -722,54 +484,3 @@ def _refusing_foreign(init: Any, owner: type) -> Any:
 
 
 Solver.__init__ = _refusing_foreign(Solver.__init__, Solver)  # type: ignore[method-assign]
-
-
-def _check_bounds(solver: str, key: str, value: Any,
-                  bounds: tuple[float | None, float | None] | None) -> None:
-    """Raise :class:`SolverError` if a numeric option is not finite or outside ``bounds``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return
-    if isinstance(value, float) and not math.isfinite(value):
-        raise SolverError(f"solver {solver!r}: option {key}={value!r} must be a finite number")
-    if bounds is None:
-        return
-    lo, hi = bounds
-    if (lo is not None and value < lo) or (hi is not None and value > hi):
-        raise SolverError(f"solver {solver!r}: option {key}={value!r} is out of bounds; "
-                          f"expected {_span(key, bounds)}")
-
-
-def _span(key: str, bounds: tuple[float | None, float | None]) -> str:
-    """``lo ≤ key ≤ hi`` (integers in full, floats in %g)."""
-    def shown(v: float | None, open_end: str) -> str:
-        return open_end if v is None else str(v) if isinstance(v, int) else f"{v:g}"
-    return f"{shown(bounds[0], '−∞')} ≤ {key} ≤ {shown(bounds[1], '∞')}"
-
-
-def _coerce(solver: str, key: str, value: Any, default: Any, numeric: bool = False) -> Any:
-    """Coerce ``value`` to the type of ``default`` (int → float allowed), or raise. A
-    ``numeric`` option (one with bounds) whose default is None takes None or a number (as a
-    float)."""
-    if default is None and numeric:
-        if value is None:
-            return None
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
-        raise SolverError(f"solver {solver!r}: option {key} expects a number or None, got "
-                          f"{value!r}")
-    if default is None or (isinstance(default, str) and isinstance(value, str)):
-        return value
-    if isinstance(default, bool):
-        if isinstance(value, bool):
-            return value
-    elif isinstance(default, int):
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-    elif isinstance(default, float):
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
-    elif isinstance(value, type(default)):
-        return value
-    raise SolverError(
-        f"solver {solver!r}: option {key} expects {type(default).__name__}, got {value!r}"
-    )

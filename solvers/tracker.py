@@ -24,14 +24,18 @@ e.g. to the configuration a controller actually reached.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from solvers.base import BATCH_CODES, IKResult, Solver, check_time_budget
+from solvers.deadlines import check_time_budget
+from solvers.result import BATCH_CODES, IKResult
 from testbed.errors import InvalidInputError
 from testbed.poses import check_joints
+
+if TYPE_CHECKING:  # the solver is only driven here (solvers.base imports this module)
+    from solvers.base import Solver
 
 DEFAULT_JUMP_THRESHOLD = 0.1
 """rad: the default ``jump_threshold`` of a tracker (a step above it is flagged)."""
