@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import ast
 import sys
+import textwrap
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -189,18 +190,131 @@ def in_layer(module: str, prefixes: Iterable[str]) -> bool:
     return any(module == p or module.startswith(p + ".") for p in prefixes)
 
 
-LAYERS: dict[str, tuple[str, ...]] = {
-    "core": ("testbed.errors", "testbed.poses", "testbed.robots", "testbed.verify",
-             "testbed.plugins", "testbed.atomic"),
+@dataclass(frozen=True)
+class Layer:
+    """One layer of the project: its name, what it is, and the modules it holds (a name holds
+    that module and, for a package, every module inside it; the longest name decides)."""
+
+    name: str
+    says: str
+    holds: tuple[str, ...]
+
+
+LAYERS: tuple[Layer, ...] = (
+    Layer("interfaces", "what a user calls: the Python API and the command line",
+          ("testbed.api", "testbed.cli", "testbed.__main__")),
+    Layer("tools", "benchmarks, paper reproductions, renders, ROS, the viewer, the config docs",
+          ("testbed.bag", "testbed.bench", "testbed.bench_rules", "testbed.config_docs",
+           "testbed.foxglove_shot", "testbed.hot_path_bench", "testbed.overhead",
+           "testbed.reproduce", "testbed.ros_bench", "testbed.ros_node", "testbed.ros_scene",
+           "testbed.scale_bench", "testbed.simulate", "testbed.stream_bench",
+           "testbed.tracking_bench", "testbed.viewer")),
+    Layer("analysis", "what a finished run says: reports, figures, tables, comparisons",
+          ("testbed.compare", "testbed.feasible_figure", "testbed.figures",
+           "testbed.group_stats", "testbed.latex", "testbed.report", "testbed.reverify")),
+    Layer("harness", "configs, task kinds, the run and its crash-safe directory, the schema",
+          ("testbed.config", "testbed.config_template", "testbed.dry_run", "testbed.executors",
+           "testbed.integrity", "testbed.journal", "testbed.metadata", "testbed.paths",
+           "testbed.plan", "testbed.results", "testbed.runner", "testbed.shard_run",
+           "testbed.shards", "testbed.staging", "testbed.targets", "testbed.tasks",
+           "testbed.verify_batch")),
+    Layer("solvers", "the solvers behind one interface, and their registry",
+          ("solvers",)),
+    Layer("core", "the model every layer shares: errors, poses, robots, verdicts, files",
+          ("testbed", "testbed.errors", "testbed.files", "testbed.metrics", "testbed.plugins",
+           "testbed.poses", "testbed.robots", "testbed.suggest", "testbed.verify")),
+)
+"""The layers, top first. A module imports only from its own layer and the layers below it
+(function-level imports included, ``if TYPE_CHECKING:`` left out), except :data:`EXCEPTIONS`:
+the core imports nothing but itself, ``solvers`` nothing but itself and the core.
+``docs/developers.md`` shows them (:func:`picture`)."""
+
+EXCEPTIONS: dict[tuple[str, str], str] = {
+    ("testbed.results", "testbed.report"): "Results.summary, the report's aggregates",
+    ("testbed.results", "testbed.figures"): "Results.plot, the report's figures",
 }
-"""The core: modules that import only each other (and no harness module, no ``solvers``)."""
+"""The imports that run up a layer today (function level), with what needs them: the
+conveniences of :class:`testbed.results.Results` that call the analysis above it."""
 
 
-def layer_breaks(all_edges: Iterable[Edge], layer: str = "core") -> list[Edge]:
-    """The run-time imports (module or function level) that leave ``layer``."""
-    members = LAYERS[layer]
-    return [e for e in all_edges if e.kind != "typing" and in_layer(e.source, members)
-            and not in_layer(e.target, members)]
+def layer_of(module: str) -> Layer | None:
+    """The layer that holds ``module`` (the longest name that holds it), or None."""
+    best: tuple[int, Layer] | None = None
+    for layer in LAYERS:
+        for name in layer.holds:
+            if in_layer(module, (name,)) and (best is None or len(name) > best[0]):
+                best = (len(name), layer)
+    return None if best is None else best[1]
+
+
+def upward(all_edges: Iterable[Edge]) -> list[Edge]:
+    """The run-time imports from a layer to a layer above it (:data:`EXCEPTIONS` included)."""
+    rank = {layer.name: i for i, layer in enumerate(LAYERS)}  # 0 = top
+    out = []
+    for edge in all_edges:
+        source, target = layer_of(edge.source), layer_of(edge.target)
+        if edge.kind != "typing" and source and target and rank[target.name] < rank[source.name]:
+            out.append(edge)
+    return out
+
+
+def _shown(module: str) -> str:
+    """A module as the picture names it, inside its top package: a package as ``name/``, a
+    top package's own ``__init__`` as such."""
+    parts = module.split(".")[1:]
+    if not parts:
+        return "__init__ (the lazy face)" if module == "testbed" else "__init__"
+    package = len(parts) > 1 or module in PACKAGE_NAMES
+    return parts[0] + ("/" if package else "")
+
+
+PACKAGE_NAMES = ("testbed.robots", "testbed.tasks", "testbed.viewer", "solvers.arm_angle")
+"""The subpackages (shown as one name each)."""
+
+
+def picture(modules: dict[str, Path] | None = None, width: int = 96) -> str:
+    """The layers as text, top first: each layer's modules and the layers its imports reach
+    (measured from the code), then :data:`EXCEPTIONS`. ``docs/developers.md`` holds it."""
+    modules = module_files() if modules is None else modules
+    all_edges = [e for e in edges(modules) if e.kind != "typing"]
+    lines = []
+    for layer in LAYERS:
+        names: dict[str, list[str]] = {}
+        for module in sorted(m for m in modules if layer_of(m) is layer):
+            shown = names.setdefault(module.split(".")[0], [])
+            if _shown(module) not in shown:
+                shown.append(_shown(module))
+        reached = {getattr(layer_of(e.target), "name", None) for e in all_edges
+                   if layer_of(e.source) is layer and (e.source, e.target) not in EXCEPTIONS}
+        below = [other.name for other in LAYERS if other is not layer and other.name in reached]
+        lines.append(f"{layer.name:<11} {layer.says}")
+        for package, shown in names.items():
+            lines += textwrap.wrap(f"{package}/: " + ", ".join(shown), width,
+                                   initial_indent=" " * 12, subsequent_indent=" " * 14,
+                                   break_on_hyphens=False)
+        lines.append(" " * 12 + ("↓ imports " + ", ".join(below) if below
+                                 else "imports no other layer"))
+    lines += ["", "up a layer (function level), to be removed:"]
+    lines += [f"  {source} -> {target}: {why}" for (source, target), why in EXCEPTIONS.items()]
+    return "\n".join(lines) + "\n"
+
+
+DOCS = ROOT / "docs" / "developers.md"
+BEGIN, END = "<!-- layers: begin -->", "<!-- layers: end -->"
+
+
+def docs_picture(path: Path = DOCS) -> str:
+    """The text between the layer markers of the developer guide, inside its fence."""
+    text = path.read_text(encoding="utf-8")
+    body = text[text.index(BEGIN) + len(BEGIN):text.index(END)].strip("\n").splitlines()
+    return "\n".join(body[1:-1]) + "\n"
+
+
+def write_docs_picture(path: Path = DOCS) -> None:
+    """Write :func:`picture` between the layer markers of the developer guide."""
+    head, rest = path.read_text(encoding="utf-8").split(BEGIN, 1)
+    tail = rest.split(END, 1)[1]
+    path.write_text(f"{head}{BEGIN}\n```text\n{picture()}```\n{END}{tail}", encoding="utf-8")
 
 
 def _print_cycles(title: str, all_edges: list[Edge], kinds: tuple[str, ...]) -> None:
@@ -214,16 +328,28 @@ def _print_cycles(title: str, all_edges: list[Edge], kinds: tuple[str, ...]) -> 
                 print(f"    {edge.source} -> {edge.target} ({edge.kind}, line {edge.line})")
 
 
-def main() -> int:
-    """Print the cycles and the broken layer rules; exit status 1 if there are any."""
+def main(argv: list[str] | None = None) -> int:
+    """Print the cycles and the imports up a layer; exit status 1 if there are any besides
+    :data:`EXCEPTIONS`. ``--picture`` prints :func:`picture`; ``--write-docs`` writes it into
+    the developer guide."""
+    argv = sys.argv[1:] if argv is None else argv
+    if "--picture" in argv:
+        print(picture(), end="")
+        return 0
+    if "--write-docs" in argv:
+        write_docs_picture()
+        return 0
     all_edges = edges()
     _print_cycles("cycles at import time", all_edges, ("module",))
     _print_cycles("cycles with function-level imports", all_edges, ("module", "function"))
-    breaks = layer_breaks(all_edges)
-    print(f"imports leaving the core: {len(breaks)}")
-    for edge in breaks:
-        print(f"  {edge.source} -> {edge.target} ({edge.kind}, line {edge.line})")
-    return int(bool(breaks or cycles(graph(all_edges, KINDS[:2]))))
+    up = upward(all_edges)
+    print(f"imports up a layer: {len(up)}")
+    for edge in up:
+        known = "  (known: EXCEPTIONS)" if (edge.source, edge.target) in EXCEPTIONS else ""
+        print(f"  {edge.source} -> {edge.target} ({edge.kind}, line {edge.line}){known}")
+    unknown = [e for e in up if (e.source, e.target) not in EXCEPTIONS]
+    rest = [e for e in all_edges if (e.source, e.target) not in EXCEPTIONS]
+    return int(bool(unknown or cycles(graph(rest, KINDS[:2]))))
 
 
 if __name__ == "__main__":

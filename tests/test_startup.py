@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.import_graph import module_files
+
 ROOT = Path(__file__).resolve().parents[1]
 HEAVY = ("pandas", "pyarrow", "matplotlib", "dask", "distributed")
 """The harness's analysis and cluster libraries: a solver user must not pay for them."""
@@ -70,16 +72,9 @@ print("ok")
 
 
 def _modules() -> list[str]:
-    names = []
-    for package in ("testbed", "solvers"):
-        for path in sorted((ROOT / package).rglob("*.py")):
-            parts = list(path.relative_to(ROOT).with_suffix("").parts)
-            if parts[-1] == "__main__":
-                continue
-            if parts[-1] == "__init__":
-                parts = parts[:-1]
-            names.append(".".join(parts))
-    return names
+    """Every module of ``testbed/`` and ``solvers/`` but ``testbed.__main__`` (which runs the
+    command line: :func:`test_the_command_line_runs_under_python_OO`)."""
+    return [name for name in module_files() if not name.endswith(".__main__")]
 
 
 def test_every_module_imports_under_python_OO():
