@@ -65,21 +65,17 @@ def _imports(tree: ast.AST) -> Iterator[tuple[ast.Import | ast.ImportFrom, str]]
     stack: list[tuple[ast.AST, str]] = [(tree, "module")]
     while stack:
         node, kind = stack.pop()
-        for child in ast.iter_child_nodes(node):
-            if isinstance(child, (ast.Import, ast.ImportFrom)):
-                yield child, kind
-                continue
-            child_kind = kind
-            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)) \
-                    and kind == "module":
-                child_kind = "function"
-            if isinstance(child, ast.If) and _is_type_checking(child.test):
-                for sub in child.body:
-                    stack.append((sub, "typing"))
-                for sub in child.orelse:
-                    stack.append((sub, child_kind))
-                continue
-            stack.append((child, child_kind))
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            yield node, kind
+            continue
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)) \
+                and kind == "module":
+            kind = "function"
+        if isinstance(node, ast.If) and _is_type_checking(node.test):
+            stack += [(sub, "typing") for sub in node.body]
+            stack += [(sub, kind) for sub in node.orelse]
+            continue
+        stack += [(child, kind) for child in ast.iter_child_nodes(node)]
 
 
 def _resolve(module: str, is_package: bool, node: ast.ImportFrom) -> str:
