@@ -1,4 +1,5 @@
-"""Crash-safe run directories: atomic writes, the run lock, shard parts that can be checked.
+"""Crash-safe run directories: the run lock, shard parts that can be checked, the metadata
+(written atomically by :mod:`testbed.files`).
 
 A run directory ``DIR`` holds
 
