@@ -37,6 +37,10 @@ class RobotModelError(TestbedError, ValueError):
     """A robot cannot be loaded: unknown name, bad URDF, no serial chain, unsupported joint."""
 
 
+class RobotIdentityError(RobotModelError):
+    """Two robots of a config cannot be told apart, or a run's robot record does not match."""
+
+
 class SolverError(TestbedError, ValueError):
     """Unknown solver, unknown, ill-typed or out-of-bounds option, or a robot the solver cannot
     handle."""

@@ -4,6 +4,8 @@ developer guide's picture of the layers as the code has it (:mod:`tests.import_g
 
 from __future__ import annotations
 
+import ast
+
 from tests import import_graph as ig
 
 
@@ -80,3 +82,25 @@ def test_the_graph_reads_imports_as_python_runs_them(tmp_path):
 def test_the_developer_guide_shows_the_layers_as_the_code_has_them():
     assert ig.docs_picture() == ig.picture(), \
         "the layers changed: python -m tests.import_graph --write-docs rewrites the picture"
+
+
+ERRORS_ELSEWHERE = {
+    "testbed.executors": {"WorkersLost", "ShardCrashed"},
+    "testbed.shard_run": {"ForeignShardError"},
+}
+"""Public error classes defined outside :mod:`testbed.errors` (to be moved there)."""
+
+
+def test_error_classes_are_defined_in_testbed_errors():
+    """Every public exception class is in ``testbed/errors.py`` (a private one that only
+    carries control flow inside a module, such as ``_DeadlineReached``, may stay)."""
+    found: dict[str, set[str]] = {}
+    for module, path in ig.module_files().items():
+        if module == "testbed.errors":
+            continue
+        for node in ast.parse(path.read_text(encoding="utf-8")).body:
+            bases = {getattr(b, "id", getattr(b, "attr", "")) for b in getattr(node, "bases", ())}
+            if isinstance(node, ast.ClassDef) and not node.name.startswith("_") and any(
+                    b.endswith(("Error", "Exception", "Interrupt")) for b in bases):
+                found.setdefault(module, set()).add(node.name)
+    assert found == ERRORS_ELSEWHERE

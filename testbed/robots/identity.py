@@ -28,7 +28,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from testbed.errors import RobotModelError
+from testbed.errors import RobotIdentityError, RobotModelError
 from testbed.robots.catalog import ENTRIES
 from testbed.robots.chain import extract_chain
 from testbed.robots.model import Robot
@@ -36,10 +36,6 @@ from testbed.robots.model import Robot
 ROBOTS_DIR = "robots"
 """Folder of a run directory holding the copy of every robot's URDF file."""
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
-
-
-class RobotIdentityError(RobotModelError):
-    """Two robots of a config cannot be told apart, or a run's robot record does not match."""
 
 
 @dataclass(frozen=True)
