@@ -29,16 +29,12 @@ from typing import Any, NamedTuple, NoReturn
 import numpy as np
 
 from testbed import __version__
-from testbed.errors import RunDataError, SolverError, TestbedError
+from testbed.errors import RunDataError, SolverError, TestbedError, UsageError
 from testbed.suggest import did_you_mean
 
 DESCRIPTION = "The ik-testbed command line: a comparative inverse-kinematics testbed."
 MAX_COUNT = 1_000_000
 """Largest count of targets a command accepts (the config bound, testbed.config.MAX_TARGETS)."""
-
-
-class UsageError(TestbedError, ValueError):
-    """A command-line argument is malformed (exit code 2)."""
 
 
 def _count(n: int, noun: str) -> str:
@@ -209,8 +205,8 @@ def _run_dir(path: str, argument: str = "RUN_DIR") -> Path:
 
 def _run_robot(run_dir: str | Path, robot_id: str) -> Any:
     """The robot ``robot_id`` of a run, rebuilt from the URDF copy the run stored."""
+    from testbed.journal import read_metadata
     from testbed.reverify import run_robots
-    from testbed.shards import read_metadata
 
     robots, _ = run_robots(run_dir, read_metadata(Path(run_dir)), {robot_id})
     return robots[robot_id]
