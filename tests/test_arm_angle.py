@@ -278,7 +278,11 @@ def test_kernel_cache_is_refreshed_when_any_kernel_source_changes(tmp_path):
             for k in range(3)]
     package = Path(jit.__file__).parent
     for name in jit.KERNEL_SOURCES:
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(package / name, tmp_path / name)
+    with_kernels = {str(p.relative_to(package)) for p in package.rglob("*.py")
+                    if "@kernel" in p.read_text()}
+    assert with_kernels <= set(jit.KERNEL_SOURCES)  # every file with kernels is tracked
     assert jit.refresh_stale_cache(tmp_path, fake)  # first import: no record yet
     assert flushed == [0, 1, 2]
     assert not jit.refresh_stale_cache(tmp_path, fake)  # unchanged sources: cache kept

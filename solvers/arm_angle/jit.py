@@ -45,7 +45,8 @@ from numba.core import types
 from numba.core.registry import CPUDispatcher
 
 KERNEL_SOURCES = ("jit.py", "linalg.py", "closed_form.py", "intervals.py", "refine.py",
-                  "kernels.py", "tracking.py", "online.py")
+                  "kernels.py", "tracking/boxes.py", "tracking/smoothing.py",
+                  "tracking/reachable.py", "online.py")
 KERNELS: list[Any] = []
 """Every dispatcher made by :func:`kernel` (and :func:`register`)."""
 

@@ -9,7 +9,7 @@ One step from the previous answer ``p`` (the seed before the first target) to ta
 ----------------------------------------------------------------------------------------------
 Steps are L∞ joint distances (:func:`tracking.joint_step`); ``m`` is the smallest step from
 ``p`` to any within-limits solution of ``T`` over all 8 branches and every ψ (exact box sets,
-:mod:`solvers.arm_angle.tracking`); the tie bound is ``R = (1 + ε) m + δ`` with ``ε =
+:mod:`solvers.arm_angle.tracking.boxes`); the tie bound is ``R = (1 + ε) m + δ`` with ``ε =
 tie_relative`` and ``δ = tie_tolerance × s̄``, ``s̄`` the recent step size of the path (an
 exponential average of the steps taken, each counted at most 4 s̄; never below
 :data:`DELTA_FLOOR`).
@@ -91,14 +91,11 @@ from solvers.arm_angle.kernels import (
     refine,
     solve_one,
 )
-from solvers.arm_angle.tracking import (
-    _arc_holds,
+from solvers.arm_angle.tracking.boxes import (
     _box_feasible,
     _branch_signs,
-    _flip_possible,
     _set_end_trig,
-    _signs_of,
-    _singular_holds,
+    branch_in_box,
     branch_index,
     joint_step,
     nearest_representatives,
@@ -214,19 +211,7 @@ def _two_feasible(geo, a, ra, b, rb, work, tabs, buf, roots, first, cand):
     from ``first``), or −1."""
     if not box_two(geo, a, ra, b, rb, work):
         return -1
-    c2, c6 = _signs_of(geo, a)
-    for k in range(8):
-        e = (first + k) % 8
-        s2, s4, s6 = _branch_signs(e)
-        if not _flip_possible(geo, a, ra, s2, s6, c2, c6):
-            continue
-        tab = tabs[:TAB_SIZE] if s4 > 0.0 else tabs[TAB_SIZE:]
-        row, n = branch_arcs(tab, work, s2, s6, buf, roots)
-        if n > 0 and _arc_holds(tab, work, s2, s6, buf, row, n, cand):
-            return e
-        if _singular_holds(tab, work, s2, s6, cand):
-            return e
-    return -1
+    return branch_in_box(geo, a, ra, work, tabs, buf, roots, first, cand)
 
 
 @kernel
