@@ -50,7 +50,8 @@ cause lies in the future (a causal tracker cannot see them; the ``global`` mode 
 path). Every answer's step is reported, and a step above ``jump_threshold`` is flagged.
 
 Buffer (one float64 array per tracker): the solver's geometry (GEO_SIZE), its solve state
-(kernels.STATE_SIZE), then the tracker part laid out by the ``K_*`` offsets below.
+(kernels.STATE_SIZE), then the tracker part (:data:`TRACKER`, offsets ``K_*``; a declared
+layout, :mod:`solvers.arm_angle.layout`).
 """
 
 from __future__ import annotations
@@ -91,6 +92,7 @@ from solvers.arm_angle.kernels import (
     refine,
     solve_one,
 )
+from solvers.arm_angle.layout import Layout
 from solvers.arm_angle.tracking.boxes import (
     _box_feasible,
     _branch_signs,
@@ -111,22 +113,26 @@ SCALE_RATE = 0.1  # weight of the newest step in the recent step size s̄
 FUNNEL_SIN = 0.3  # |sin| of a middle joint below which its triple's outer joints are held
 SCALE_CLIP = 4.0  # a step counts in s̄ as at most this many times s̄ (a jump does not inflate δ)
 
-# tracker part of the buffer (offsets from its start)
-K_PREV, K_PREV2, K_COUNT, K_SCALE = 0, 7, 14, 15
-K_EPS, K_DREL, K_JUMP = 16, 17, 18
-K_OUT = 20  # OUT_SIZE floats: what the last step did (O_* below)
-K_PRED = 36  # 7: the prediction
-K_CAND = 43  # 14: candidate joints and scratch
-K_WORK = 57  # GEO_SIZE: the geometry with box limits
-K_TABS = K_WORK + GEO_SIZE  # both elbow branches' ψ-tables
-K_SIZE = K_TABS + 2 * TAB_SIZE
-BUFFER_SIZE = GEO_SIZE + STATE_SIZE + K_SIZE
+# out[] of one step: what it did
+OUT = Layout("online step record", ("PSI", 1), ("S2", 1), ("S4", 1), ("S6", 1), ("STEP", 1),
+             ("MIN_LO", 1), ("MIN_HI", 1), ("SEARCHED", 1), ("JUNCTION", 1), ("HU_KEPT", 1),
+             ("DISCONTINUITY", 1), ("REFINE_STEPS", 1), ("SINGULAR", 1), ("DELTA", 1))
+(O_PSI, O_S2, O_S4, O_S6, O_STEP, O_MIN_LO, O_MIN_HI, O_SEARCHED, O_JUNCTION, O_HU_KEPT,
+ O_DISCONTINUITY, O_REFINE_STEPS, O_SINGULAR, O_DELTA) = OUT.offsets
+OUT_SIZE = OUT.size
 
-# out[] of one step
-O_PSI, O_S2, O_S4, O_S6, O_STEP, O_MIN_LO, O_MIN_HI, O_SEARCHED = 0, 1, 2, 3, 4, 5, 6, 7
-O_JUNCTION, O_HU_KEPT, O_DISCONTINUITY, O_REFINE_STEPS = 8, 9, 10, 11
-O_SINGULAR, O_DELTA = 12, 13
-OUT_SIZE = 16
+# tracker part of the buffer (offsets from its start)
+TRACKER = Layout(
+    "online tracker", ("PREV", 7), ("PREV2", 7),  # the previous answer, the one before it
+    ("COUNT", 1), ("SCALE", 1),  # answers so far (capped), the recent step size s̄
+    ("EPS", 1), ("DREL", 1), ("JUMP", 1),  # options: ε, δ factor, jump threshold
+    ("OUT", OUT_SIZE),  # what the last step did (OUT above)
+    ("PRED", 7), ("CAND", 14),  # the prediction; candidate joints and scratch
+    ("WORK", GEO_SIZE), ("TABS", 2 * TAB_SIZE))  # the geometry with box limits; ψ-tables
+(K_PREV, K_PREV2, K_COUNT, K_SCALE, K_EPS, K_DREL, K_JUMP, K_OUT, K_PRED, K_CAND, K_WORK,
+ K_TABS) = TRACKER.offsets
+K_SIZE = TRACKER.size
+BUFFER_SIZE = GEO_SIZE + STATE_SIZE + K_SIZE
 
 
 @kernel

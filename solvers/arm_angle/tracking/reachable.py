@@ -16,6 +16,7 @@ from solvers.arm_angle.closed_form import (
 )
 from solvers.arm_angle.intervals import branch_arcs, radians
 from solvers.arm_angle.jit import kernel
+from solvers.arm_angle.layout import Layout
 from solvers.arm_angle.tracking.boxes import (
     STEP_RESOLUTION,
     _branch_signs,
@@ -31,12 +32,14 @@ from solvers.arm_angle.tracking.boxes import (
 # A reachable set is, per branch, a list of disjoint ψ intervals (radians, within [−π, π]);
 # row layout: lo, hi, joints at lo (7), joints at hi (7) (a point interval keeps the
 # configuration it was reached with: at an exact singularity that is a member of a family).
-R_LO, R_HI, R_QLO, R_QHI = 0, 1, 2, 9
-R_SIZE = 16
+INTERVAL = Layout("reachable interval", ("LO", 1), ("HI", 1), ("QLO", 7), ("QHI", 7))
+R_LO, R_HI, R_QLO, R_QHI = INTERVAL.offsets
+R_SIZE = INTERVAL.size
 MAX_R = 6  # intervals kept per branch and target (the narrowest are dropped beyond)
 # a piece: branch, lo, hi, point flag, joints (7)
-PC_B, PC_LO, PC_HI, PC_PT, PC_Q = 0, 1, 2, 3, 4
-PC_SIZE = 11
+PIECE = Layout("reachable piece", ("B", 1), ("LO", 1), ("HI", 1), ("PT", 1), ("Q", 7))
+PC_B, PC_LO, PC_HI, PC_PT, PC_Q = PIECE.offsets
+PC_SIZE = PIECE.size
 INTERIOR_PROBES = 3  # interior points of an interval probed besides its ends
 NEAR_SINGULAR = 0.95  # |x| = |cos(q_mid + φ)| above which an interval's least singular point
 #                       is probed too: branch flips happen only there
