@@ -309,6 +309,7 @@ def _feasible_between(geo, a, b, r, work, tabs, buf, roots, first, cand):
     ``first``), or −1."""
     if not box_between(geo, a, b, r, work):
         return -1
+    return branch_in_box(geo, a, r, work, tabs, buf, roots, first, cand)
     a2, a6 = _signs_of(geo, a)
     for k in range(8):
         e = (first + k) % 8
