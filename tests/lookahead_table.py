@@ -97,8 +97,8 @@ def table(lookaheads: list[int]) -> list[str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else "")
-    parser.add_argument("--lookahead", default="16,64,256",
-                        help="comma-separated lookaheads in samples (default 16,64,256)")
+    parser.add_argument("--lookahead", default="16,64,256,1024",
+                        help="comma-separated lookaheads in samples (default 16,64,256,1024)")
     parser.add_argument("--out", default=None, help="write DIR/README.md with the table")
     args = parser.parse_args()
     lookaheads = [int(v) for v in args.lookahead.split(",") if v]

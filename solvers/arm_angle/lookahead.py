@@ -7,11 +7,14 @@ ahead of it. When the next ``L`` targets are known — a planner's short horizon
 buffered by ``L`` samples — the tracker can: each target is tracked by the online step as it
 arrives, but its answer is *committed* (returned, never changed afterwards) only once the
 target ``L`` samples after it has been tracked. While answers are pending, a large step into
-the newest target triggers a repair of the pending window: the reachable sets of
-:func:`tracking.reach_forward` from the last committed answer over the pending targets (exact
-box sets, as in the ``global`` mode's repair, :func:`planning.repair_window_at`) find the
-path whose largest step is smallest (to the repair's bisection), and it replaces the pending
-answers when its largest step is smaller than the step it repairs.
+the newest target triggers a repair of the shortest tail of the pending window that can be
+repaired (:data:`FIRST_WINDOW` samples, ×4 up to every pending answer after the last failed
+one): the reachable sets of :func:`tracking.reach_forward` from the answer before the tail
+over its targets (exact box sets, as in the ``global`` mode's repair,
+:func:`planning.repair_window_at`) find the path whose largest step is smallest (to the
+repair's bisection), and it replaces the tail when its largest step is smaller than the
+tail's. The shortest tail stays nearest the online path (repairing the whole window at once
+steered iiwa14's ``random_sweep_3`` into a later dead end at ``L = 256``).
 
 Trigger (the ``global`` mode's rule, per sample): a step above :data:`planning.BAD_FACTOR` ×
 the median of the recent steps (the last :data:`RECENT` steps), above twice the certified
@@ -62,6 +65,7 @@ from testbed.poses import check_joints, check_pose
 
 RECENT = 256  # steps in the recent median of the trigger
 MEDIAN_EVERY = 32  # pushes between two computations of that median
+FIRST_WINDOW = 64  # samples: the shortest pending tail a repair tries (then ×4 up to all)
 TRIGGER_FRACTION = 0.5  # a step is repaired only above this × jump_threshold
 MAX_LOOKAHEAD = 100_000  # samples: the largest lookahead accepted
 _OK = (K.ST_SOLVED, K.ST_SINGULAR)
@@ -99,8 +103,10 @@ class LookaheadTracker:
         solver: an :class:`~solvers.arm_angle.ArmAngleSolver` (its geometry and options).
         seed: the configuration before the first target (default: mid-range).
         lookahead: samples an answer is held back (default: the solver's ``lookahead``).
-        tie_relative, tie_tolerance, jump_threshold: the online step's options (default: the
-            solver's).
+        tie_relative: ε of the online step (default: the solver's option).
+        tie_tolerance: δ of the online step as a fraction of the recent step size (default:
+            the solver's option).
+        jump_threshold: rad; a committed step above it is flagged (default: the option).
     """
 
     def __init__(self, solver: Any, seed: ArrayLike | None = None, *,
@@ -178,21 +184,31 @@ class LookaheadTracker:
         return [self._commit() for _ in range(len(self._pending))]
 
     def _repair(self) -> None:
-        """Replace the pending window after the last failed sample by the reachable-set path
-        of smallest largest step from the answer before it, if that lowers the window's
-        largest step (module docstring)."""
-        window = list(self._pending)
-        lo = max((i + 1 for i, p in enumerate(window) if p.code not in _OK), default=0)
-        window = window[lo:]
-        if len(window) < 2:
-            return
-        start = self._committed if lo == 0 else self._pending[lo - 1].q
+        """Repair the pending window after the last failed sample (module docstring): the
+        shortest tail of it, of :data:`FIRST_WINDOW` samples ×4 up to the whole, whose
+        reachable-set path lowers its largest step replaces it."""
+        pending = list(self._pending)
+        lo = max((i + 1 for i, p in enumerate(pending) if p.code not in _OK), default=0)
+        length = FIRST_WINDOW
+        while True:
+            first = max(lo, len(pending) - length)
+            if len(pending) - first >= 2 and self._repair_tail(pending, first):
+                return
+            if first == lo:
+                return
+            length *= 4
+
+    def _repair_tail(self, pending: list[_Pending], lo: int) -> bool:
+        """Replace ``pending[lo:]`` by the reachable-set path of smallest largest step from the
+        answer before it, if that lowers their largest step; whether it did."""
+        window = pending[lo:]
+        start = self._committed if lo == 0 else pending[lo - 1].q
         targets = np.ascontiguousarray([p.target for p in window])
         tabs = np.empty((len(window), 2 * K.TAB_SIZE))
         usable = np.zeros(len(window), dtype=np.bool_)
         TR.path_tables(self._geo, targets, tabs, usable, self._scratch.buf, self._scratch.roots)
         if not usable.all():  # solved by the online step, so not expected
-            return
+            return False
         path = np.ascontiguousarray([p.q for p in window])
         info = PL._info_rows(np.asarray([p.out for p in window]),
                              np.asarray([p.code for p in window]))
@@ -202,12 +218,12 @@ class LookaheadTracker:
         radius, _ = PL.repair_window_at(self._geo, tabs, path, info, start, 0, len(window), d,
                                         worst, PL.REPAIR_BUDGET * len(window), self._scratch)
         if not np.isfinite(radius):
-            return
+            return False
         if self.solver.near_srs and not self._refine(window, path):
-            return
+            return False
         steps = PL._steps(self._geo, start, path)
         if float(steps.max()) >= worst:
-            return
+            return False
         for p, row, (psi, branch, singular), step in zip(window, path, info, steps):
             p.q = row.copy()
             p.code = K.ST_SINGULAR if singular else K.ST_SOLVED
@@ -220,6 +236,7 @@ class LookaheadTracker:
         prev2 = window[-2].q if len(window) > 1 else start
         ON.configure(self._sim, window[-1].q, *self._options)
         ON.resume(self._sim, prev2, window[-1].q)
+        return True
 
     def _refine(self, window: list[_Pending], path: NDArray) -> bool:
         """Refine the repaired idealised configurations ``path`` on the true model of a
