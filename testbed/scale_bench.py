@@ -84,17 +84,39 @@ def _high_water_kb(pid: int) -> int | None:
     return None
 
 
-def child_usage(command: list[str], env: dict[str, str] | None = None, period: float = 0.05
-                ) -> tuple[float, float, int, str]:
-    """(wall s, peak RSS MB, exit code, stderr) of one child process and its descendants.
+def _cpu_ticks(pid: int) -> int | None:
+    """User + system CPU time of a process so far, in clock ticks (``/proc/<pid>/stat``
+    fields 14 and 15; None if it is gone)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = stat[stat.rindex(")") + 2:].split()
+    return int(fields[11]) + int(fields[12])
+
+
+def child_run(command: list[str], env: dict[str, str] | None = None, period: float = 0.05
+              ) -> dict[str, Any]:
+    """One child process and its descendants, measured: ``wall_s``, ``peak_rss_mb``,
+    ``cpu_s``, ``code`` (exit code) and ``stderr``.
 
     The peak is the largest ``VmHWM`` (the peak resident set of a process's current program,
     from ``/proc/<pid>/status``) of the child and of every process below it (Dask workers),
     polled every ``period`` s until the child exits. Neither ``RUSAGE_CHILDREN`` (the largest
     child this process ever waited for) nor the ``ru_maxrss`` of ``os.wait4`` (which starts
     from the forking parent's own peak on Linux) is the child's own figure. Without ``/proc``
-    the ``os.wait4`` figure is returned."""
+    the ``os.wait4`` figure is returned.
+
+    ``cpu_s`` is the CPU time (user + system, s) of the child and of every process below it:
+    the larger of the ``os.wait4`` figure (the child and the descendants it waited for) and
+    the sum of the last values polled from ``/proc/<pid>/stat`` of the child and of each
+    process below it (which counts descendants nobody waited for, such as Dask workers; at
+    most ``period`` s of a process's last CPU is missed). Both are at most the true figure.
+    On a shared host it is the figure that does not grow with the other jobs' load, where the
+    wall time does."""
     peaks: dict[int, int] = {}
+    ticks: dict[int, int] = {}
+    hz = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
     with tempfile.TemporaryFile() as err:
         start = time.perf_counter()
         proc = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=err)
@@ -104,6 +126,9 @@ def child_usage(command: list[str], env: dict[str, str] | None = None, period: f
                     value = _high_water_kb(pid)
                     if value is not None:
                         peaks[pid] = max(peaks.get(pid, 0), value)
+                    used = _cpu_ticks(pid)
+                    if used is not None:
+                        ticks[pid] = max(ticks.get(pid, 0), used)
             pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
             if pid:
                 break
@@ -113,36 +138,57 @@ def child_usage(command: list[str], env: dict[str, str] | None = None, period: f
         err.seek(0)
         text = err.read().decode(errors="replace")
     peak_kb = max(peaks.values()) if peaks else usage.ru_maxrss
-    return wall, peak_kb / 1024, proc.returncode, text
+    below = sum(v for p, v in ticks.items() if p != proc.pid) / hz
+    own = usage.ru_utime + usage.ru_stime  # the child and the descendants it waited for
+    cpu = max(own, ticks.get(proc.pid, 0) / hz + below) if ticks else own
+    return {"wall_s": wall, "peak_rss_mb": peak_kb / 1024, "cpu_s": cpu,
+            "code": proc.returncode, "stderr": text}
+
+
+def child_usage(command: list[str], env: dict[str, str] | None = None, period: float = 0.05
+                ) -> tuple[float, float, int, str]:
+    """(wall s, peak RSS MB, exit code, stderr) of one child process and its descendants
+    (:func:`child_run`)."""
+    run = child_run(command, env, period)
+    return run["wall_s"], run["peak_rss_mb"], run["code"], run["stderr"]
 
 
 def _timed_run(args: list[str]) -> dict[str, Any]:
-    """Wall time and peak RSS (MB, :func:`child_usage`) of ``ik-testbed ARGS``."""
+    """Wall time, CPU time (s) and peak RSS (MB) of ``ik-testbed ARGS`` (:func:`child_run`)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    wall, peak, code, err = child_usage([sys.executable, "-m", "testbed", *args], env)
-    if code != 0:
-        raise TestbedError(f"ik-testbed {' '.join(args)} failed: {err[-800:]}")
-    return {"wall_s": wall, "peak_rss_mb": peak}
+    run = child_run([sys.executable, "-m", "testbed", *args], env)
+    if run["code"] != 0:
+        raise TestbedError(f"ik-testbed {' '.join(args)} failed: {run['stderr'][-800:]}")
+    return {"wall_s": run["wall_s"], "peak_rss_mb": run["peak_rss_mb"], "cpu_s": run["cpu_s"]}
 
 
-def bare_arm_angle(n: int) -> float:
-    """Seconds of n bare ``solve`` calls of arm_angle on NERO (same target kind), no harness."""
+def bare_arm_angle_times(n: int) -> tuple[float, float]:
+    """(wall s, CPU s) of n bare ``solve`` calls of arm_angle on NERO (the grid's kind of
+    targets, neutral seed), no harness, in a fresh process (the loop alone is timed)."""
     code = f"""
 import time, numpy as np, solvers
 from testbed import load_robot, random_reachable_targets
 robot = load_robot("nero"); s = solvers.make("arm_angle", robot); s.warmup()
 targets, _ = random_reachable_targets(robot, 20000, 7)
 seed = robot.neutral
-reps = {n} // len(targets)
-start = time.perf_counter()
+reps = max({n} // len(targets), 1)
+start, cpu = time.perf_counter(), time.process_time()
 for _ in range(reps):
     for t in targets:
         s.solve(t, seed)
-print((time.perf_counter() - start) * {n} / (reps * len(targets)))
+scale = {n} / (reps * len(targets))
+print((time.perf_counter() - start) * scale, (time.process_time() - cpu) * scale)
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
-    return float(out.stdout.strip().splitlines()[-1])
+    wall, cpu = out.stdout.strip().splitlines()[-1].split()
+    return float(wall), float(cpu)
+
+
+def bare_arm_angle(n: int) -> float:
+    """Wall seconds of n bare ``solve`` calls of arm_angle on NERO
+    (:func:`bare_arm_angle_times`)."""
+    return bare_arm_angle_times(n)[0]
 
 
 def run_scaling(workers: int = 2, sweep_config: str | None = None, robot: str = "nero",
@@ -207,8 +253,31 @@ def _session_seconds(run_dir: Path) -> tuple[float, float]:
 
 
 def _reader(command: str, run_dir: Path) -> dict[str, Any]:
-    """Wall time and peak RSS (MB) of ``ik-testbed report|verify RUN_DIR``."""
+    """Wall time, CPU time and peak RSS (MB) of ``ik-testbed report|verify RUN_DIR``."""
     return _timed_run([command, str(run_dir)])
+
+
+def default_chunk_size() -> int:
+    """The ``chunk_size`` a grid config without one gets for ``arm_angle`` (the plan's
+    per-solver default, :func:`testbed.plan.default_chunk_size`; the config field's default
+    where the plan has none)."""
+    try:
+        from testbed.plan import default_chunk_size as per_solver
+    except ImportError:
+        from testbed.config import ExperimentConfig
+
+        return int(ExperimentConfig.model_fields["chunk_size"].default)
+    return per_solver(["arm_angle"])
+
+
+def _ceiling_pair(workers: int) -> dict[str, Any]:
+    """:func:`ceiling` twice, one right after the other; the figure is their mean speed-up,
+    capped at ``workers`` (more than N× on N CPUs means the one-process reference was slowed
+    by other jobs)."""
+    pair = [ceiling(workers), ceiling(workers)]
+    speedups = [c["speedup"] for c in pair]
+    return {"runs": pair, "speedup": min(sum(speedups) / 2, float(workers)),
+            "speedups": speedups}
 
 
 def run_grid(sizes: tuple[int, ...] = GRID_SIZES, chunks: tuple[int, ...] = GRID_CHUNKS,
@@ -218,16 +287,18 @@ def run_grid(sizes: tuple[int, ...] = GRID_SIZES, chunks: tuple[int, ...] = GRID
     ``solve`` loop; peak RSS of each run, of ``report`` and ``verify`` on the run of
     ``readers_at`` targets (default: the largest size) with the default chunk size, and
     ``--workers`` against the machine's ceiling (:func:`ceiling`) on that run. Every run is
-    ``ik-testbed run`` in a fresh process (:func:`child_usage`); prints the table and writes
+    ``ik-testbed run`` in a fresh process (:func:`child_run`); prints the table and writes
     ``grid.json`` and ``grid.md`` into ``out``.
 
     Columns: the process's wall time (imports included), the run's own wall time
     (``metadata.json`` → ``wall_seconds``), the solvers' set-up (construction and JIT,
-    ``setup_seconds``), and per target the run's wall time less the set-up over the targets,
-    as µs and as a multiple of the bare loop's time per target."""
-    from testbed.config import ExperimentConfig
-
-    default_chunk = int(ExperimentConfig.model_fields["chunk_size"].default)
+    ``setup_seconds``), per target the run's wall time less the set-up over the targets, as µs
+    and as a multiple of the bare loop's wall time per target; then the process's CPU time
+    and, per target, the CPU time less that of a 1-target run of the same config (the
+    process's fixed cost: imports, kernels loaded, robot model) over the targets, as µs and as
+    a multiple of the bare loop's CPU time per target. On a shared host the CPU ratio is the
+    one that does not move with the other jobs' load."""
+    default_chunk = default_chunk_size()
     readers_at = max(sizes) if readers_at is None else readers_at
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -237,18 +308,29 @@ def run_grid(sizes: tuple[int, ...] = GRID_SIZES, chunks: tuple[int, ...] = GRID
         print(line, flush=True)
         lines.append(line)
 
+    from testbed.bench_rules import format_load, load_average
+
     bare_n = 200_000
-    bare = [bare_arm_angle(bare_n) / bare_n]
+    bare = [bare_arm_angle_times(bare_n)]
     figures: dict[str, Any] = {"default_chunk_size": default_chunk, "workers": workers,
-                               "runs": []}
+                               "runs": [], "load_average": {"before": load_average()}}
     say(f"bare arm_angle solve loop (NERO, neutral seed, {bare_n} solves): "
-        f"{bare[0] * 1e6:.2f} µs per target")
-    say()
-    say("| targets | chunk_size | shards | process wall s | run wall s | set-up s | "
-        "µs per target | × bare | peak RSS MB |")
-    say("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        f"{bare[0][0] / bare_n * 1e6:.2f} µs per target wall, "
+        f"{bare[0][1] / bare_n * 1e6:.2f} µs CPU; {format_load(figures['load_average']['before'])}")
     readers_dir: Path | None = None
     with tempfile.TemporaryDirectory() as tmp:
+        one = Path(tmp) / "grid_1.toml"
+        one.write_text(grid_config(1, None))
+        fixed = _timed_run(["run", str(one), "--out", f"{tmp}/one", "--no-progress"])
+        figures["fixed_process"] = fixed
+        say(f"a 1-target run (the process's fixed cost): {fixed['wall_s']:.1f} s wall, "
+            f"{fixed['cpu_s']:.1f} CPU-s")
+        say()
+        say("| targets | chunk_size | shards | process wall s | run wall s | set-up s | "
+            "µs per target | × bare | process CPU s | CPU µs per target | CPU × bare | "
+            "peak RSS MB |")
+        say("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        bare_wall, bare_cpu = bare[0][0] / bare_n, bare[0][1] / bare_n
         for n in sizes:
             for chunk in sorted({*chunks, default_chunk}):
                 if chunk > n and chunk != default_chunk:
@@ -260,25 +342,29 @@ def run_grid(sizes: tuple[int, ...] = GRID_SIZES, chunks: tuple[int, ...] = GRID
                                     "--no-progress"])
                 wall, setup = _session_seconds(run_dir)
                 per = max(wall - setup, 0.0) / n
+                cpu_per = max(usage["cpu_s"] - fixed["cpu_s"], 0.0) / n
                 row = {"n": n, "chunk_size": chunk, "shards": -(-n // chunk),
                        "default": chunk == default_chunk, **usage, "run_wall_s": wall,
                        "setup_s": setup, "us_per_target": per * 1e6,
-                       "ratio_vs_bare": per / bare[0]}
+                       "ratio_vs_bare": per / bare_wall, "cpu_us_per_target": cpu_per * 1e6,
+                       "cpu_ratio_vs_bare": cpu_per / bare_cpu}
                 figures["runs"].append(row)
                 mark = " (default)" if chunk == default_chunk else ""
                 say(f"| {n} | {chunk}{mark} | {row['shards']} | {usage['wall_s']:.1f} | "
-                    f"{wall:.1f} | {setup:.1f} | {per * 1e6:.2f} | {per / bare[0]:.2f} | "
+                    f"{wall:.1f} | {setup:.1f} | {per * 1e6:.2f} | {per / bare_wall:.2f} | "
+                    f"{usage['cpu_s']:.1f} | {cpu_per * 1e6:.2f} | {cpu_per / bare_cpu:.2f} | "
                     f"{usage['peak_rss_mb']:.0f} |")
                 if n == readers_at and chunk == default_chunk:
                     readers_dir = Path(tmp) / "readers"
                     run_dir.rename(readers_dir)
                 else:
                     shutil.rmtree(run_dir)
-        bare.append(bare_arm_angle(bare_n) / bare_n)
-        figures["bare_us_per_target"] = [b * 1e6 for b in bare]
+        bare.append(bare_arm_angle_times(bare_n))
+        figures["bare_us_per_target"] = [b[0] / bare_n * 1e6 for b in bare]
+        figures["bare_cpu_us_per_target"] = [b[1] / bare_n * 1e6 for b in bare]
         say()
-        say(f"bare solve loop again at the end: {bare[1] * 1e6:.2f} µs per target (ratios "
-            "above use the first figure)")
+        say(f"bare solve loop again at the end: {bare[1][0] / bare_n * 1e6:.2f} µs per target "
+            f"wall, {bare[1][1] / bare_n * 1e6:.2f} µs CPU (ratios above use the first figures)")
         if readers_dir is not None:
             run_row = next(r for r in figures["runs"]
                            if r["n"] == readers_at and r["default"])
@@ -291,22 +377,43 @@ def run_grid(sizes: tuple[int, ...] = GRID_SIZES, chunks: tuple[int, ...] = GRID
                 f"{run_row['peak_rss_mb']:.0f} MB, report {report['peak_rss_mb']:.0f} MB "
                 f"({report['wall_s']:.1f} s), verify {verify['peak_rss_mb']:.0f} MB "
                 f"({verify['wall_s']:.1f} s)")
-            top = ceiling(workers)
-            config = Path(tmp) / f"grid_{readers_at}_{default_chunk}.toml"
-            serial = _timed_run(["run", str(config), "--out", f"{tmp}/serial",
-                                 "--no-progress"])
-            parallel = _timed_run(["run", str(config), "--out", f"{tmp}/parallel",
-                                   "--no-progress", "--workers", str(workers)])
-            speedup = serial["wall_s"] / parallel["wall_s"]
-            figures["workers_run"] = {"ceiling": top, "serial": serial, "workers": parallel,
-                                      "speedup": speedup,
-                                      "of_ceiling": speedup / top["speedup"]}
-            say(f"--workers {workers} on the {readers_at}-target run: serial "
-                f"{serial['wall_s']:.1f} s, --workers {workers} {parallel['wall_s']:.1f} s "
-                f"(peak RSS {parallel['peak_rss_mb']:.0f} MB per process at most): speed-up "
-                f"{speedup:.2f}×; the machine's {workers}-process ceiling {top['speedup']:.2f}× "
-                f"(a CPU-bound loop {top['one_s']:.2f} s alone, {top['many_s']:.2f} s as "
-                f"{workers} processes): {100 * speedup / top['speedup']:.0f} % of it")
+            shutil.rmtree(readers_dir)
+            figures["workers_run"] = _workers_figures(
+                Path(tmp) / f"grid_{readers_at}_{default_chunk}.toml", Path(tmp), workers, say)
+    figures["load_average"]["after"] = load_average()
+    say(format_load(figures["load_average"]["after"]))
     (out / "grid.json").write_text(json.dumps(figures, indent=2))
     (out / "grid.md").write_text("\n".join(lines) + "\n")
     return figures
+
+
+def _workers_figures(config: Path, tmp: Path, workers: int, say: Any) -> dict[str, Any]:
+    """``--workers N`` against serial on ``config``, between two measurements of the
+    machine's ceiling (:func:`_ceiling_pair`, before the serial run and after the parallel
+    one): wall-time speed-up, its share of the mean ceiling, and the CPU time of every
+    process of each run (the parallel run's extra CPU is what the client, the scheduler, the
+    workers' start and the results' transfer cost)."""
+    before = _ceiling_pair(workers)
+    serial = _timed_run(["run", str(config), "--out", f"{tmp}/serial", "--no-progress"])
+    shutil.rmtree(tmp / "serial")
+    parallel = _timed_run(["run", str(config), "--out", f"{tmp}/parallel", "--no-progress",
+                           "--workers", str(workers)])
+    parallel_wall, _ = _session_seconds(tmp / "parallel")
+    shutil.rmtree(tmp / "parallel")
+    after = _ceiling_pair(workers)
+    top = min((before["speedup"] + after["speedup"]) / 2, float(workers))
+    speedup = serial["wall_s"] / parallel["wall_s"]
+    result = {"ceiling_before": before, "ceiling_after": after, "ceiling": top,
+              "serial": serial, "workers": parallel, "parallel_run_wall_s": parallel_wall,
+              "speedup": speedup, "of_ceiling": speedup / top,
+              "cpu_ratio": parallel["cpu_s"] / serial["cpu_s"]}
+    say(f"--workers {workers} on {config.stem}: serial {serial['wall_s']:.1f} s "
+        f"({serial['cpu_s']:.1f} CPU-s), --workers {workers} {parallel['wall_s']:.1f} s "
+        f"({parallel['cpu_s']:.1f} CPU-s over all its processes, {result['cpu_ratio']:.2f}× "
+        f"serial's; peak RSS {parallel['peak_rss_mb']:.0f} MB per process at most): speed-up "
+        f"{speedup:.2f}×; the machine's {workers}-process ceiling {top:.2f}× (a CPU-bound loop "
+        f"alone vs {workers} at once, twice before the serial run: "
+        f"{', '.join(f'{v:.2f}' for v in before['speedups'])}; twice after the parallel one: "
+        f"{', '.join(f'{v:.2f}' for v in after['speedups'])}; capped at {workers}): "
+        f"{100 * speedup / top:.0f} % of it")
+    return result
