@@ -33,7 +33,13 @@ from typing import Any
 
 from testbed.errors import TestbedError
 from testbed.plan import Shard
-from testbed.shard_run import RobotSource, run_shard_part, run_shard_remote
+from testbed.shard_run import (
+    RobotSource,
+    check_local,
+    check_returned,
+    run_shard_local,
+    run_shard_remote,
+)
 
 WORKER_TIMEOUT = 60.0
 """s: how long a Dask run waits with no worker connected (or no scheduler) before it ends
@@ -86,10 +92,13 @@ def check_scheduler(address: str) -> str:
 
 
 class SerialExecutor:
-    """Shards one after the other in this process."""
+    """Shards one after the other in this process; their parts are checked without being
+    decoded again (:func:`testbed.shard_run.check_local`)."""
 
     workers = 1
     description = "serial (this process)"
+    check = staticmethod(check_local)
+    """How the runner checks a result of this executor before saving it."""
 
     def open(self) -> None:
         pass
@@ -101,13 +110,17 @@ class SerialExecutor:
                 run_id: str, config_sha256: str, session: int
                 ) -> Iterator[tuple[Shard, dict[str, Any]]]:
         for shard in todo:
-            yield shard, run_shard_part(config, shard, sources[shard.robot], run_id,
-                                        config_sha256)
+            yield shard, run_shard_local(config, shard, sources[shard.robot], run_id,
+                                         config_sha256)
 
 
 class DaskExecutor:
     """Shards as Dask tasks (module docstring); ``workers`` > 0 starts a ``LocalCluster`` of
-    single-threaded processes, ``scheduler`` joins an existing cluster."""
+    single-threaded processes, ``scheduler`` joins an existing cluster. Every result came from
+    another process and is checked in full (:func:`testbed.shard_run.check_returned`)."""
+
+    check = staticmethod(check_returned)
+    """How the runner checks a result of this executor before saving it."""
 
     def __init__(self, workers: int = 0, scheduler: str | None = None,
                  worker_timeout: float = WORKER_TIMEOUT) -> None:

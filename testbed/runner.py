@@ -56,7 +56,6 @@ from testbed.robots import Robot
 from testbed.robots.identity import RobotIdentityError, robot_record
 from testbed.shard_run import (
     RobotSource,
-    check_returned,
     clock_facts,
     one_thread,
     robot_of,
@@ -389,7 +388,7 @@ def _session(config: ExperimentConfig, target: Path, out_dir: Path, meta: dict[s
             with _Interrupts() as interrupts, one_thread():
                 for shard, result in executor.results(config, todo, sources, run_id,
                                                       config_hash, session):
-                    data, record = check_returned(result, shard, run_id, config_hash)
+                    data, record = executor.check(result, shard, run_id, config_hash)
                     info = result["info"]
                     with interrupts.saving():
                         write_part(target, shard.id, data)

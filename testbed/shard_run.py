@@ -324,48 +324,102 @@ class ForeignShardError(TestbedError):
     """A shard's result came back naming another run or shard (nothing was written)."""
 
 
-def check_returned(result: dict[str, Any], shard: Shard, run_id: str, config_sha256: str
-                   ) -> tuple[bytes, PartRecord]:
-    """(part bytes, record) of a shard's returned result after checking that it is this
-    run's and this shard's: the run id and shard id it names, its bytes against its sha256,
-    the part's footer record, and its rows' shard, robot, mode, repetition, variants and
-    target indices. :class:`ForeignShardError` naming what differs."""
-    import pyarrow.parquet as pq
-
+def _refusal_for(shard: Shard) -> Any:
     def refuse(what: str) -> ForeignShardError:
         return ForeignShardError(f"shard {shard.id}: the result that came back {what}; "
                                  "nothing was written (another run on the same scheduler, "
                                  "or a bug)")
 
+    return refuse
+
+
+def _check_ids(result: dict[str, Any], shard: Shard, run_id: str, refuse: Any
+               ) -> tuple[bytes, PartRecord]:
+    """The result's part bytes and record after checking the run and shard it names and
+    that the record describes this shard's part of that many bytes."""
     if result.get("run_id") != run_id:
         raise refuse(f"belongs to run {str(result.get('run_id'))[:40]!r}, not {run_id!r}")
     if result.get("shard") != shard.id:
         raise refuse(f"is shard {str(result.get('shard'))[:80]!r}")
     data = result["part"]
     record = PartRecord(**result["record"])
-    if record.shard != shard.id or record.bytes != len(data) or \
-            sha256_hex(data) != record.sha256:
+    if record.shard != shard.id or record.bytes != len(data):
+        raise refuse("does not match its own record")
+    return data, record
+
+
+def _check_rows(cols: pa.Table, rows: int, shard: Shard, refuse: Any) -> None:
+    """The rows of a shard's table (columns shard, robot, timing_mode, repetition, variant,
+    index at least) name this shard, its robot, mode and repetition, only its variants, and
+    only targets of its chunk; ``rows``: the row count its record states."""
+    if cols.num_rows != rows:
+        raise refuse(f"has {cols.num_rows} rows where its record says {rows}")
+    if not rows:
+        return
+    expected = {"shard": {shard.id}, "robot": {shard.robot}, "timing_mode": {shard.mode},
+                "repetition": {shard.repetition}}
+    for name, values in expected.items():
+        found = set(cols.column(name).unique().to_pylist())
+        if found != values:
+            raise refuse(f"has rows of {name} {sorted(map(str, found))[:3]}")
+    variants = set(cols.column("variant").unique().to_pylist())
+    if not variants <= set(shard.variants):
+        raise refuse(f"has rows of variants {sorted(variants - set(shard.variants))[:3]}")
+    index = cols.column("index").to_numpy()
+    chunk = index[index >= 0]
+    if shard.stop >= 0 and chunk.size and (chunk.min() < shard.start
+                                           or chunk.max() >= shard.stop):
+        raise refuse("has targets outside its chunk")
+
+
+ROW_CHECK_COLUMNS = ("shard", "robot", "timing_mode", "repetition", "variant", "index")
+"""Columns of a part whose values :func:`check_returned` and :func:`check_local` check."""
+
+
+def check_returned(result: dict[str, Any], shard: Shard, run_id: str, config_sha256: str
+                   ) -> tuple[bytes, PartRecord]:
+    """(part bytes, record) of a shard's result returned by another process (a Dask worker)
+    after checking that it is this run's and this shard's: the run id and shard id it names,
+    its bytes against its sha256, the part's footer record, and its rows' shard, robot,
+    mode, repetition, variants and target indices (read back from the Parquet bytes).
+    :class:`ForeignShardError` naming what differs."""
+    import pyarrow.parquet as pq
+
+    refuse = _refusal_for(shard)
+    data, record = _check_ids(result, shard, run_id, refuse)
+    if sha256_hex(data) != record.sha256:
         raise refuse("does not match its own checksum")
     handle = pq.ParquetFile(io.BytesIO(data))
     about = json.loads((handle.schema_arrow.metadata or {}).get(PART_KEY, b"{}"))
     if (about.get("run_id"), about.get("shard"), about.get("config_sha256")) != \
             (run_id, shard.id, config_sha256) or about.get("rows") != record.rows:
         raise refuse("holds a part of another run, shard or config")
-    cols = handle.read(columns=["shard", "robot", "timing_mode", "repetition", "variant",
-                                "index"])
-    if record.rows:
-        expected = {"shard": {shard.id}, "robot": {shard.robot}, "timing_mode": {shard.mode},
-                    "repetition": {shard.repetition}}
-        for name, values in expected.items():
-            found = set(cols.column(name).unique().to_pylist())
-            if found != values:
-                raise refuse(f"has rows of {name} {sorted(map(str, found))[:3]}")
-        variants = set(cols.column("variant").unique().to_pylist())
-        if not variants <= set(shard.variants):
-            raise refuse(f"has rows of variants {sorted(variants - set(shard.variants))[:3]}")
-        index = cols.column("index").to_numpy()
-        chunk = index[index >= 0]
-        if shard.stop >= 0 and chunk.size and (chunk.min() < shard.start
-                                               or chunk.max() >= shard.stop):
-            raise refuse("has targets outside its chunk")
+    _check_rows(handle.read(columns=list(ROW_CHECK_COLUMNS)), record.rows, shard, refuse)
+    return data, record
+
+
+def run_shard_local(config: ExperimentConfig, shard: Shard, source: RobotSource, run_id: str,
+                    config_sha256: str) -> dict[str, Any]:
+    """:func:`run_shard_part` for a shard run in the process that saves it: the same result,
+    plus the Arrow ``table`` the part was encoded from (for :func:`check_local`)."""
+    table, info = run_shard(config, shard, source)
+    data, record = encode_part(table, run_id, shard.id, config_sha256)
+    return {"run_id": run_id, "shard": shard.id, "part": data, "record": asdict(record),
+            "info": info, "table": table}
+
+
+def check_local(result: dict[str, Any], shard: Shard, run_id: str, config_sha256: str
+                ) -> tuple[bytes, PartRecord]:
+    """(part bytes, record) of a shard encoded in this process (:func:`run_shard_local`),
+    checked as :func:`check_returned` checks a returned one but without decoding the Parquet
+    bytes again: the record's sha256 and size are those :func:`testbed.shards.encode_part`
+    computed from the very bytes that are written (nothing crossed a process or a network
+    since), the footer names this run, shard and config because ``encode_part`` was given
+    them, and the rows are checked on the Arrow table the bytes were encoded from. The part
+    file is not read back either: ``--resume`` checks every part on disk against its journal
+    record (:mod:`testbed.integrity`)."""
+    refuse = _refusal_for(shard)
+    data, record = _check_ids(result, shard, run_id, refuse)
+    table = result["table"]
+    _check_rows(table.select(list(ROW_CHECK_COLUMNS)), record.rows, shard, refuse)
     return data, record
