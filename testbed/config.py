@@ -244,8 +244,10 @@ class ExperimentConfig(_Strict):
         default_factory=lambda: ["blocked"], min_length=1, max_length=2,
         description="timing modes: blocked (a variant's solves back to back, warm) and/or "
         "interleaved (variants take turns per target: the cache-cold latency a planner sees)")
-    chunk_size: int = Field(1000, ge=1, le=MAX_TARGETS, description="targets per shard (the "
-                            "unit of work that is saved, resumed and distributed)")
+    chunk_size: int | None = Field(None, ge=1, le=MAX_TARGETS, description="targets per "
+                                   "shard (the unit of work that is saved, resumed and "
+                                   "distributed); unset: each solver's default, about 2 s "
+                                   "of solves per shard (testbed.plan.default_chunk_size)")
     seed: int = Field(0, ge=0, le=2**63 - 1, description="base seed of every task's targets")
     baseline: str | None = Field(None, description="variant the speed ratios divide by")
 

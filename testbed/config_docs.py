@@ -18,7 +18,7 @@ time_budget = 0.05               # s per solve, a deadline for every solver that
 repetitions = 3
 resample = false                 # repetitions time the same targets again
 timing = ["blocked", "interleaved"]
-chunk_size = 1000                # targets per shard (saved / resumed / distributed unit)
+chunk_size = 1000                # targets per shard (unset: each solver's default)
 seed = 2026
 baseline = "dls[restarts=0]"     # a variant (a list of options names each)
 

@@ -26,7 +26,7 @@ robots = ["nero"]               # built-in names (ik-testbed list) or URDF file 
 # repetitions = 1               # times every task is run
 # resample = false              # repetitions draw new targets (true) or reuse them (false)
 # timing = ["blocked"]          # and/or "interleaved" (solvers take turns per target)
-# chunk_size = 1000             # targets per shard (the unit saved, resumed and distributed)
+# chunk_size = 1000             # targets per shard (unset: each solver's default, ~2 s)
 # seed = 0                      # base seed of every task's targets
 # baseline = "pinocchio_dls"    # the variant speed ratios divide by
 

@@ -20,6 +20,7 @@ from typing import Any
 
 from testbed.plan import (
     Shard,
+    chunk_size_of,
     estimate_seconds,
     format_seconds,
     plan_shards,
@@ -70,6 +71,21 @@ def calibrate(config: Any, shards: list[Shard], count: int = CALIBRATION_TARGETS
     return rates, setup
 
 
+def chunk_line(config: Any, plan: list[Shard]) -> str:
+    """One line: the targets per shard of every variant (and of the interleaved shards), and
+    whether they come from the config's ``chunk_size`` or the solvers' defaults
+    (:func:`testbed.plan.chunk_size_of`)."""
+    sizes: dict[str, int] = {}
+    for shard in plan:
+        name = shard.variants[0] if len(shard.variants) == 1 and shard.mode == "blocked" \
+            else "interleaved (" + ", ".join(shard.variants) + ")"
+        sizes.setdefault(name[:80], chunk_size_of(config, shard.variants)[0])
+    source = chunk_size_of(config, [])[1]
+    how = "the config's chunk_size" if source == "config" else \
+        "each solver's default (testbed.plan.default_chunk_size: ~2 s per shard)"
+    return f"targets per shard ({how}): " + ", ".join(f"{v} {n}" for v, n in sizes.items())
+
+
 def dry_run(config: Any, out_dir: Path, *, resume: bool = False, workers: int = 0,
             robots: list[str] | None = None, variants: list[str] | None = None,
             tasks: list[str] | None = None) -> str:
@@ -85,8 +101,8 @@ def dry_run(config: Any, out_dir: Path, *, resume: bool = False, workers: int = 
     todo = [s for s in plan if s.id not in done]
     kinds = {t: spec.kind for t, spec in enumerate(config.tasks)}
     lines = [f"dry run of {config.name!r} into {out_dir} (nothing is written): "
-             f"{len(plan)} shards (chunk_size {config.chunk_size}), "
-             f"{sum(s.solves for s in plan)} solves"]
+             f"{len(plan)} shards, {sum(s.solves for s in plan)} solves",
+             chunk_line(config, plan)]
     if resume:
         lines.append(f"--resume: {len(done)} shards already saved there, {len(todo)} to run")
     if not todo:

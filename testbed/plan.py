@@ -11,6 +11,15 @@ repetition when ``resample``, and the chunk's target indices): :func:`task_seed`
 The same plan gives the progress bar's remaining time and ``ik-testbed run --dry-run``'s
 estimate (:func:`estimate_seconds`): solves per shard times each variant's seconds per solve
 (measured on the finished shards during a run, or by a short calibration beforehand).
+
+Chunk sizes: a config's ``chunk_size`` applies to every variant. Without one, each variant
+gets its solver's default (:func:`default_chunk_size`): the targets that take about
+:data:`SHARD_SECONDS` at the solver's measured seconds per solve (:data:`SOLVE_SECONDS`, at most
+the config's ``time_budget``) plus the harness's own cost per target
+(:data:`HARNESS_SECONDS`), rounded down to 1, 2 or 5 × 10^k and kept within
+:data:`MIN_DEFAULT_CHUNK`-:data:`MAX_DEFAULT_CHUNK`; an interleaved shard (every variant in
+turn) sums its variants' seconds. Shards of variants with different chunk sizes are ordered
+by their first target, so an interrupted run still holds the first targets of every variant.
 """
 
 from __future__ import annotations
@@ -25,6 +34,70 @@ import numpy as np
 from testbed.errors import TestbedError
 from testbed.shards import safe_id
 from testbed.tasks import task_kind
+
+SHARD_SECONDS = 2.0
+"""s: what a shard of the default chunk size takes at most at its solver's
+:data:`SOLVE_SECONDS` (about 0.5-2 s: the rates are 95th percentiles, the chunk is rounded
+down). Long enough that a shard's fixed cost (a part encoded and written, a journal line,
+the host's load: ~10-20 ms) is a few per cent of it; short enough that a Ctrl-C loses little,
+the progress bar moves and the shards spread over workers."""
+HARNESS_SECONDS = 15e-6
+"""s per target the harness adds to a solve (timing, batched verification, the trial table,
+the Parquet part): ``ik-testbed bench --grid``, 10⁶ arm_angle targets at 10 000 per shard."""
+MIN_DEFAULT_CHUNK = 10
+"""Fewest targets of a default chunk (a solver slower than :data:`SHARD_SECONDS` / 10)."""
+MAX_DEFAULT_CHUNK = 20_000
+"""Most targets of a default chunk: memory (a run's peak RSS grows ~3 kB per target of its
+shard: ~0.4 GB at 20 000, ``docs/runs.md`` "Scale"), not time, bounds the fastest solvers."""
+SOLVE_SECONDS: dict[str, float] = {
+    "arm_angle": 13e-6, "arm_angle_fixed": 100e-6, "arm_angle_grid": 700e-6,
+    "pinocchio_dls": 51e-3, "mink": 51e-3, "trac_ik": 7.0e-3, "eaik": 460e-6,
+    "ik_geo": 700e-6, "rtb_lm": 2.6e-3, "rtb_nr": 18e-3, "rtb_gn": 15e-3, "ikpy": 55e-3,
+    "pybullet": 55e-3, "pink": 36e-3, "drake": 16e-3,
+}
+"""s per solve of each built-in solver for the default chunk sizes: the 95th percentile of its
+blocked solves in ``results/random_poses/summary.csv`` (30 000 targets per robot, time budget
+50 ms, the larger of NERO's and iiwa14's, over the variants of the committed config; the
+arm-angle baselines from ``experiments/hu2020_arc.toml``'s run, ``results/hu2020``). A solver
+not listed (a plugin) is taken to use its whole ``time_budget``."""
+
+
+def solve_seconds(solver: str, time_budget: float | None = None) -> float:
+    """Seconds per solve :func:`default_chunk_size` plans ``solver`` with: its
+    :data:`SOLVE_SECONDS`, at most ``time_budget`` (s); an unlisted solver: ``time_budget``
+    (0.05 s without one)."""
+    budget = 0.05 if time_budget is None else float(time_budget)
+    return min(SOLVE_SECONDS.get(solver, budget), budget)
+
+
+def default_chunk_size(solvers: Iterable[str], time_budget: float | None = None) -> int:
+    """Targets of a default chunk for a shard that runs ``solvers`` (names; several for an
+    interleaved shard) with ``time_budget`` (s): :data:`SHARD_SECONDS` over the sum of their
+    :func:`solve_seconds` plus :data:`HARNESS_SECONDS` each, rounded down to 1, 2 or 5 × 10^k,
+    within :data:`MIN_DEFAULT_CHUNK`-:data:`MAX_DEFAULT_CHUNK` (module docstring)."""
+    names = list(solvers)
+    per_target = sum(solve_seconds(n, time_budget) + HARNESS_SECONDS for n in names)
+    raw = SHARD_SECONDS / per_target if per_target > 0 else float(MAX_DEFAULT_CHUNK)
+    if raw >= MAX_DEFAULT_CHUNK:
+        return MAX_DEFAULT_CHUNK
+    power = 10 ** int(np.floor(np.log10(max(raw, 1.0))))
+    nice = max(m * power for m in (1, 2, 5) if m * power <= raw) if raw >= 1 else 1
+    return int(min(max(nice, MIN_DEFAULT_CHUNK), MAX_DEFAULT_CHUNK))
+
+
+def chunk_size_of(config: Any, variants: Iterable[str]) -> tuple[int, str]:
+    """(targets per shard of a shard running ``variants``, where the figure comes from:
+    ``"config"`` when the config sets ``chunk_size``, else ``"default"``,
+    :func:`default_chunk_size` of the variants' solvers)."""
+    if config.chunk_size is not None:
+        return int(config.chunk_size), "config"
+    solver_of = {v: s for v, s, _ in config.variants()}
+    return default_chunk_size([solver_of[v] for v in variants], config.time_budget), "default"
+
+
+def chunk_sizes(config: Any) -> dict[str, int]:
+    """Targets per blocked shard of every variant of ``config`` (:func:`chunk_size_of`)."""
+    return {v: chunk_size_of(config, [v])[0] for v, _, _ in config.variants()}
 
 
 def task_seed(base: int, robot: str, task: str, repetition: int = 0) -> int:
@@ -104,10 +177,12 @@ def plan_shards(config: Any, robots: list[str] | None = None,
                 variants: list[str] | None = None, tasks: list[str] | None = None
                 ) -> list[Shard]:
     """Every shard of ``config`` (limited to the given robots, variants, task names), in the
-    serial run's order: repetition, robot, task, chunk, timing mode, variant (rotated by the
-    repetition), so an interrupted run holds whole repetitions of every robot first. Chunk
-    boundaries come from the task's sizes, so planning needs no model. TestbedError if two
-    shards would have one id (or ids equal but for case)."""
+    serial run's order: repetition, robot, task, chunk (by its first target), timing mode,
+    variant (rotated by the repetition), so an interrupted run holds whole repetitions of every
+    robot first. Chunk boundaries come from the task's sizes and each shard's chunk size
+    (:func:`chunk_size_of`: the config's ``chunk_size``, else the variants' default), so
+    planning needs no model. TestbedError if two shards would have one id (or ids equal but
+    for case)."""
     robots, variants, tasks = selected(config, robots, variants, tasks)
     shards = []
     for rep in range(config.repetitions):
@@ -118,19 +193,21 @@ def plan_shards(config: Any, robots: list[str] | None = None,
                 if spec.name not in tasks or robot not in config.task_robots(spec):
                     continue
                 plugin = task_kind(spec.kind)
-                for span in plugin.chunks(spec, config.chunk_size):
-                    per = solves_of(spec, span)
-                    for mode in config.timing:
-                        if mode == "interleaved" and plugin.interleavable:
-                            shards.append(Shard(shard_id(robot, spec.name, mode, rep, *span,
-                                                         None), robot, t, mode, rep, *span,
-                                                tuple(order), per * len(order)))
-                            continue
-                        if mode == "interleaved":
-                            continue  # the kind has only the blocked mode (noted in metadata)
-                        for v in order:
-                            shards.append(Shard(shard_id(robot, spec.name, mode, rep, *span, v),
-                                                robot, t, mode, rep, *span, (v,), per))
+                made: list[tuple[tuple[int, int, int], Shard]] = []
+                for m, mode in enumerate(config.timing):
+                    if mode == "interleaved" and not plugin.interleavable:
+                        continue  # the kind has only the blocked mode (noted in metadata)
+                    groups = [(None, tuple(order))] if mode == "interleaved" else \
+                        [(v, (v,)) for v in order]
+                    for rank, (variant, members) in enumerate(groups):
+                        size = chunk_size_of(config, members)[0]
+                        for span in plugin.chunks(spec, size):
+                            made.append(((span[0], m, rank), Shard(
+                                shard_id(robot, spec.name, mode, rep, *span, variant),
+                                robot, t, mode, rep, *span, members,
+                                solves_of(spec, span) * len(members))))
+                made.sort(key=lambda item: item[0])  # by first target, mode, variant order
+                shards += [shard for _, shard in made]
     _check_unique(shards)
     return shards
 

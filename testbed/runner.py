@@ -44,6 +44,8 @@ from testbed.journal import Journal, read_journal
 from testbed.metadata import host_load, system_metadata
 from testbed.plan import (
     Shard,
+    chunk_size_of,
+    chunk_sizes,
     estimate_seconds,
     format_seconds,
     plan_shards,
@@ -240,7 +242,8 @@ def _fresh_meta(config: ExperimentConfig, config_text: str, config_hash: str, ru
         "seed": config.seed, "tolerance": TOLERANCES[config.tolerance].__dict__,
         "time_budget_s": config.time_budget, "repetitions": config.repetitions,
         "resample": config.resample, "timing_modes": config.timing,
-        "chunk_size": config.chunk_size, "baseline": config.baseline,
+        "chunk_size": config.chunk_size, "chunk_sizes": chunk_sizes(config),
+        "chunk_size_source": chunk_size_of(config, [])[1], "baseline": config.baseline,
         "config_resolved": json.loads(config.model_dump_json()),
         "config_json": config.model_dump_json(exclude_unset=True),
         "selection": selection, "modes_not_supported": skipped_modes,
