@@ -11,21 +11,33 @@ compiled candidate pick as they are (:func:`solvers.locked_joint.pick`). One EAI
 per locked value and cached; its ``H``, ``P`` and ``R6T`` do not depend on the locked value and
 are converted once per solver, so a new locked value costs only EAIK's own constructor (about
 as long as one of its solves; measured in ``docs/performance.md``).
+
+Hot path: with ``lock = "seed"`` and no ``time_budget`` (a solve is one closed form, nothing
+to cut short), :meth:`EAIKSolver.solve` calls the locked-joint solve directly once the input
+passes the interface's own fast checks, instead of through the interface's layers (deadline
+bookkeeping, numpy error state, result re-check), which cost as long as EAIK's own solve; any
+other call, and any solve that raises or returns joints that are not finite, goes through
+:meth:`solvers.base.Solver.solve`, so answers and errors are those of the interface, bit for
+bit (``tests/test_eaik_fast_path.py``).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from solvers.arm_angle.geometry import axes_at_zero
-from solvers.base import missing_package, optional_import
+from solvers.base import IKResult, Solver, missing_package, optional_import
 from solvers.locked_joint import LockedJointSolver, LockedOptions, full_offsets
 from testbed.robots import Robot
 
 _eaik, _IMPORT_ERROR = optional_import("eaik.pybindings.EAIK")  # optional extra "peers"
+_NDARRAY, _F64, _POSE_SHAPE = np.ndarray, np.dtype(np.float64), (4, 4)
+_contract_ok: Any = None
+""":func:`solvers.fast_contract.contract_ok`, imported on the first solve."""
 
 
 def eaik_arrays(axes: NDArray, points: NDArray, home: NDArray
@@ -67,9 +79,45 @@ class EAIKSolver(LockedJointSolver):
     def __init__(self, robot: Robot, options: LockedOptions | None = None) -> None:
         super().__init__(robot, options)
         self._arrays = eaik_arrays(self._axes, self._points, self._home)
+        self._neutral = robot.neutral
+        self._seed_shape = (robot.nq,)
 
     def _build(self, value: float) -> Any:
         return _eaik_robot(self._arrays, self._locked, value)
+
+    def solve(self, target: ArrayLike, seed: ArrayLike | None = None, *,
+              time_budget: float | None = None) -> IKResult:
+        """:meth:`solvers.base.Solver.solve` (same contract, answers and errors), with the
+        hot path of the module docstring: a float64 C-contiguous (4, 4) target and (7,) seed
+        that pass the compiled input check (:func:`solvers.fast_contract.contract_ok`, the
+        interface's own fast check), ``lock = "seed"`` and no ``time_budget`` are solved by
+        the locked-joint solve directly. That solve calls no numpy ufunc (Python floats, the
+        library, the compiled pick), so the interface's numpy error state changes nothing
+        there; a solve that raises, or whose joints are not a finite float64 (7,) vector, is
+        solved again by the interface, which contains and reports it."""
+        global _contract_ok
+        seed_q = self._neutral if seed is None else seed
+        if time_budget is not None or self._scan or type(target) is not _NDARRAY or \
+                target.dtype is not _F64 or target.shape != _POSE_SHAPE or \
+                type(seed_q) is not _NDARRAY or seed_q.dtype is not _F64 or \
+                seed_q.shape != self._seed_shape or not target.flags.carray or \
+                not seed_q.flags.carray:
+            return Solver.solve(self, target, seed, time_budget=time_budget)
+        if _contract_ok is None:
+            from solvers.fast_contract import contract_ok
+
+            _contract_ok = contract_ok
+        if not _contract_ok(target, seed_q):
+            return Solver.solve(self, target, seed, time_budget=time_budget)
+        try:
+            result = self._solve(target, seed_q)
+        except Exception:  # contained and reported by the interface
+            return Solver.solve(self, target, seed)
+        q = result.q if type(result) is IKResult else 0
+        if q is None or (type(q) is _NDARRAY and q.dtype is _F64 and q.shape == self._seed_shape
+                         and math.isfinite(sum(q.tolist()))):
+            return result
+        return Solver.solve(self, target, seed)
 
     def _candidates(self, library: Any, target: NDArray[np.float64]
                     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
