@@ -50,16 +50,17 @@ MAX_DEFAULT_CHUNK = 20_000
 """Most targets of a default chunk: memory (a run's peak RSS grows ~3 kB per target of its
 shard: ~0.4 GB at 20 000, ``docs/runs.md`` "Scale"), not time, bounds the fastest solvers."""
 SOLVE_SECONDS: dict[str, float] = {
-    "arm_angle": 13e-6, "arm_angle_fixed": 100e-6, "arm_angle_grid": 700e-6,
+    "arm_angle": 13e-6, "arm_angle_fixed": 44e-6, "arm_angle_grid": 330e-6,
     "pinocchio_dls": 51e-3, "mink": 51e-3, "trac_ik": 7.0e-3, "eaik": 460e-6,
     "ik_geo": 700e-6, "rtb_lm": 2.6e-3, "rtb_nr": 18e-3, "rtb_gn": 15e-3, "ikpy": 55e-3,
     "pybullet": 55e-3, "pink": 36e-3, "drake": 16e-3,
 }
 """s per solve of each built-in solver for the default chunk sizes: the 95th percentile of its
 blocked solves in ``results/random_poses/summary.csv`` (30 000 targets per robot, time budget
-50 ms, the larger of NERO's and iiwa14's, over the variants of the committed config; the
-arm-angle baselines from ``experiments/hu2020_arc.toml``'s run, ``results/hu2020``). A solver
-not listed (a plugin) is taken to use its whole ``time_budget``."""
+50 ms, the larger of NERO's and iiwa14's, over the variants of the committed config); for the
+arm-angle baselines, which that config does not run, the 95th percentile of their solves in
+``results/hu2020/trials.parquet`` (the arc path). A solver not listed (a plugin) is taken to
+use its whole ``time_budget``."""
 
 
 def solve_seconds(solver: str, time_budget: float | None = None) -> float:
