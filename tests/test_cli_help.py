@@ -112,8 +112,9 @@ def test_the_template_names_every_top_level_key():
             continue
         assert re.search(rf"^#? ?{key} = ", text, re.M), key
         commented = re.search(rf"^# {key} = (.+?)\s+#", text, re.M)
-        if commented and key != "baseline":  # baseline: an example name, default None
-            default = field.get_default(call_default_factory=True)
+        default = field.get_default(call_default_factory=True)
+        if commented and default is not None:  # None (baseline, chunk_size): TOML has no
+            # None, so the template shows an example value and says what unset means
             assert tomllib.loads(f"v = {commented.group(1)}")["v"] == default, key
 
 
