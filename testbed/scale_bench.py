@@ -282,7 +282,7 @@ def _ceiling_pair(workers: int) -> dict[str, Any]:
 
 def run_grid(sizes: tuple[int, ...] = GRID_SIZES, chunks: tuple[int, ...] = GRID_CHUNKS,
              workers: int = 2, out: str | Path = "results/scale",
-             readers_at: int | None = None) -> dict[str, Any]:
+             readers_at: int | None = None, readers: bool = True) -> dict[str, Any]:
     """The harness's cost per target across run sizes and chunk sizes, against the bare
     ``solve`` loop; peak RSS of each run, of ``report`` and ``verify`` on the run of
     ``readers_at`` targets (default: the largest size) with the default chunk size, and
@@ -297,7 +297,8 @@ def run_grid(sizes: tuple[int, ...] = GRID_SIZES, chunks: tuple[int, ...] = GRID
     and, per target, the CPU time less that of a 1-target run of the same config (the
     process's fixed cost: imports, kernels loaded, robot model) over the targets, as µs and as
     a multiple of the bare loop's CPU time per target. On a shared host the CPU ratio is the
-    one that does not move with the other jobs' load."""
+    one that does not move with the other jobs' load. ``readers`` False skips ``report`` and
+    ``verify`` (the ``--workers`` runs are still made)."""
     default_chunk = default_chunk_size()
     readers_at = max(sizes) if readers_at is None else readers_at
     out = Path(out)
@@ -368,15 +369,16 @@ def run_grid(sizes: tuple[int, ...] = GRID_SIZES, chunks: tuple[int, ...] = GRID
         if readers_dir is not None:
             run_row = next(r for r in figures["runs"]
                            if r["n"] == readers_at and r["default"])
-            report = _reader("report", readers_dir)
-            verify = _reader("verify", readers_dir)
-            figures["readers"] = {"n": readers_at, "run": run_row["peak_rss_mb"],
-                                  "report": report, "verify": verify}
-            say()
-            say(f"peak RSS on the {readers_at}-target run (chunk_size {default_chunk}): run "
-                f"{run_row['peak_rss_mb']:.0f} MB, report {report['peak_rss_mb']:.0f} MB "
-                f"({report['wall_s']:.1f} s), verify {verify['peak_rss_mb']:.0f} MB "
-                f"({verify['wall_s']:.1f} s)")
+            if readers:
+                report = _reader("report", readers_dir)
+                verify = _reader("verify", readers_dir)
+                figures["readers"] = {"n": readers_at, "run": run_row["peak_rss_mb"],
+                                      "report": report, "verify": verify}
+                say()
+                say(f"peak RSS on the {readers_at}-target run (chunk_size {default_chunk}): "
+                    f"run {run_row['peak_rss_mb']:.0f} MB, report "
+                    f"{report['peak_rss_mb']:.0f} MB ({report['wall_s']:.1f} s), verify "
+                    f"{verify['peak_rss_mb']:.0f} MB ({verify['wall_s']:.1f} s)")
             shutil.rmtree(readers_dir)
             figures["workers_run"] = _workers_figures(
                 Path(tmp) / f"grid_{readers_at}_{default_chunk}.toml", Path(tmp), workers, say)
