@@ -47,7 +47,7 @@ the Parquet part): ``ik-testbed bench --grid``, 10⁶ arm_angle targets at 10 00
 MIN_DEFAULT_CHUNK = 10
 """Fewest targets of a default chunk (a solver slower than :data:`SHARD_SECONDS` / 10)."""
 MAX_DEFAULT_CHUNK = 20_000
-"""Most targets of a default chunk: memory (a run's peak RSS grows ~3 kB per target of its
+"""Most targets of a default chunk: memory (a run's peak RSS grows 1-3 kB per target of its
 shard: ~0.4 GB at 20 000, ``docs/runs.md`` "Scale"), not time, bounds the fastest solvers."""
 SOLVE_SECONDS: dict[str, float] = {
     "arm_angle": 13e-6, "arm_angle_fixed": 44e-6, "arm_angle_grid": 330e-6,
