@@ -8,6 +8,7 @@ import pytest
 from solvers.arm_angle import online
 from solvers.arm_angle.layout import Layout
 from solvers.arm_angle.tracking import reachable
+from testbed.errors import SolverError
 
 DECLARED = [(online.OUT, online, "O_", "OUT_SIZE"), (online.TRACKER, online, "K_", "K_SIZE"),
             (reachable.INTERVAL, reachable, "R_", "R_SIZE"),
@@ -44,5 +45,5 @@ def test_a_drifted_constant_is_caught():
 @pytest.mark.parametrize("fields, match", [((("A", 1), ("A", 2)), "twice"),
                                            ((("A", 0),), "at least one")])
 def test_bad_declarations_are_refused(fields, match):
-    with pytest.raises(ValueError, match=match):
+    with pytest.raises(SolverError, match=match):
         Layout("bad", *fields)

@@ -17,16 +17,20 @@ from __future__ import annotations
 
 from types import ModuleType
 
+from testbed.errors import SolverError
+
 
 class Layout:
-    """A flat buffer of named fields ``(name, size)`` laid out in order (sizes in floats)."""
+    """A flat buffer of named fields ``(name, size)`` laid out in order (sizes in floats); a
+    repeated name or an empty field is a :class:`~testbed.errors.SolverError` (a kernel
+    module's own mistake, raised at its import)."""
 
     def __init__(self, name: str, *fields: tuple[str, int]) -> None:
         names = [field for field, _ in fields]
         if len(set(names)) != len(names):
-            raise ValueError(f"layout {name}: a field name is used twice: {names}")
+            raise SolverError(f"layout {name}: a field name is used twice: {names}")
         if any(size < 1 for _, size in fields):
-            raise ValueError(f"layout {name}: every field needs at least one float: {fields}")
+            raise SolverError(f"layout {name}: every field needs at least one float: {fields}")
         self.name = name
         self.fields = tuple(fields)
         starts, at = [], 0
