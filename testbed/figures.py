@@ -695,18 +695,6 @@ def _first_mode(frame: pd.DataFrame) -> str | None:
     return str(modes[0]) if len(modes) > 1 else None
 
 
-def _by_timing_mode(frame: pd.DataFrame):
-    """((task, mode), rows) per task, split by ``timing_mode`` only where a run has several
-    (e.g. "blocked" and "interleaved": their times are not to be pooled); mode None else."""
-    several = _first_mode(frame) is not None
-    for task, group in frame.groupby("task", sort=False):
-        if not several:
-            yield (task, None), group
-            continue
-        for mode, part in group.groupby(group["timing_mode"].fillna("unknown"), sort=False):
-            yield (task, str(mode)), part
-
-
 FIGURE_KINDS = ("times", "margins", "profile", "profile_ratio", "budget", "trajectory",
                 "self_motion")
 """The figure kinds of :func:`iter_figures`: the stem prefixes of the module docstring."""
@@ -755,8 +743,137 @@ def iter_figures(frame: pd.DataFrame, meta: dict | None = None,
             yield stem, fig
 
 
+def iter_trial_figures(trials: Any, meta: dict | None = None,
+                       kinds: Iterable[str] | None = None, plt: Any = None
+                       ) -> Iterator[tuple[str, Any]]:
+    """:func:`iter_figures` of a run read by batches (a :class:`testbed.results.RunTrials`):
+    the same figures, each drawn from its own rows only (a task's timed rows, one path, one
+    sweep) with only the columns it draws, so memory holds one figure's rows, not the
+    table."""
+    for stem, fig in _draw_rows(_TrialRows(trials), meta, kinds, plt or UnmanagedFigures()):
+        if fig is not None:
+            yield stem, fig
+
+
 def _draw(frame: pd.DataFrame, meta: dict | None, kinds: Iterable[str] | None, plt: Any):
     """(stem, Figure or None) for every figure of :func:`iter_figures`."""
+    return _draw_rows(_FrameRows(frame), meta, kinds, plt)
+
+
+class _FrameRows:
+    """The rows each figure draws, from a trial frame held in memory."""
+
+    def __init__(self, frame: pd.DataFrame) -> None:
+        self.frame = frame
+        self.empty = frame.empty
+
+    def colours(self) -> dict[str, str]:
+        return _frame_colours(self.frame)
+
+    def timed(self) -> tuple[str | None, Iterator[tuple[Any, str | None, pd.DataFrame]]]:
+        """The first timing mode of the timed rows when they have several (else None), and
+        per task (task, its kind if known, its timed rows)."""
+        frame = self.frame
+        timed = frame[frame["task_kind"].isin(_TIMED_KINDS)]
+        if "time_ns" in timed:
+            timed = timed[timed["time_ns"].notna()]
+        return _first_mode(timed), ((task, None, group)
+                                    for task, group in timed.groupby("task", sort=False))
+
+    def paths(self) -> Iterator[tuple[tuple[Any, Any], pd.DataFrame]]:
+        """((robot, task), rows) of every joint path (one timing mode's, when several)."""
+        frame = self.frame
+        if "q" not in frame:
+            return iter(())
+        paths = frame[frame["task_kind"] == "trajectory"]
+        if _first_mode(paths) is not None:  # the joint paths of one timing mode
+            paths = paths[paths["timing_mode"] == _first_mode(paths)]
+        return iter(paths.groupby(["robot", "task"], sort=False))
+
+    def sweeps(self) -> Iterator[tuple[tuple[Any, Any, Any], pd.DataFrame]]:
+        """((robot, task, variant), rows) of every solved null-space sweep."""
+        frame = self.frame
+        sweeps = frame[(frame["task_kind"] == "self_motion") & (frame["status"] == "solved")]
+        if "psi" not in sweeps:
+            return iter(())
+        return iter(sweeps.groupby(["robot", "task", "variant"], sort=False))
+
+
+TIMED_COLUMNS = ["robot", "variant", "repetition", "index", "time_ns", "verified", "margin"]
+"""The trial columns of the time, margin, profile and budget figures."""
+PATH_COLUMNS = ["robot", "variant", "repetition", "index", "q", "step_jump", "reference_step",
+                "reachability", "verified", "jump_exceeds", "claimed_discontinuity"]
+"""The trial columns of a trajectory figure."""
+SWEEP_COLUMNS = ["index", "psi", "position_error", "rotation_error"]
+"""The trial columns of a self-motion figure."""
+
+
+class _TrialRows:
+    """The rows each figure draws, read from a run by batches (:class:`testbed.results.
+    RunTrials`): per figure only its rows and :data:`TIMED_COLUMNS`, :data:`PATH_COLUMNS`
+    or :data:`SWEEP_COLUMNS`."""
+
+    def __init__(self, trials: Any) -> None:
+        self.trials = trials
+        self.empty = len(trials) == 0
+
+    def colours(self) -> dict[str, str]:
+        return variant_colours(self.trials.solvers)
+
+    def timed(self) -> tuple[str | None, Iterator[tuple[Any, str | None, pd.DataFrame]]]:
+        import pyarrow as pa
+        import pyarrow.compute as pc
+
+        trials = self.trials
+        several = len(trials.timed_modes) > 1
+
+        def where(table):
+            return pc.fill_null(pc.and_(pc.is_in(table.column("task_kind"),
+                                                 pa.array(_TIMED_KINDS)),
+                                        pc.is_valid(table.column("time_ns"))), False)
+
+        def parts():
+            for task in trials.timed_tasks:
+                groups = trials.groups_where(task=task)
+                kinds = set().union(*(trials.kinds[g] for g in groups))
+                kind = next(iter(kinds)) if len(kinds) == 1 else None
+                columns = TIMED_COLUMNS + (["timing_mode"] if several else []) + \
+                    (["task_kind"] if kind is None else [])
+                yield task, kind, trials.read(groups, columns, where)
+
+        return (trials.timed_modes[0] if several else None), parts()
+
+    def paths(self) -> Iterator[tuple[tuple[Any, Any], pd.DataFrame]]:
+        import pyarrow.compute as pc
+
+        trials = self.trials
+        mode = trials.path_modes[0] if len(trials.path_modes) > 1 else None
+
+        def where(table):
+            return pc.fill_null(pc.equal(table.column("task_kind"), "trajectory"), False)
+
+        for robot, task in trials.path_pairs.get(mode, []):
+            groups = trials.groups_where(robot=robot, task=task,
+                                         timing_mode=... if mode is None else mode)
+            yield (robot, task), trials.read(groups, PATH_COLUMNS, where)
+
+    def sweeps(self) -> Iterator[tuple[tuple[Any, Any, Any], pd.DataFrame]]:
+        import pyarrow.compute as pc
+
+        trials = self.trials
+
+        def where(table):
+            return pc.fill_null(pc.and_(pc.equal(table.column("task_kind"), "self_motion"),
+                                        pc.equal(table.column("status"), "solved")), False)
+
+        for robot, task, variant in trials.sweeps:
+            groups = trials.groups_where(robot=robot, variant=variant, task=task)
+            yield (robot, task, variant), trials.read(groups, SWEEP_COLUMNS, where)
+
+
+def _draw_rows(rows: Any, meta: dict | None, kinds: Iterable[str] | None, plt: Any):
+    """(stem, Figure or None) for every figure of :func:`iter_figures`, from ``rows``
+    (:class:`_FrameRows` or :class:`_TrialRows`), one figure's rows at a time."""
     meta = meta or {}
     wanted = set(FIGURE_KINDS if kinds is None else kinds)
     unknown = wanted - set(FIGURE_KINDS)
@@ -767,46 +884,47 @@ def _draw(frame: pd.DataFrame, meta: dict | None, kinds: Iterable[str] | None, p
                            f"{', '.join(FIGURE_KINDS)}")
     budget = meta.get("time_budget_s")
     budget = float(budget) if isinstance(budget, (int, float)) and budget > 0 else None
-    if frame.empty:
+    if rows.empty:
         return
-    colours = _frame_colours(frame)
+    colours = rows.colours()
 
-    timed = frame[frame["task_kind"].isin(_TIMED_KINDS)]
-    if "time_ns" in timed:
-        timed = timed[timed["time_ns"].notna()]
-    for (task, mode), group in _by_timing_mode(timed):
-        kind = group["task_kind"].iloc[0]
-        name, suffix = (task, "") if mode is None else (f"{task} ({mode} timing)", f"_{mode}")
-        if "times" in wanted:
-            yield f"times_{task}{suffix}", _times_figure(plt, group, name, kind, colours)
-        if "margins" in wanted and (mode is None or mode == _first_mode(timed)):
-            # margins do not depend on timing
-            yield f"margins_{task}", _margins_figure(plt, group, task, colours)
-        if kind == "random_poses" and wanted & {"profile", "profile_ratio", "budget"}:
-            trials = _trials(group)
-            if trials.empty:
-                continue
-            if "profile" in wanted:
-                yield f"profile_{task}{suffix}", _time_profile(plt, trials, name, budget,
-                                                               colours)
-            if "profile_ratio" in wanted:
-                yield f"profile_ratio_{task}{suffix}", _ratio_profile(plt, trials, name,
-                                                                      colours)
-            if "budget" in wanted:
-                yield f"budget_{task}{suffix}", _budget_figure(plt, trials, name, budget,
-                                                               colours)
-    if "q" in frame and "trajectory" in wanted:
-        paths = frame[frame["task_kind"] == "trajectory"]
-        if _first_mode(paths) is not None:  # the joint paths of one timing mode
-            paths = paths[paths["timing_mode"] == _first_mode(paths)]
-        for (robot, task), group in paths.groupby(["robot", "task"], sort=False):
+    first, tasks = rows.timed()
+    for task, known, rows_of_task in tasks:
+        parts = [((task, None), rows_of_task)] if first is None else \
+            [((task, str(mode)), part) for mode, part in rows_of_task.groupby(
+                rows_of_task["timing_mode"].fillna("unknown"), sort=False)]
+        rows_of_task = None
+        for (task, mode), group in parts:
+            kind = group["task_kind"].iloc[0] if known is None else known
+            name, suffix = (task, "") if mode is None else \
+                (f"{task} ({mode} timing)", f"_{mode}")
+            if "times" in wanted:
+                yield f"times_{task}{suffix}", _times_figure(plt, group, name, kind, colours)
+            if "margins" in wanted and (mode is None or mode == first):
+                # margins do not depend on timing
+                yield f"margins_{task}", _margins_figure(plt, group, task, colours)
+            if kind == "random_poses" and wanted & {"profile", "profile_ratio", "budget"}:
+                trials = _trials(group)
+                if trials.empty:
+                    continue
+                if "profile" in wanted:
+                    yield f"profile_{task}{suffix}", _time_profile(plt, trials, name, budget,
+                                                                   colours)
+                if "profile_ratio" in wanted:
+                    yield f"profile_ratio_{task}{suffix}", _ratio_profile(plt, trials, name,
+                                                                          colours)
+                if "budget" in wanted:
+                    yield f"budget_{task}{suffix}", _budget_figure(plt, trials, name, budget,
+                                                                   colours)
+                trials = None
+        parts = group = None  # this task's rows go before the next task's are read
+    if "trajectory" in wanted:
+        for (robot, task), group in rows.paths():
             threshold = _jump_threshold(meta, task, group)
             yield (f"trajectory_{robot}_{task}",
                    _trajectory_figure(plt, group, robot, task, threshold, colours))
-    sweeps = frame[(frame["task_kind"] == "self_motion") & (frame["status"] == "solved")]
-    if "psi" in sweeps and "self_motion" in wanted:
-        for (robot, task, variant), group in sweeps.groupby(["robot", "task", "variant"],
-                                                            sort=False):
+    if "self_motion" in wanted:
+        for (robot, task, variant), group in rows.sweeps():
             yield (f"self_motion_{robot}_{task}_{variant}",
                    _self_motion_figure(plt, group, robot, task, variant))
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 import json
 import sys
 import types
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -42,8 +43,28 @@ from testbed.group_stats import (
     verified_by_repetition,
 )
 from testbed.metadata import load_warning
-from testbed.results import Results
-from testbed.tasks import task_kind, task_kinds
+from testbed.results import COLUMNS, Results, RunTrials
+from testbed.tasks import BUILT_IN, task_kind, task_kinds
+
+SUMMARY_INPUTS: dict[str, tuple[str, ...]] = {
+    "random_poses": ("index", "repetition", "status", "claimed_success", "verified",
+                     "time_ns", "limit_violation", "margin", "deadline_hit"),
+    "trajectory": ("index", "repetition", "status", "claimed_success", "verified", "time_ns",
+                   "limit_violation", "margin", "deadline_hit", "reachability", "step_jump",
+                   "jump_exceeds", "elbow_step", "psi_step", "claimed_discontinuity",
+                   "reference_step"),
+    "self_motion": ("index", "repetition", "status", "verified", "time_ns", "deadline_hit",
+                    "position_error", "rotation_error", "step_jump"),
+}
+"""The trial columns the summary of each built-in task kind reads (its
+:meth:`~testbed.tasks.base.TaskKind.summarize` and ``verified_counts``, the spread and the
+deadline hits): the streaming report (:class:`testbed.results.RunTrials`) reads only these
+of a group's rows. A plugin kind may name its own in a ``summary_inputs`` attribute; without
+one it gets every column. A kind that asks for a column it did not name gets its group
+again with every column."""
+
+GroupLoader = Callable[[Sequence[str] | None], pd.DataFrame]
+"""A group's rows with some columns (None: all), for :func:`summarize_groups`."""
 
 
 def summarize(frame: pd.DataFrame, budget: float, baseline: str | None,
@@ -53,17 +74,57 @@ def summarize(frame: pd.DataFrame, budget: float, baseline: str | None,
     ratio to the baseline variant on the same robot, task and timing mode, and per group
     ``clock`` (whether a clock may end the variant's solves: :func:`testbed.group_stats.
     clock_marks`, from ``meta``), ``verified_spread`` (min-max of the repetitions' verified %)
-    and ``deadline_hits`` (solves stopped at the time budget)."""
+    and ``deadline_hits`` (solves stopped at the time budget). ``frame`` is held in memory;
+    :func:`summarize_trials` makes the same table from a run read by batches."""
+    keys = ["robot", "variant", "task", "timing_mode"]
+
+    def groups() -> Iterator[tuple[tuple, tuple, str | None, GroupLoader]]:
+        for key, group in frame.groupby(keys, sort=False, dropna=False):
+            head = (group["task_kind"].iloc[0], group["status"].iloc[0],
+                    group["message"].iloc[0])
+            yield key, head, None, lambda columns, rows=group: rows
+
+    return summarize_groups(groups(), budget, baseline, meta)
+
+
+def summarize_trials(trials: RunTrials, budget: float, baseline: str | None,
+                     meta: dict | None = None) -> pd.DataFrame:
+    """:func:`summarize` of a run read by batches (:class:`~testbed.results.RunTrials`):
+    the same table, while only one group's rows are held, with only the columns its task
+    kind's summary reads (:data:`SUMMARY_INPUTS`)."""
+    def groups() -> Iterator[tuple[tuple, tuple, str | None, GroupLoader]]:
+        for g, key in enumerate(trials.keys):
+            kinds = trials.kinds[g]
+            kind = next(iter(kinds)) if len(kinds) == 1 else None
+
+            def load(columns: Sequence[str] | None, g: int = g,
+                     kind: str | None = kind) -> pd.DataFrame:
+                names = [c.name for c in COLUMNS] if columns is None else \
+                    [*columns, *([] if kind is not None else ["task_kind"])]
+                return trials.read([g], names)
+
+            yield tuple(_nan(v) for v in key), trials.heads[g], kind, load
+
+    return summarize_groups(groups(), budget, baseline, meta)
+
+
+def _nan(value: Any) -> Any:
+    return np.nan if value is None else value
+
+
+def summarize_groups(groups: Iterable[tuple[tuple, tuple, str | None, GroupLoader]],
+                     budget: float, baseline: str | None, meta: dict | None = None
+                     ) -> pd.DataFrame:
+    """The table of :func:`summarize` from its groups, one at a time: per group its key
+    (robot, variant, task, timing mode), its first row's (task_kind, status, message), its
+    task kind when every row has that one (None: not known) and a loader of its rows."""
     clocks = clock_marks(meta or {})
     out = []
-    keys = ["robot", "variant", "task", "timing_mode"]
-    for (robot, variant, task, mode), group in frame.groupby(keys, sort=False, dropna=False):
-        kind = group["task_kind"].iloc[0]
+    for (robot, variant, task, mode), (kind, status, message), known, load in groups:
         row = {"robot": robot, "variant": variant, "task": task, "timing_mode": mode,
                "kind": kind}
-        status = group["status"].iloc[0]
         if status in ("refused", "not_supported"):
-            row["note"] = status + ": " + str(group["message"].iloc[0])[:400]
+            row["note"] = status + ": " + str(message)[:400]
             out.append(row)
             continue
         try:
@@ -72,11 +133,22 @@ def summarize(frame: pd.DataFrame, budget: float, baseline: str | None,
             row["note"] = f"task kind {kind!r} is not installed here"
             out.append(row)
             continue
-        row.update(plugin.summarize(group, budget))
+        inputs = SUMMARY_INPUTS.get(kind) if type(plugin) in BUILT_IN else \
+            getattr(plugin, "summary_inputs", None)
+        group = load(inputs)
+        try:
+            aggregates = plugin.summarize(group, budget)
+        except KeyError:
+            if inputs is None:
+                raise
+            group = load(None)  # the kind reads a column it does not name: all of them
+            aggregates = plugin.summarize(group, budget)
+        row.update(aggregates)
         row["clock"] = clocks.get((robot, variant), "?")
-        row["verified_spread"] = spread_text(verified_by_repetition(group, budget))
+        row["verified_spread"] = spread_text(verified_by_repetition(group, budget, known))
         if "deadline_hit" in group:
             row["deadline_hits"] = int(group["deadline_hit"].fillna(False).astype(bool).sum())
+        del group
         out.append(row)
     summary = pd.DataFrame(out)
     if baseline and "sgm_us" in summary:
@@ -187,17 +259,24 @@ class Report:
     * ``meta``: the run's metadata; ``baseline``: the variant of the speed ratios.
     """
 
-    def __init__(self, results: Results, baseline: str | None = None,
+    def __init__(self, results: Results | RunTrials, baseline: str | None = None,
                  time_budget: float | None = None) -> None:
-        self.frame, self.meta = results.frame, results.meta
+        self.meta = results.meta
+        self._trials = results if isinstance(results, RunTrials) else None
+        self._frame = None if self._trials is not None else results.frame
         self.baseline = baseline or self.meta.get("baseline")
         budget = time_budget if time_budget is not None else self.meta.get("time_budget_s")
         if not isinstance(budget, (int, float)) or budget <= 0:
             raise TestbedError("report: no time budget (metadata key 'time_budget_s', s per "
                                "solve); pass time_budget=")
         self.time_budget = float(budget)
-        self.summary = summarize(self.frame, self.time_budget, self.baseline, self.meta)
-        hashes = target_hashes(self.frame)
+        if self._trials is not None:
+            self.summary = summarize_trials(self._trials, self.time_budget, self.baseline,
+                                            self.meta)
+            hashes = self._trials.target_hashes
+        else:
+            self.summary = summarize(self.frame, self.time_budget, self.baseline, self.meta)
+            hashes = target_hashes(self.frame)
         self.summary["targets_sha256"] = [
             group_target_hash(hashes, r, t)
             for r, t in zip(self.summary["robot"], self.summary["task"])]
@@ -210,12 +289,27 @@ class Report:
                 f"rows, tables {list(self.tables)})")
 
     @property
+    def frame(self) -> pd.DataFrame:
+        """The trials (a report of a run directory reads them by batches and holds none:
+        this loads them, as :meth:`Results.read_summary_rows` does, on first access)."""
+        if self._frame is None:
+            self._frame = Results.read_summary_rows(self._trials.path).frame
+        return self._frame
+
+    def _iter_figures(self) -> Iterator[tuple[str, Any]]:
+        """Every figure, drawn one at a time (from the rows each needs, for a run read by
+        batches: :func:`testbed.figures.iter_trial_figures`)."""
+        from testbed.figures import iter_figures, iter_trial_figures
+
+        if self._trials is not None and self._frame is None:
+            return iter_trial_figures(self._trials, self.meta)
+        return iter_figures(self.frame, self.meta)
+
+    @property
     def figures(self) -> dict[str, Any]:
         """``{stem: Figure}``: every figure of the run, drawn on first access."""
         if self._figures is None:
-            from testbed.figures import iter_figures
-
-            self._figures = dict(iter_figures(self.frame, self.meta))
+            self._figures = dict(self._iter_figures())
         return self._figures
 
     @property
@@ -244,7 +338,7 @@ class Report:
         import secrets
         import shutil
 
-        from testbed.figures import VECTOR_FORMAT, iter_figures, save_figure
+        from testbed.figures import VECTOR_FORMAT, save_figure
         from testbed.shards import disk_error, file_mode
 
         run_dir = Path(run_dir)
@@ -256,7 +350,7 @@ class Report:
             current = staging / "summary.tex"
             current.write_text(self.latex)
             drawn = self._figures.items() if self._figures is not None else \
-                iter_figures(self.frame, self.meta)
+                self._iter_figures()
             stems = []
             for stem, fig in drawn:
                 current = staging / f"{stem}.png"
@@ -464,10 +558,13 @@ def _kind_tables(summary: pd.DataFrame
 def build_report(results: Results | str | Path, baseline: str | None = None,
                  time_budget: float | None = None) -> Report:
     """A :class:`Report` of ``results`` (a :class:`~testbed.results.Results` or a run
-    directory), nothing written. ``baseline``: the variant of the speed ratios (default: the
-    config's); ``time_budget`` (s per solve): default the run's ``time_budget_s``."""
-    if not isinstance(results, Results):
-        results = Results.read_summary_rows(results)
+    directory, read by batches: :class:`~testbed.results.RunTrials`, so that only one group's
+    or one figure's rows are held at a time), nothing written. ``baseline``: the variant of
+    the speed ratios (default: the config's); ``time_budget`` (s per solve): default the
+    run's ``time_budget_s``."""
+    if not isinstance(results, (Results, RunTrials)):
+        path = Path(results)
+        results = Results.read(path) if path.suffix == ".csv" else RunTrials(path)
     return Report(results, baseline, time_budget)
 
 
