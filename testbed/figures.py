@@ -185,7 +185,7 @@ def _box_panels(plt, frame: pd.DataFrame, value, colours: dict[str, str], xlabel
     for robot, variants in _robot_blocks(frame):
         rows = []
         for variant in variants:
-            g = frame[(frame["robot"] == robot) & (frame["variant"] == variant)]
+            g = _where(frame, (frame["robot"] == robot) & (frame["variant"] == variant))
             data = np.asarray(value(g), dtype=float)
             data = data[np.isfinite(data)]
             if log:
@@ -284,12 +284,63 @@ def _margins_figure(plt, group, task, colours):
 def _trials(group: pd.DataFrame) -> pd.DataFrame:
     """Per (robot, variant, repetition, index): time (s) and whether verified; refused rows
     (index −1 or no time) are dropped."""
-    g = group[(group["index"] >= 0) & group["time_ns"].notna()]
-    return pd.DataFrame({"robot": g["robot"].to_numpy(), "variant": g["variant"].to_numpy(),
+    keep = ((group["index"] >= 0) & group["time_ns"].notna()).to_numpy()
+    g = group if keep.all() else group[keep]  # no copy of a large group that loses nothing
+    return pd.DataFrame({"robot": _strings(g["robot"]), "variant": _strings(g["variant"]),
                          "repetition": g["repetition"].to_numpy(),
                          "index": g["index"].to_numpy(),
                          "time": g["time_ns"].to_numpy(dtype=float) / 1e9,
-                         "verified": _verified(g)})
+                         "verified": _verified(g)}, copy=False)
+
+
+def _strings(column: pd.Series) -> Any:
+    """A text column's values for a new frame: pandas' string array itself (an object array
+    would make one Python string per row), or the object array of another dtype."""
+    return column.array if isinstance(column.dtype, pd.StringDtype) else column.to_numpy()
+
+
+def _where(frame: pd.DataFrame, mask: pd.Series) -> pd.DataFrame:
+    """``frame[mask]``, or ``frame`` itself (no copy) where ``mask`` holds on every row."""
+    keep = mask.to_numpy(dtype=bool)
+    return frame if keep.all() else frame[keep]
+
+
+def _groups(frame: pd.DataFrame, column: str) -> Iterator[tuple[Any, pd.DataFrame]]:
+    """``frame.groupby(column, sort=False)``: (value, rows) per non-null value in order of
+    first appearance; a frame holding one value is its own group (no copy of its rows)."""
+    values = frame[column]
+    present = values.notna().to_numpy()
+    distinct = values[present].unique() if not present.all() else values.unique()
+    if len(distinct) == 1 and present.all():
+        yield distinct[0], frame
+        return
+    for value in distinct:
+        yield value, frame[(values == value).to_numpy(dtype=bool)]
+
+
+def _target_minimum(repetition: np.ndarray, index: np.ndarray, values: np.ndarray
+                    ) -> np.ndarray:
+    """Per row the minimum of ``values`` over the rows of its (repetition, index): the best
+    verified time on a target (``groupby([...]).transform("min")``, with arrays)."""
+    repetition = np.asarray(repetition, dtype=np.int64)
+    index = np.asarray(index, dtype=np.int64)
+    if len(index) == 0:
+        return np.empty(0)
+    low, span = int(index.min()), int(index.max()) - int(index.min()) + 1
+    first = int(repetition.min())
+    if (int(repetition.max()) - first + 1) * span < 2**62:  # one int64 code per target
+        code = (repetition - first) * span + (index - low)
+        if len(code) < 2 or bool(np.all(code[1:] > code[:-1])):
+            return np.asarray(values, dtype=float)  # one row per target: its own value
+        _, inverse = np.unique(code, return_inverse=True)
+        del code
+    else:
+        _, inverse = np.unique(np.stack([repetition, index], axis=1), axis=0,
+                               return_inverse=True)
+    inverse = inverse.reshape(-1)
+    best = np.full(int(inverse.max()) + 1, np.inf)
+    np.minimum.at(best, inverse, values)
+    return best[inverse]
 
 
 def _thin(x: np.ndarray, y: np.ndarray, limit: int = 2000) -> tuple[np.ndarray, np.ndarray]:
@@ -348,8 +399,8 @@ def _time_profile(plt, trials, task, budget, colours):
     curves: dict[int, list] = {}
     lo, hi = np.inf, 0.0
     for k, robot in enumerate(robots):
-        part = trials[trials["robot"] == robot]
-        for variant, g in part.groupby("variant", sort=False):
+        part = _where(trials, trials["robot"] == robot)
+        for variant, g in _groups(part, "variant"):
             variants_all.append(variant)
             t = np.where(g["verified"], g["time"], np.nan) * 1e6
             x, y = _step_curve(t, len(g))
@@ -384,11 +435,12 @@ def _ratio_profile(plt, trials, task, colours):
     curves: dict[int, list] = {}
     top = 2.0
     for k, robot in enumerate(robots):
-        part = trials[trials["robot"] == robot].copy()
-        part["t_ok"] = np.where(part["verified"], part["time"], np.inf)
-        best = part.groupby(["repetition", "index"])["t_ok"].transform("min")
-        part["tau"] = part["t_ok"] / best.where(np.isfinite(best) & (best > 0))
-        for variant, g in part.groupby("variant", sort=False):
+        part = _where(trials, trials["robot"] == robot)
+        t_ok = np.where(part["verified"], part["time"], np.inf)
+        best = _target_minimum(part["repetition"].to_numpy(), part["index"].to_numpy(), t_ok)
+        tau = t_ok / np.where(np.isfinite(best) & (best > 0), best, np.nan)
+        del t_ok, best
+        for variant, g in _groups(part.assign(tau=tau), "variant"):
             variants_all.append(variant)
             x, y = _step_curve(g["tau"].to_numpy(dtype=float), len(g))
             curves.setdefault(k, []).append((variant, x, y))
@@ -439,9 +491,9 @@ def _budget_figure(plt, trials, task, budget, colours):
 
     budgets = budgets_for(trials["time"].to_numpy(dtype=float), budget)
     blocks = []
-    for robot, part in trials.groupby("robot", sort=False):
+    for robot, part in _groups(trials, "robot"):
         rows, labels = [], []
-        for variant, g in part.groupby("variant", sort=False):
+        for variant, g in _groups(part, "variant"):
             ok = g["verified"].to_numpy(dtype=bool)
             t = g["time"].to_numpy(dtype=float)
             rows.append([100.0 * np.mean(ok & (t <= b)) for b in budgets])

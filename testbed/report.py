@@ -99,9 +99,16 @@ def summarize_trials(trials: RunTrials, budget: float, baseline: str | None,
 
             def load(columns: Sequence[str] | None, g: int = g,
                      kind: str | None = kind) -> pd.DataFrame:
-                names = [c.name for c in COLUMNS] if columns is None else \
-                    [*columns, *([] if kind is not None else ["task_kind"])]
-                return trials.read([g], names)
+                if columns is not None:
+                    return trials.read([g], [*columns, *([] if kind else ["task_kind"])])
+                # every column, as Results.read_summary_rows holds them: joint vectors
+                # only on trajectory rows
+                kinds = trials.kinds[g]
+                names = [c.name for c in COLUMNS if c.name != "q" or "trajectory" in kinds]
+                frame = trials.read([g], names)
+                frame["q"] = [v if k == "trajectory" else None for v, k in
+                              zip(frame["q"], frame["task_kind"])] if "q" in frame else None
+                return frame[[c.name for c in COLUMNS]]
 
             yield tuple(_nan(v) for v in key), trials.heads[g], kind, load
 

@@ -856,7 +856,14 @@ class RunTrials:
         files = sorted({f for g in wanted for f in self._files_of[g]})
         columns = list(dict.fromkeys(columns))
         need = list(dict.fromkeys([*columns, *KEY_COLUMNS, *_FILTER_COLUMNS]))
-        pieces = []
+        convert = {name: self._converter(name) for name in columns}
+        text = [n for n in columns if pa.types.is_string(SCHEMA.field(n).type)]
+        chunks: dict[str, list] = {name: [] for name in text}
+        # the other columns go straight into arrays of the groups' row count: each batch's
+        # Arrow buffers are released before the next is decoded
+        upper = sum(self.rows[g] for g in wanted)
+        arrays: dict[str, np.ndarray] = {}
+        filled = 0
         for f in files:
             whole = self._groups_in[f] <= wanted
             plain = whole and where is None
@@ -868,24 +875,61 @@ class RunTrials:
                     if where is not None:
                         mask &= np.asarray(where(table).to_numpy(zero_copy_only=False),
                                            dtype=bool)
-                    table = table.filter(pa.array(mask)).select(columns)
-                if len(table):
-                    pieces.append(table)
-        schema = pa.schema([SCHEMA.field(c) for c in columns])
-        table = pa.concat_tables(pieces) if pieces else schema.empty_table()
-        del pieces
+                    table = table.filter(pa.array(mask))
+                n = len(table)
+                if not n:
+                    continue
+                for name in columns:
+                    piece = convert[name](table.column(name))
+                    if name in chunks:
+                        chunks[name].append(piece)
+                        continue
+                    if name not in arrays:
+                        arrays[name] = np.empty(upper, dtype=piece.dtype)
+                    elif arrays[name].dtype != piece.dtype:
+                        arrays[name] = arrays[name].astype(np.result_type(arrays[name],
+                                                                          piece))
+                    arrays[name][filled:filled + n] = piece
+                filled += n
+                del table, piece
+        data: dict[str, Any] = {}
         for name in columns:
-            if name in _NULL_SENSITIVE and pa.types.is_integer(SCHEMA.field(name).type) \
-                    and self._has_nulls(name):
-                i = table.schema.get_field_index(name)
-                table = table.set_column(i, name, table.column(name).cast(pa.float64()))
-        frame = _to_frame(table, self_destruct=True)
-        for name in columns:
-            if name in _NULL_SENSITIVE and frame[name].dtype == bool and self._has_nulls(name):
-                frame[name] = frame[name].astype(object)
-            if name == "seed_q":
-                frame[name] = None
+            field = SCHEMA.field(name)
+            if name in chunks:
+                parts, chunks[name] = chunks[name], []
+                data[name] = pa.chunked_array(parts, type=field.type).to_pandas()
+                del parts
+            elif name not in arrays:
+                data[name] = convert[name](pa.array([], type=field.type))
+            else:
+                data[name] = arrays.pop(name)[:filled] if filled == upper else \
+                    arrays.pop(name)[:filled].copy()
+        frame = pd.DataFrame(data, columns=columns, copy=False)
+        del data
+        pa.default_memory_pool().release_unused()
         return frame
+
+    def _converter(self, name: str) -> Any:
+        """A function of one batch's column ``name`` to the values its pandas column holds
+        when the whole table is converted (:func:`_to_frame`)."""
+        field = SCHEMA.field(name)
+        if name in ("q", "seed_q"):
+            if name == "seed_q":
+                return lambda column: np.full(len(column), None, dtype=object)
+            return lambda column: np.array(
+                [None if v is None else np.asarray(v, dtype=np.float64)
+                 for v in column.to_pandas()] + [None], dtype=object)[:-1]
+        if pa.types.is_string(field.type):
+            return lambda column: column.combine_chunks() \
+                if isinstance(column, pa.ChunkedArray) else column
+        nulls = name in _NULL_SENSITIVE and self._has_nulls(name)
+        if pa.types.is_integer(field.type) and nulls:
+            return lambda column: np.asarray(column.cast(pa.float64())
+                                             .to_numpy(zero_copy_only=False))
+        if pa.types.is_boolean(field.type) and nulls:
+            return lambda column: np.asarray(column.to_numpy(zero_copy_only=False)
+                                             ).astype(object)
+        return lambda column: np.asarray(column.to_numpy(zero_copy_only=False))
 
 
 _FILTER_COLUMNS = ("task_kind", "status", "time_ns")
