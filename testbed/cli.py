@@ -413,25 +413,26 @@ def _cmd_repair(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from testbed.report import write_report
-    from testbed.results import run_metadata
+    from testbed.report import build_report
+    from testbed.results import RunTrials, run_metadata
 
     run_dir = _run_dir(args.run_dir)
     _writable_dir(run_dir, "RUN_DIR")
-    run_metadata(run_dir)  # a damaged run is refused (one line) before anything is announced
-    frame = _trial_columns(run_dir, ["variant", "task"])
-    if frame.empty:
+    meta = run_metadata(run_dir)  # a damaged run is refused (one line) before anything else
+    trials = RunTrials(run_dir, meta)  # one pass over the key columns, by Arrow batches
+    if not len(trials):
         raise RunDataError(f"{run_dir / 'trials.parquet'}: no trials")
-    variants = list(dict.fromkeys(frame["variant"]))
+    variants = [v for v in dict.fromkeys(k[1] for k in trials.keys) if v is not None]
     if args.baseline is not None and args.baseline not in variants:
         raise UsageError(f"--baseline {args.baseline[:60]!r}: not a variant of this run"
                          f"{did_you_mean(args.baseline, variants)}; variants: "
                          f"{', '.join(variants)}")
-    notice(f"report of {_count(len(frame), 'trial')} ({_count(len(variants), 'variant')}, "
-           f"{_count(frame['task'].nunique(), 'task')}): summary tables, then the figures (up "
+    tasks = {k[2] for k in trials.keys if k[2] is not None}
+    notice(f"report of {_count(len(trials), 'trial')} ({_count(len(variants), 'variant')}, "
+           f"{_count(len(tasks), 'task')}): summary tables, then the figures (up "
            "to a few minutes for a large run)")
     start = time.perf_counter()
-    path = write_report(run_dir, args.baseline)
+    path = build_report(trials, args.baseline).write(run_dir)
     print(f"wrote {path}, {path.with_suffix('.csv')}, {path.with_suffix('.tex')} and figures "
           f"in {time.perf_counter() - start:.0f} s")
     return 0

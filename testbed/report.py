@@ -562,7 +562,7 @@ def _kind_tables(summary: pd.DataFrame
     return tables, {k: v for k, v in notes.items() if v}, shown
 
 
-def build_report(results: Results | str | Path, baseline: str | None = None,
+def build_report(results: Results | RunTrials | str | Path, baseline: str | None = None,
                  time_budget: float | None = None) -> Report:
     """A :class:`Report` of ``results`` (a :class:`~testbed.results.Results` or a run
     directory, read by batches: :class:`~testbed.results.RunTrials`, so that only one group's
