@@ -170,8 +170,7 @@ def _flag(group: pd.DataFrame, column: str) -> np.ndarray:
 
 def _robot_blocks(frame: pd.DataFrame) -> list[tuple[str, list[str]]]:
     """(robot, variants in order of appearance) for every robot in order of appearance."""
-    return [(robot, list(dict.fromkeys(g["variant"])))
-            for robot, g in frame.groupby("robot", sort=False)]
+    return [(robot, list(dict.fromkeys(g["variant"]))) for robot, g in _groups(frame, "robot")]
 
 
 def _box_panels(plt, frame: pd.DataFrame, value, colours: dict[str, str], xlabel: str,
