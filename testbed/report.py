@@ -43,7 +43,7 @@ from testbed.group_stats import (
     verified_by_repetition,
 )
 from testbed.metadata import load_warning
-from testbed.results import COLUMNS, Results, RunTrials
+from testbed.results import COLUMNS, Results, RunTrials, trim_heap
 from testbed.tasks import BUILT_IN, task_kind, task_kinds
 
 SUMMARY_INPUTS: dict[str, tuple[str, ...]] = {
@@ -94,6 +94,7 @@ def summarize_trials(trials: RunTrials, budget: float, baseline: str | None,
     kind's summary reads (:data:`SUMMARY_INPUTS`)."""
     def groups() -> Iterator[tuple[tuple, tuple, str | None, GroupLoader]]:
         for g, key in enumerate(trials.keys):
+            trim_heap()  # the previous group's pages
             kinds = trials.kinds[g]
             kind = next(iter(kinds)) if len(kinds) == 1 else None
 
@@ -363,6 +364,8 @@ class Report:
                 current = staging / f"{stem}.png"
                 save_figure(fig, staging, stem, VECTOR_FORMAT)
                 stems.append(stem)
+                del fig
+                trim_heap()
             current = staging / "summary.md"
             current.write_text(self._markdown or self._render(stems))
             mode = file_mode()

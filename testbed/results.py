@@ -668,7 +668,8 @@ class RunTrials:
         self.sweeps: list[tuple[str, str, str]] = []
         self._nulls: set[str] = set()
         self._unknown_nulls: set[str] = set()
-        self._scan()
+        with _ReleasedMemory():
+            self._scan()
 
     def __len__(self) -> int:
         return sum(self.rows)
@@ -852,6 +853,12 @@ class RunTrials:
         to a boolean mask, only the rows where it holds), in the table's row order, read
         from the parts that hold them only, as :meth:`Results.read_summary_rows` would
         show them (class docstring; ``q`` as numpy arrays, ``seed_q`` null)."""
+        with _ReleasedMemory():
+            return self._read(groups, columns, where)
+
+    def _read(self, groups: Iterable[int], columns: list[str],
+              where: Any = None) -> pd.DataFrame:
+        """:meth:`read`, inside :class:`_ReleasedMemory`."""
         wanted = set(groups)
         files = sorted({f for g in wanted for f in self._files_of[g]})
         columns = list(dict.fromkeys(columns))
@@ -906,7 +913,6 @@ class RunTrials:
                     arrays.pop(name)[:filled].copy()
         frame = pd.DataFrame(data, columns=columns, copy=False)
         del data
-        pa.default_memory_pool().release_unused()
         return frame
 
     def _converter(self, name: str) -> Any:
@@ -934,6 +940,41 @@ class RunTrials:
 
 _FILTER_COLUMNS = ("task_kind", "status", "time_ns")
 """Columns the ``where`` masks of the report's reads look at (:meth:`RunTrials.read`)."""
+
+
+class _ReleasedMemory:
+    """A block whose Arrow buffers come from the C library's allocator (freed pages go back
+    to the system, where Arrow's default pool keeps them for reuse) and after which the C
+    heap is trimmed (glibc's ``malloc_trim``, where there is one): a reader's peak is then
+    what it holds, not what earlier batches left behind."""
+
+    def __enter__(self) -> None:
+        self.pool = pa.default_memory_pool()
+        pa.set_memory_pool(pa.system_memory_pool())
+
+    def __exit__(self, *exc: object) -> None:
+        pa.set_memory_pool(self.pool)
+        trim_heap()
+
+
+def trim_heap() -> None:
+    """Return the free pages of the C heap to the system (glibc's ``malloc_trim``; a no-op
+    elsewhere): the streaming readers call it between groups and figures, so that the pages
+    one left free do not add to the next one's peak."""
+    global _TRIM
+    if _TRIM is None:
+        import ctypes
+        import ctypes.util
+
+        try:
+            _TRIM = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            _TRIM = False
+    if _TRIM:
+        _TRIM(0)
+
+
+_TRIM: Any = None
 
 
 def _floats(column: pa.ChunkedArray | pa.Array) -> np.ndarray:
