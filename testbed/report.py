@@ -19,6 +19,13 @@ Aggregates (per robot × solver variant × task):
   per step, and for paths defined in joint space the generating path's largest step and the
   ratio to it; the time of a trajectory row is the whole ``solve_trajectory`` call / n;
 * self-motion: feasible ψ fraction, end-effector drift along the sweep, max joint step.
+
+A run directory is read by Arrow batches (:class:`testbed.results.RunTrials`): one pass over
+the key and target columns, then each group's rows with only the columns its task kind's
+summary reads (:data:`SUMMARY_INPUTS`), and each figure's rows with only the columns it
+draws, so memory holds one group or one figure, not the table. The aggregates are computed
+by the same code on the same rows in the same order as for a frame held in memory
+(:func:`summarize`): every number is identical, medians and percentiles exact.
 """
 
 from __future__ import annotations
@@ -264,7 +271,9 @@ class Report:
       :func:`testbed.figures.iter_figures` (drawn on first access, outside pyplot);
     * ``markdown``: the text of ``summary.md`` (draws the figures, whose names it lists);
     * ``latex``: the text of ``summary.tex``;
-    * ``meta``: the run's metadata; ``baseline``: the variant of the speed ratios.
+    * ``meta``: the run's metadata; ``baseline``: the variant of the speed ratios;
+    * ``frame``: the trials (a report of a run directory holds none: it reads the run by
+      batches, :class:`~testbed.results.RunTrials`, and loads the frame only if asked).
     """
 
     def __init__(self, results: Results | RunTrials, baseline: str | None = None,
