@@ -413,26 +413,24 @@ def _cmd_repair(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from testbed.report import build_report
-    from testbed.results import RunTrials, run_metadata
+    from testbed.report import write_report
+    from testbed.results import run_metadata, trial_counts
 
     run_dir = _run_dir(args.run_dir)
     _writable_dir(run_dir, "RUN_DIR")
-    meta = run_metadata(run_dir)  # a damaged run is refused (one line) before anything else
-    trials = RunTrials(run_dir, meta)  # one pass over the key columns, by Arrow batches
-    if not len(trials):
+    run_metadata(run_dir)  # a damaged run is refused (one line) before anything is announced
+    rows, variants, tasks = trial_counts(run_dir / "trials.parquet")  # by Arrow batches
+    if not rows:
         raise RunDataError(f"{run_dir / 'trials.parquet'}: no trials")
-    variants = [v for v in dict.fromkeys(k[1] for k in trials.keys) if v is not None]
     if args.baseline is not None and args.baseline not in variants:
         raise UsageError(f"--baseline {args.baseline[:60]!r}: not a variant of this run"
                          f"{did_you_mean(args.baseline, variants)}; variants: "
                          f"{', '.join(variants)}")
-    tasks = {k[2] for k in trials.keys if k[2] is not None}
-    notice(f"report of {_count(len(trials), 'trial')} ({_count(len(variants), 'variant')}, "
+    notice(f"report of {_count(rows, 'trial')} ({_count(len(variants), 'variant')}, "
            f"{_count(len(tasks), 'task')}): summary tables, then the figures (up "
            "to a few minutes for a large run)")
     start = time.perf_counter()
-    path = build_report(trials, args.baseline).write(run_dir)
+    path = write_report(run_dir, args.baseline)
     print(f"wrote {path}, {path.with_suffix('.csv')}, {path.with_suffix('.tex')} and figures "
           f"in {time.perf_counter() - start:.0f} s")
     return 0

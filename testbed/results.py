@@ -317,6 +317,18 @@ def iter_tables(path: str | Path, columns: list[str] | None = None,
         yield from _file_tables(file, columns, batch_rows)
 
 
+def trial_counts(path: str | Path) -> tuple[int, list[str], list[str]]:
+    """(rows, variants, tasks) of a trial table, read by Arrow batches of those two columns
+    (variants and tasks in order of first appearance, nulls left out)."""
+    rows, variants, tasks = 0, {}, {}
+    for table in iter_tables(path, ["variant", "task"]):
+        rows += len(table)
+        for name, found in (("variant", variants), ("task", tasks)):
+            found.update(dict.fromkeys(v for v in table.column(name).unique().to_pylist()
+                                       if v is not None))
+    return rows, list(variants), list(tasks)
+
+
 def part_list(path: str | Path) -> list[Path]:
     """The Parquet files of a trial table, in the order every reader reads them: a dataset
     directory's ``*.parquet`` files sorted by name, or the file itself."""
