@@ -410,21 +410,20 @@ def _cmd_repair(args: argparse.Namespace) -> int:
 
 def _cmd_report(args: argparse.Namespace) -> int:
     from testbed.report import write_report
-    from testbed.results import run_metadata
+    from testbed.results import run_metadata, trial_counts
 
     run_dir = _run_dir(args.run_dir)
     _writable_dir(run_dir, "RUN_DIR")
     run_metadata(run_dir)  # a damaged run is refused (one line) before anything is announced
-    frame = _trial_columns(run_dir, ["variant", "task"])
-    if frame.empty:
+    rows, variants, tasks = trial_counts(run_dir / "trials.parquet")  # by Arrow batches
+    if not rows:
         raise RunDataError(f"{run_dir / 'trials.parquet'}: no trials")
-    variants = list(dict.fromkeys(frame["variant"]))
     if args.baseline is not None and args.baseline not in variants:
         raise UsageError(f"--baseline {args.baseline[:60]!r}: not a variant of this run"
                          f"{did_you_mean(args.baseline, variants)}; variants: "
                          f"{', '.join(variants)}")
-    notice(f"report of {_count(len(frame), 'trial')} ({_count(len(variants), 'variant')}, "
-           f"{_count(frame['task'].nunique(), 'task')}): summary tables, then the figures (up "
+    notice(f"report of {_count(rows, 'trial')} ({_count(len(variants), 'variant')}, "
+           f"{_count(len(tasks), 'task')}): summary tables, then the figures (up "
            "to a few minutes for a large run)")
     start = time.perf_counter()
     path = write_report(run_dir, args.baseline)
