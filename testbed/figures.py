@@ -797,7 +797,7 @@ def iter_figures(frame: pd.DataFrame, meta: dict | None = None,
 def iter_trial_figures(trials: Any, meta: dict | None = None,
                        kinds: Iterable[str] | None = None, plt: Any = None
                        ) -> Iterator[tuple[str, Any]]:
-    """:func:`iter_figures` of a run read by batches (a :class:`testbed.results.RunTrials`):
+    """:func:`iter_figures` of a run read by batches (a :class:`testbed.trial_reader.RunTrials`):
     the same figures, each drawn from its own rows only (a task's timed rows, one path, one
     sweep) with only the columns it draws, so memory holds one figure's rows, not the
     table."""
@@ -860,7 +860,7 @@ SWEEP_COLUMNS = ["index", "psi", "position_error", "rotation_error"]
 
 
 class _TrialRows:
-    """The rows each figure draws, read from a run by batches (:class:`testbed.results.
+    """The rows each figure draws, read from a run by batches (:class:`testbed.trial_reader.
     RunTrials`): per figure only its rows and :data:`TIMED_COLUMNS`, :data:`PATH_COLUMNS`
     or :data:`SWEEP_COLUMNS`."""
 

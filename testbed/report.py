@@ -20,7 +20,7 @@ Aggregates (per robot × solver variant × task):
   ratio to it; the time of a trajectory row is the whole ``solve_trajectory`` call / n;
 * self-motion: feasible ψ fraction, end-effector drift along the sweep, max joint step.
 
-A run directory is read by Arrow batches (:class:`testbed.results.RunTrials`): one pass over
+A run directory is read by Arrow batches (:class:`testbed.trial_reader.RunTrials`): one pass over
 the key and target columns, then each group's rows with only the columns its task kind's
 summary reads (:data:`SUMMARY_INPUTS`), and each figure's rows with only the columns it
 draws, so memory holds one group or one figure, not the table. The aggregates are computed
@@ -50,8 +50,9 @@ from testbed.group_stats import (
     verified_by_repetition,
 )
 from testbed.metadata import load_warning
-from testbed.results import COLUMNS, Results, RunTrials, trim_heap
+from testbed.results import COLUMNS, Results
 from testbed.tasks import BUILT_IN, task_kind, task_kinds
+from testbed.trial_reader import RunTrials, trim_heap
 
 SUMMARY_INPUTS: dict[str, tuple[str, ...]] = {
     "random_poses": ("index", "repetition", "status", "claimed_success", "verified",
@@ -65,7 +66,7 @@ SUMMARY_INPUTS: dict[str, tuple[str, ...]] = {
 }
 """The trial columns the summary of each built-in task kind reads (its
 :meth:`~testbed.tasks.base.TaskKind.summarize` and ``verified_counts``, the spread and the
-deadline hits): the streaming report (:class:`testbed.results.RunTrials`) reads only these
+deadline hits): the streaming report (:class:`testbed.trial_reader.RunTrials`) reads only these
 of a group's rows. A plugin kind may name its own in a ``summary_inputs`` attribute; without
 one it gets every column. A kind that asks for a column it did not name gets its group
 again with every column."""
@@ -96,7 +97,7 @@ def summarize(frame: pd.DataFrame, budget: float, baseline: str | None,
 
 def summarize_trials(trials: RunTrials, budget: float, baseline: str | None,
                      meta: dict | None = None) -> pd.DataFrame:
-    """:func:`summarize` of a run read by batches (:class:`~testbed.results.RunTrials`):
+    """:func:`summarize` of a run read by batches (:class:`~testbed.trial_reader.RunTrials`):
     the same table, while only one group's rows are held, with only the columns its task
     kind's summary reads (:data:`SUMMARY_INPUTS`)."""
     def groups() -> Iterator[tuple[tuple, tuple, str | None, GroupLoader]]:
@@ -273,7 +274,7 @@ class Report:
     * ``latex``: the text of ``summary.tex``;
     * ``meta``: the run's metadata; ``baseline``: the variant of the speed ratios;
     * ``frame``: the trials (a report of a run directory holds none: it reads the run by
-      batches, :class:`~testbed.results.RunTrials`, and loads the frame only if asked).
+      batches, :class:`~testbed.trial_reader.RunTrials`, and loads the frame only if asked).
     """
 
     def __init__(self, results: Results | RunTrials, baseline: str | None = None,
@@ -577,7 +578,7 @@ def _kind_tables(summary: pd.DataFrame
 def build_report(results: Results | RunTrials | str | Path, baseline: str | None = None,
                  time_budget: float | None = None) -> Report:
     """A :class:`Report` of ``results`` (a :class:`~testbed.results.Results` or a run
-    directory, read by batches: :class:`~testbed.results.RunTrials`, so that only one group's
+    directory, read by batches: :class:`~testbed.trial_reader.RunTrials`, so that only one group's
     or one figure's rows are held at a time), nothing written. ``baseline``: the variant of
     the speed ratios (default: the config's); ``time_budget`` (s per solve): default the
     run's ``time_budget_s``."""

@@ -1,4 +1,4 @@
-"""The report of a run read by Arrow batches (:class:`testbed.results.RunTrials`, what
+"""The report of a run read by Arrow batches (:class:`testbed.trial_reader.RunTrials`, what
 ``ik-testbed report`` and ``testbed.report(DIR)`` use) against the report of the same run held
 in memory (:meth:`Results.read_summary_rows`, the former path): every table, number, text and
 figure file identical. On synthetic trials split into many parts (no solver runs), with two
@@ -18,7 +18,8 @@ import pytest
 
 import testbed
 from testbed.group_stats import TargetHasher, target_hashes
-from testbed.results import LATER_COLUMNS, SCHEMA, Results, RunTrials
+from testbed.results import LATER_COLUMNS, SCHEMA, Results
+from testbed.trial_reader import RunTrials
 from tests.synthetic_trials import synthetic_frame, synthetic_meta
 
 
