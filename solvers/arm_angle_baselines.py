@@ -10,7 +10,7 @@ sampled search), sharing its closed form and conventions.
   sampled counterpart of the analytic feasible set.
 
 Both inherit ``solve_batch`` from :class:`~solvers.arm_angle.solver.ArmAngleSolver`, which runs
-their own mode in the compiled batch (``kernels.solve_many_modes``), so a batch row equals
+their own mode in the compiled batch (``kernels.solve_many``), so a batch row equals
 ``solve`` on that row.
 """
 

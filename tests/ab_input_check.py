@@ -3,8 +3,8 @@
 A is the check before the input contract (finite 4×4 target and finite 7-vector seed, by one
 sum), B the current ``kernels.bad_input`` (bottom row, finite translation, RᵀR = I to 1e-9,
 det R > 0, |q| ≤ 1e6). Both are compiled here from source with the kernels' settings, and so
-is a private copy of the solve chain (``_search`` → ``solve_one`` / ``fixed_one`` /
-``grid_one`` → ``entry``) for each, so that A and B differ only in the check. Measured in one
+is a private copy of the solve chain (``_search`` / ``_fixed`` → ``idealised_one`` →
+``entry_into`` → ``entry``) for each, so that A and B differ only in the check. Measured in one
 process, alternating A and B in blocks, since the host's speed drifts:
 
 1. the check alone, inside a compiled loop over 10 000 valid targets;
@@ -49,7 +49,7 @@ def _chain(check):
     env = dict(vars(K))
     compiled_check = njit(**_SETTINGS)(check)
     env["bad_input"] = compiled_check
-    for name in ("_search", "solve_one", "fixed_one", "grid_one", "entry"):
+    for name in ("_search", "_fixed", "idealised_one", "entry_into", "entry"):
         py = getattr(K, name).py_func
         env[name] = njit(**_SETTINGS)(types.FunctionType(py.__code__, env, name,
                                                          py.__defaults__, py.__closure__))

@@ -37,7 +37,7 @@ SOLVE_FIRST_SECONDS = {"batch": 55, "tracking": 65}
 (measured as :data:`COLD_COMPILE_SECONDS`)."""
 GROUP_NAMES = {"solve": "arm-angle", "batch": "arm-angle batch", "tracking": "arm-angle tracking"}
 """How the notice names each group."""
-BATCH_KERNELS = ("solve_many", "solve_many_modes")
+BATCH_KERNELS = ("solve_many", "solve_many_near")
 TRACKING_MODULES = ("solvers.arm_angle.online", "solvers.arm_angle.tracking",
                     "solvers.arm_angle.planning")
 PROJECT_MODULES = ("solvers.", "testbed.")

@@ -556,35 +556,12 @@ def _other_starts(geo, target, q_out, state):
     return -1
 
 
-@register
-@njit(cache=True, error_model="numpy", parallel=True)
-def solve_many(geo, targets, seeds, q_out, status):
-    """:func:`solve_one` over a batch, in parallel over contiguous chunks of targets; each chunk
-    has its own state, so a batch with a shared seed computes its arm angle once per chunk."""
-    count = targets.shape[0]
-    chunks = min(count, 64)
-    for c in prange(chunks):
-        state = np.full(STATE_SIZE, np.nan)
-        for i in range(c * count // chunks, (c + 1) * count // chunks):
-            status[i] = solve_one(geo, targets[i], seeds[i], q_out[i], state)
-
-
 # ------------------------------------------------------------------ comparison baselines
-@kernel(inline=True)
-def fixed_one(geo, target, seed, q_out, state):
-    """Closed-form joints at the seed's own arm angle and branch, limits ignored (the
-    "non-optimised" column of Hu 2020 Table 2). Returns ST_SOLVED, ST_JOINT_LIMITS (q_out is
-    still filled) or ST_UNREACHABLE; on a near-S-R-S arm a solved answer is refined on the
-    true model (:func:`on_true_model`)."""
-    code = _fixed(geo, target, seed, q_out, state)
-    if geo[G_REFINE] != 0.0:
-        code = on_true_model(geo, target, code, q_out, state)
-    return code
-
-
 @kernel
 def _fixed(geo, target, seed, q_out, state):
-    """Body of :func:`fixed_one` (the closed form on the solver's geometry)."""
+    """Closed-form joints at the seed's own arm angle and branch, limits ignored (the
+    "non-optimised" column of Hu 2020 Table 2), on the solver's geometry. Returns ST_SOLVED,
+    ST_JOINT_LIMITS (q_out is still filled), ST_UNREACHABLE or ST_BAD_INPUT."""
     if bad_input(target, seed):
         return ST_BAD_INPUT
     cache = state[S_CACHE:S_CACHE + CACHE_SIZE]
@@ -604,59 +581,107 @@ def _fixed(geo, target, seed, q_out, state):
     return ST_SINGULAR if sing else ST_SOLVED
 
 
+# ------------------------------------------------------------------ entry points
 @kernel(inline=True)
-def grid_one(geo, target, seed, step, q_out, state):
-    """The sampled counterpart of :func:`solve_one` (as the vendor's NERO solver searches):
-    scan ψ on a grid of ``step`` for the seed's branch, keep within-limits samples, take the
-    least weighted joint motion; if the branch has no feasible sample, the other branches'
-    best sample nearest the seed. Refined on the true model of a near-S-R-S arm."""
-    code = _search(MODE_GRID, geo, target, seed, step, q_out, state)
+def idealised_one(geo, target, seed, q_out, state):
+    """The answer of the mode in ``geo`` (G_MODE) on the solver's geometry, not refined: the
+    optimal arm angle (:func:`_search` in MODE_OPTIMAL), the seed's fixed ψ (:func:`_fixed`)
+    or the grid scan of step ``geo[G_MODE + 1]`` (:func:`_search` in MODE_GRID). The whole
+    answer of an exactly S-R-S arm; a near-S-R-S arm's is then refined (:func:`refined_one`)."""
+    mode = int(geo[G_MODE])
+    if mode == MODE_FIXED:
+        return _fixed(geo, target, seed, q_out, state)
+    if mode == MODE_GRID:
+        return _search(MODE_GRID, geo, target, seed, geo[G_MODE + 1], q_out, state)
+    return _search(MODE_OPTIMAL, geo, target, seed, 0.0, q_out, state)
+
+
+@kernel(inline=True)
+def refined_one(geo, target, seed, q_out, state):
+    """:func:`idealised_one`, its answer then refined on the true model of a near-S-R-S arm
+    (``geo[G_REFINE]`` set: :func:`on_true_model`); the same as :func:`idealised_one` on an
+    exactly S-R-S arm, but compiled with the refinement."""
+    code = idealised_one(geo, target, seed, q_out, state)
     if geo[G_REFINE] != 0.0:
         code = on_true_model(geo, target, code, q_out, state)
     return code
 
 
-@kernel
-def entry_into(buffer, target, seed, q_out):
-    """One solve from Python, the whole of it in one compiled call: ``buffer`` is the solver's
-    geometry (:data:`GEO_SIZE`, with the mode and grid step at G_MODE) followed by its state
-    (:data:`STATE_SIZE`); ``target`` (4, 4) and ``seed`` (7,) are checked against the input
-    contract (:func:`bad_input`, returning ST_BAD_INPUT with ``q_out`` untouched), then solved
-    into ``q_out`` (7,) by the mode's kernel (the optimal arm angle, the seed's fixed ψ, or the
-    grid scan), NaN when the wrist centre is out of reach. Returns the status code; ψ, the
-    branch, whether it switched, the feasible branches and the dangerous-joint mask are in
-    the state's first 7 floats (S_INFO), the refinement's figures at S_REF.
+@kernel(inline=True)
+def _c_layout(target, seed):
+    """Whether ``target`` (4, 4) and ``seed`` (7,) are laid out C-contiguously (strides (32,
+    8) and (8,) bytes)."""
+    return target.strides[0] == 32 and target.strides[1] == 8 and seed.strides[0] == 8
 
-    ``target`` and ``seed`` that are not laid out C-contiguously (strides (32, 8) and (8,)
-    bytes) are refused as ST_BAD_INPUT before any entry is read: the compiled overload that
-    ``solver.py`` binds is called on any float64 array of the right number of dimensions,
-    whose layout is checked here rather than in Python (the caller then copies and retries)."""
-    if target.strides[0] != 32 or target.strides[1] != 8 or seed.strides[0] != 8:
-        return ST_BAD_INPUT
-    geo = buffer[:GEO_SIZE]
-    state = buffer[GEO_SIZE:]
-    mode = int(geo[G_MODE])
-    if mode == MODE_FIXED:
-        code = fixed_one(geo, target, seed, q_out, state)
-    elif mode == MODE_GRID:
-        code = grid_one(geo, target, seed, geo[G_MODE + 1], q_out, state)
-    else:
-        code = solve_one(geo, target, seed, q_out, state)
+
+@kernel(inline=True)
+def _nan_if_unreachable(code, q_out):
+    """``code``, with ``q_out`` set to NaN when it is ST_UNREACHABLE."""
     if code == ST_UNREACHABLE:
         for j in range(7):
             q_out[j] = math.nan
     return code
 
 
+@kernel(inline=True)
+def entry_into(buffer, target, seed, q_out):
+    """One solve of an exactly S-R-S arm from Python, the whole of it in one compiled call:
+    ``buffer`` is the solver's geometry (:data:`GEO_SIZE`, with the mode and grid step at
+    G_MODE) followed by its state (:data:`STATE_SIZE`); ``target`` (4, 4) and ``seed`` (7,)
+    are checked against the input contract (:func:`bad_input`, returning ST_BAD_INPUT with
+    ``q_out`` untouched), then solved into ``q_out`` (7,) by the mode's kernel
+    (:func:`idealised_one`: the optimal arm angle, the seed's fixed ψ, or the grid scan), NaN
+    when the wrist centre is out of reach. Returns the status code; ψ, the branch, whether it
+    switched, the feasible branches and the dangerous-joint mask are in the state's first 7
+    floats (S_INFO). A near-S-R-S arm's solve is :func:`entry_into_near` (this kernel is
+    compiled without the refinement).
+
+    ``target`` and ``seed`` that are not laid out C-contiguously (strides (32, 8) and (8,)
+    bytes) are refused as ST_BAD_INPUT before any entry is read: the compiled overload that
+    ``solver.py`` binds is called on any float64 array of the right number of dimensions,
+    whose layout is checked here rather than in Python (the caller then copies and retries).
+
+    Inlined into :func:`entry` (compiled apart only when Python calls it: ``solve_into``)."""
+    if not _c_layout(target, seed):
+        return ST_BAD_INPUT
+    geo = buffer[:GEO_SIZE]
+    state = buffer[GEO_SIZE:]
+    return _nan_if_unreachable(idealised_one(geo, target, seed, q_out, state), q_out)
+
+
+@kernel(inline=True)
+def entry_into_near(buffer, target, seed, q_out):
+    """:func:`entry_into` of a near-S-R-S arm: the answer is refined on the true model
+    (:func:`refined_one`); the refinement's steps and errors are at S_REF of the state."""
+    if not _c_layout(target, seed):
+        return ST_BAD_INPUT
+    geo = buffer[:GEO_SIZE]
+    state = buffer[GEO_SIZE:]
+    return _nan_if_unreachable(refined_one(geo, target, seed, q_out, state), q_out)
+
+
+@kernel(inline=True)
+def _record(code, buffer):
+    """(status, ψ, s2, s4, s6, branch switched, feasible branches, dangerous mask) of a solve
+    that returned ``code`` (the state's S_INFO part)."""
+    state = buffer[GEO_SIZE:]
+    return (code, state[0], int(state[1]), int(state[2]), int(state[3]), int(state[4]),
+            int(state[5]), int(state[6]))
+
+
 @kernel
 def entry(buffer, target, seed, q_out):
     """:func:`entry_into` returning plain values: (status, ψ, s2, s4, s6, branch switched,
     feasible branches, dangerous mask), so that a solve's whole record comes back from the one
-    compiled call."""
-    code = entry_into(buffer, target, seed, q_out)
-    state = buffer[GEO_SIZE:]
-    return (code, state[0], int(state[1]), int(state[2]), int(state[3]), int(state[4]),
-            int(state[5]), int(state[6]))
+    compiled call. Exactly S-R-S arms only (:func:`entry_near` for the others)."""
+    return _record(entry_into(buffer, target, seed, q_out), buffer)
+
+
+@kernel
+def entry_near(buffer, target, seed, q_out):
+    """:func:`entry` of a near-S-R-S arm (:func:`entry_into_near`): compiled on a near-S-R-S
+    arm's first solve, so an exactly S-R-S arm never compiles the refinement."""
+    return _record(entry_into_near(buffer, target, seed, q_out), buffer)
 
 
 # ------------------------------------------------------------------ input contract, batches
@@ -667,21 +692,26 @@ MAX_TRANSLATION = 1e9  # testbed.poses.MAX_TRANSLATION (a test checks they are e
 
 @register
 @njit(cache=True, error_model="numpy", parallel=True)
-def solve_many_modes(geo, targets, seeds, q_out, status):
-    """:func:`solve_many` for the mode in ``geo`` (as :func:`entry` chooses: the optimal arm
-    angle, the seed's fixed ψ or the grid scan), so a baseline's batch gives, row by row, what
-    its ``solve`` gives. In parallel over contiguous chunks of targets, each with its own
-    state."""
+def solve_many(geo, targets, seeds, q_out, status):
+    """:func:`idealised_one` over a batch (an exactly S-R-S arm, in the solver's mode), in
+    parallel over contiguous chunks of targets; each chunk has its own state, so a batch with
+    a shared seed computes its arm angle once per chunk. Row by row what :func:`entry` gives."""
     count = targets.shape[0]
     chunks = min(count, 64)
-    mode = int(geo[G_MODE])
-    step = geo[G_MODE + 1]
     for c in prange(chunks):
         state = np.full(STATE_SIZE, np.nan)
         for i in range(c * count // chunks, (c + 1) * count // chunks):
-            if mode == MODE_FIXED:
-                status[i] = fixed_one(geo, targets[i], seeds[i], q_out[i], state)
-            elif mode == MODE_GRID:
-                status[i] = grid_one(geo, targets[i], seeds[i], step, q_out[i], state)
-            else:
-                status[i] = solve_one(geo, targets[i], seeds[i], q_out[i], state)
+            status[i] = idealised_one(geo, targets[i], seeds[i], q_out[i], state)
+
+
+@register
+@njit(cache=True, error_model="numpy", parallel=True)
+def solve_many_near(geo, targets, seeds, q_out, status):
+    """:func:`solve_many` of a near-S-R-S arm: every row refined on the true model
+    (:func:`refined_one`), row by row what :func:`entry_near` gives."""
+    count = targets.shape[0]
+    chunks = min(count, 64)
+    for c in prange(chunks):
+        state = np.full(STATE_SIZE, np.nan)
+        for i in range(c * count // chunks, (c + 1) * count // chunks):
+            status[i] = refined_one(geo, targets[i], seeds[i], q_out[i], state)

@@ -168,6 +168,11 @@ def _bound(name: str, dispatcher: Any) -> Any:
 
 _entry = _bound("_entry", K.entry)
 _entry_into = _bound("_entry_into", K.entry_into)
+_entry_near = _bound("_entry_near", K.entry_near)
+_entry_into_near = _bound("_entry_into_near", K.entry_into_near)
+"""The compiled entry points: exactly S-R-S arms (``entry``, ``entry_into``) and near-S-R-S arms
+(``entry_near``, ``entry_into_near``: with the refinement on the true model), each compiled on
+its first call, so an exactly S-R-S arm never compiles the refinement."""
 
 
 def _resolve(entry: Any, buffer: NDArray[np.float64], target: NDArray[np.float64],
@@ -281,6 +286,7 @@ class ArmAngleSolver(Solver):
         true model; see :meth:`_solve_near_srs`)."""
         if self.near_srs:
             self.solve = self._solve_near_srs  # type: ignore[method-assign]
+            self.solve_into = self._solve_into_near  # type: ignore[method-assign]
             self.solve_trajectory = self._trajectory_near_srs  # type: ignore[method-assign]
             self._refine_work = np.empty(K.REFINE_WORK_SIZE)
             self._refine_slot = slice(K.GEO_SIZE + K.S_REF, K.GEO_SIZE + K.S_REF + 3)
@@ -418,7 +424,7 @@ class ArmAngleSolver(Solver):
             seeds = joint_rows(seeds, 7, count, "seeds")
         q = np.full((count, 7), np.nan)
         status = np.empty(count, dtype=np.int64)
-        batch = K.solve_many if self._mode == K.MODE_OPTIMAL else K.solve_many_modes
+        batch = K.solve_many_near if self.near_srs else K.solve_many
         batch(self._geo, targets, seeds, q, status)
         q[(status == K.ST_UNREACHABLE) | (status == K.ST_BAD_INPUT)] = np.nan
         status[status == K.ST_SINGULAR] = K.ST_SOLVED  # claimed, as in solve
@@ -439,7 +445,8 @@ class ArmAngleSolver(Solver):
         kernel computed them (infinite when no refined attempt was kept; the harness verifies
         independently) and ``geometry``: ψ,
         the branch and the feasible arm angles are those of the idealised geometry. (Kept
-        lean: the same single compiled call as :meth:`solve`, ``info`` built when read.)"""
+        lean: one compiled call, ``kernels.entry_near``, as :meth:`solve`'s; ``info`` built when
+        read.)"""
         if time_budget is not None:
             check_time_budget(time_budget)
         if type(target) is not _NDARRAY or target.dtype is not _F64 or target.ndim != 2:
@@ -449,10 +456,10 @@ class ArmAngleSolver(Solver):
         elif type(seed) is not _NDARRAY or seed.dtype is not _F64 or seed.ndim != 1:
             seed = check_joints(seed, 7, "seed")
         q = _empty(7)
-        record = _entry(self._buffer, target, seed, q)
+        record = _entry_near(self._buffer, target, seed, q)
         code = record[0]
         if code == _ST_BAD_INPUT:
-            record = _resolve(_entry, self._buffer, target, seed, q)
+            record = _resolve(_entry_near, self._buffer, target, seed, q)
             code = record[0]
         if code == _ST_UNREACHABLE:
             return IKResult(None, Status.UNREACHABLE, 0, _MESSAGE[code])
@@ -460,6 +467,31 @@ class ArmAngleSolver(Solver):
         steps = int(steps)
         return deferred_result(q, _CLAIM[code], steps, _REFINED_MESSAGE[code], _refined_info,
                                (record, steps, perr, rerr, self._geometry_text))
+
+    def _solve_into_near(self, target: ArrayLike, seed: ArrayLike | None,
+                         q_out: NDArray[np.float64], *, time_budget: float | None = None) -> int:
+        """:meth:`solve_into` of a near-S-R-S arm (it replaces it on such an instance): the same
+        contract, one call of the refined entry point (``kernels.entry_into_near``); the
+        answer and code are those of :meth:`_solve_near_srs` for the same input."""
+        if time_budget is not None:
+            check_time_budget(time_budget)
+        if type(target) is not _NDARRAY or target.dtype is not _F64 or target.ndim != 2:
+            target = check_pose(target, "target")
+        if seed is None:
+            seed = self._neutral
+        elif type(seed) is not _NDARRAY or seed.dtype is not _F64 or seed.ndim != 1:
+            seed = check_joints(seed, 7, "seed")
+        direct = type(q_out) is _NDARRAY and q_out.dtype is _F64 and q_out.shape == _SHAPE7 \
+            and q_out.flags.carray
+        if not direct:  # any other writable float64 layout: through a scratch vector
+            output_joints(q_out, 7)
+        out = q_out if direct else self._scratch_q
+        code = _entry_into_near(self._buffer, target, seed, out)
+        if code == _ST_BAD_INPUT:
+            code = _resolve(_entry_into_near, self._buffer, target, seed, out)
+        if not direct:
+            q_out[:] = out
+        return _BATCH_CODE[code]
 
     def _trajectory_near_srs(self, targets: Sequence[ArrayLike] | NDArray[np.float64],
                              seed: ArrayLike | None = None, continuity: str | None = None,
