@@ -57,10 +57,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 from numpy.typing import NDArray
 
 from solvers.arm_angle.geometry import axes_at_zero
+from solvers.arm_angle.jit import one_signature, plain_kernel
 from solvers.base import IKResult, Solver, Status, option
 from testbed.errors import SolverError
 from testbed.robots import Robot
@@ -355,7 +356,7 @@ OUTSIDE_LIMITS = -1
 """:func:`pick`: solutions meeting the pose tolerance, none within the joint limits."""
 
 
-@njit(cache=True)
+@plain_kernel
 def _fill(qs: NDArray, i: int, value: float, consts: NDArray, out: NDArray) -> None:
     """``out`` = row ``i`` of ``qs`` as a full joint vector: the locked joint at ``value``,
     every other value (with wrap) at its 2π representative above its lower limit
@@ -374,7 +375,7 @@ def _fill(qs: NDArray, i: int, value: float, consts: NDArray, out: NDArray) -> N
     out[locked] = value
 
 
-@njit(cache=True)
+@plain_kernel
 def _meets_tolerance(q: NDArray, target: NDArray, consts: NDArray) -> bool:
     """Whether the tip pose of ``q`` (n) is within the position tolerance (m, ‖p − p*‖) and
     the rotation tolerance (rad, the angle of R*ᵀR by atan2 of its sine and cosine, as
@@ -459,7 +460,22 @@ def pick_constants(lower: NDArray, upper: NDArray, axes: NDArray, points: NDArra
     return consts
 
 
-@njit(cache=True)
+def _array(dtype, ndim: int, readonly: bool = True) -> types.Array:
+    """numba's type of an array of any layout (``'A'``), read-only unless ``readonly`` is
+    False."""
+    return types.Array(dtype, ndim, "A", readonly=readonly)
+
+
+PICK_SIGNATURE = (_array(types.float64, 2), _array(types.boolean, 1), _array(types.float64, 1),
+                  types.float64, _array(types.float64, 2), _array(types.float64, 2),
+                  _array(types.float64, 1, readonly=False))
+"""The one signature :func:`pick` is compiled for: EAIK's solutions are a read-only
+Fortran-ordered array and its flags read-only, ik-geo's a C-ordered array, and every array of
+any layout converts to these types (``jit.OneSignatureDispatcher``), so both share one
+compiled pick."""
+
+
+@one_signature(PICK_SIGNATURE)
 def pick(qs: NDArray, ls: NDArray, seed: NDArray, value: float, target: NDArray,
          consts: NDArray, out: NDArray) -> int:
     """Choose among one library call's solutions (all in one compiled pass).

@@ -88,6 +88,50 @@ def kernel(function=None, *, inline: bool = False, literal: tuple[str, ...] = ()
     return register(dispatcher)
 
 
+def plain_kernel(function):
+    """Decorator of a compiled function with numba's default settings (those of
+    ``njit(cache=True)``: its reference-counting runtime included, so the function may allocate;
+    Python's error model), typed like :func:`kernel`: one specialisation per argument types, a
+    literal argument of a call from compiled code typed by its plain type. For the project's
+    kernels outside the arm-angle solver (not registered in :data:`KERNELS`: no arm-angle
+    source is compiled into them)."""
+    dispatcher = KernelDispatcher(py_func=function, locals={},
+                                  targetoptions={"nopython": True, "boundscheck": None})
+    dispatcher.enable_caching()
+    return dispatcher
+
+
+class OneSignatureDispatcher(KernelDispatcher):
+    """A :class:`KernelDispatcher` for a function called from Python only, compiled for one
+    tuple of argument types (:attr:`signature`) on its first call: its arrays typed with
+    layout ``'A'`` (and read-only where only read) accept any layout (and a writable array),
+    so that library output of either memory order shares one compiled function. After that
+    compilation no other is made: numba's dispatch converts every later call to it (the
+    conversions of an array to ``'A'`` and to read-only are safe ones; the arithmetic is the
+    same for every layout). A call that cannot be converted raises numba's ``TypeError``."""
+
+    signature: tuple = ()
+
+    def _compile_for_args(self, *args, **kws):
+        self.compile(self.signature)
+        self.disable_compile()
+        return self
+
+
+def one_signature(signature: tuple):
+    """Decorator: :func:`plain_kernel` compiled for ``signature`` only, on its first call
+    (:class:`OneSignatureDispatcher`)."""
+
+    def wrap(function):
+        dispatcher = OneSignatureDispatcher(py_func=function, locals={},
+                                            targetoptions={"nopython": True, "boundscheck": None})
+        dispatcher.signature = tuple(signature)
+        dispatcher.enable_caching()
+        return dispatcher
+
+    return wrap
+
+
 def register(dispatcher):
     """Add a cached dispatcher compiled with other settings to the cache guard."""
     KERNELS.append(dispatcher)
