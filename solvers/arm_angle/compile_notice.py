@@ -59,7 +59,7 @@ def solve_kernels_ready() -> bool:
     cache (their search kernel stands for them all)."""
     from solvers.arm_angle import kernels
 
-    search = kernels._search
+    search = kernels._search.internal  # the twin that compiled code calls
     return bool(search.overloads) or cached_kernels([search])[0] == 1
 
 

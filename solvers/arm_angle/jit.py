@@ -37,6 +37,7 @@ from __future__ import annotations
 import hashlib
 import inspect
 import os
+import types as pytypes
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -63,6 +64,16 @@ class KernelDispatcher(CPUDispatcher):
     value, for a mode whose branches the compiler then drops)."""
 
     literal_positions: frozenset[int] = frozenset()
+    internal: KernelDispatcher | None = None
+    """The twin that compiled code calls instead of this dispatcher (:func:`kernel`), or None:
+    this one."""
+
+    @property
+    def _numba_type_(self):
+        """numba's type of this kernel where compiled code refers to it: that of its
+        :attr:`internal` twin when it has one (so a call from compiled code is typed, compiled
+        and linked as a call of the twin)."""
+        return types.Dispatcher(self if self.internal is None else self.internal)
 
     def get_call_template(self, args, kws):
         keep = self.literal_positions
@@ -79,13 +90,37 @@ def kernel(function=None, *, inline: bool = False, literal: tuple[str, ...] = ()
     from each specialisation)."""
     if function is None:
         return lambda f: kernel(f, inline=inline, literal=literal)
-    options = dict(OPTIONS, inline="always") if inline else dict(OPTIONS)
-    dispatcher = KernelDispatcher(py_func=function, locals={}, targetoptions=options)
+    positions = frozenset()
     if literal:
         names = list(inspect.signature(function).parameters)
-        dispatcher.literal_positions = frozenset(names.index(name) for name in literal)
+        positions = frozenset(names.index(name) for name in literal)
+    if inline:
+        return _kernel_dispatcher(function, dict(OPTIONS, inline="always"), positions)
+    dispatcher = _kernel_dispatcher(function, OPTIONS, positions)
+    dispatcher.internal = _kernel_dispatcher(_internal_copy(function),
+                                             dict(OPTIONS, no_cpython_wrapper=True), positions)
+    return dispatcher
+
+
+def _kernel_dispatcher(function, options: dict, positions: frozenset[int]) -> KernelDispatcher:
+    """A registered, cached :class:`KernelDispatcher` of ``function`` with target options
+    ``options`` and literal argument positions ``positions``."""
+    dispatcher = KernelDispatcher(py_func=function, locals={}, targetoptions=dict(options))
+    dispatcher.literal_positions = positions
     dispatcher.enable_caching()
     return register(dispatcher)
+
+
+def _internal_copy(function):
+    """``function`` as a new function object (the same code, globals, defaults and closure)
+    whose qualified name ends in ``.internal``: numba names a kernel's disk cache after its
+    function's qualified name, so a kernel and its internal twin keep apart caches."""
+    copy = pytypes.FunctionType(function.__code__, function.__globals__, function.__name__,
+                                function.__defaults__, function.__closure__)
+    copy.__qualname__ = f"{function.__qualname__}.internal"
+    copy.__doc__, copy.__module__ = function.__doc__, function.__module__
+    copy.__kwdefaults__ = function.__kwdefaults__
+    return copy
 
 
 def plain_kernel(function):
