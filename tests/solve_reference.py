@@ -1,9 +1,10 @@
 """Reference answers of the arm-angle ``solve`` for the lean-path tests (not a test module).
 
 :func:`reference_solve` is the Python wrapper of ``ArmAngleSolver.solve`` as it was built on
-the dispatcher of ``kernels.entry`` with an eagerly built ``info`` dict (and the near-S-R-S
-additions of ``_solve_near_srs``), kept here verbatim in behaviour so that the lean path can be
-compared with it bit for bit on the same compiled kernel. :func:`cases` gives the inputs:
+the dispatcher of ``kernels.entry`` (``kernels.entry_near`` on a near-S-R-S arm) with an
+eagerly built ``info`` dict (and the near-S-R-S additions of ``_solve_near_srs``), kept here
+verbatim in behaviour so that the lean path can be compared with it bit for bit on the same
+compiled kernel. :func:`cases` gives the inputs:
 random reachable targets from random seeds, from the shared mid-range seed and from the
 default seed, seeds far outside the limits, targets at shoulder, elbow and wrist
 singularities, unreachable targets, and inputs that break the contract (with every memory
@@ -56,7 +57,8 @@ def reference_solve(solver: Any, target: Any, seed: Any = None) -> IKResult:
             or not seed.flags.carray:
         seed = check_joints(seed, 7, "seed")
     q = np.empty(7)
-    code, psi, s2, s4, s6, switched, feasible, mask = K.entry(solver._buffer, target, seed, q)
+    entry = K.entry_near if solver.near_srs else K.entry  # a near-S-R-S arm's is refined
+    code, psi, s2, s4, s6, switched, feasible, mask = entry(solver._buffer, target, seed, q)
     if code == K.ST_BAD_INPUT:
         check_pose(target, "target")
         check_joints(seed, 7, "seed")
