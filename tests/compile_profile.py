@@ -10,11 +10,12 @@ specialisation, and the total against the child's CPU and wall time::
 
     python tests/compile_profile.py                      # demo
     python tests/compile_profile.py -- run experiments/self_motion.toml --out /tmp/x --force
-    python tests/compile_profile.py --groups solve,batch,tracking,tools
+    python tests/compile_profile.py --groups solve,near,batch,tracking,tools
 
 ``--groups`` instead times the arm-angle kernel groups of
 :mod:`solvers.arm_angle.compile_notice` on NERO, in the order given, in one child process with
-an empty cache: ``solve`` the warm-up of ``arm_angle`` and ``arm_angle_fixed``, ``batch`` their
+an empty cache: ``solve`` the warm-up of ``arm_angle`` and ``arm_angle_fixed``, ``near`` that of
+``arm_angle`` on a near-S-R-S arm (the vendor's NERO URDF), ``batch`` their
 first ``solve_batch``, ``tracking`` a greedy and a global ``solve_trajectory`` and a tracker
 step, ``tools`` ``feasible_intervals``, ``branches``, ``self_motion`` and ``sweep`` (the CPU
 seconds of each step; a group timed first also compiles the solve kernels it calls).
@@ -97,12 +98,15 @@ import numpy as np
 import solvers
 from testbed.robots import load_robot
 
+from tests.solve_reference import VENDOR_NERO
+
 robot = load_robot("nero")
 arm, fixed = solvers.make("arm_angle", robot), solvers.make("arm_angle_fixed", robot)
 target, seed = robot.fk(robot.neutral), robot.neutral
 path = np.stack([target, robot.fk(seed + 0.01)])
 steps = {
     "solve": lambda: (arm.warmup(), fixed.warmup()),
+    "near": lambda: solvers.make("arm_angle", load_robot(VENDOR_NERO)).warmup(),
     "batch": lambda: [s.solve_batch(target[None], seed[None]) for s in (arm, fixed)],
     "tracking": lambda: ([arm.solve_trajectory(path, seed, continuity=m)
                           for m in ("greedy", "global")], arm.tracker(seed).step(target)),
@@ -151,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="the ik-testbed command line to profile (after --)")
     parser.add_argument("--json", help="also write the records to this file")
     parser.add_argument("--groups", help="time these arm-angle kernel groups in order instead "
-                        "(solve, batch, tracking, tools; comma-separated)")
+                        "(solve, near, batch, tracking, tools; comma-separated)")
     args = parser.parse_args(argv)
     if args.groups:
         print(group_times(args.groups), end="")

@@ -22,7 +22,7 @@ from typing import Any
 
 from solvers.arm_angle.jit import KERNELS
 
-COLD_COMPILE_SECONDS = {"solve": 50, "batch": 20, "tracking": 30}
+COLD_COMPILE_SECONDS = {"solve": 30, "near": 40, "batch": 20, "tracking": 30}
 """CPU-seconds of each group's first compilation with an empty cache, measured on the 2-core
 development machine (``tests/compile_profile.py --groups``; docs/performance.md, "First run:
 compilation"): ``solve`` the warm-up of the arm-angle solver and its baselines (42-59 CPU-s
@@ -35,9 +35,13 @@ calls (:data:`SOLVE_FIRST_SECONDS` is said then)."""
 SOLVE_FIRST_SECONDS = {"batch": 55, "tracking": 65}
 """CPU-seconds of the batch and tracking groups compiled with no solve kernel compiled or cached
 (measured as :data:`COLD_COMPILE_SECONDS`)."""
-GROUP_NAMES = {"solve": "arm-angle", "batch": "arm-angle batch", "tracking": "arm-angle tracking"}
+GROUP_NAMES = {"solve": "arm-angle", "batch": "arm-angle batch", "tracking": "arm-angle tracking",
+               "near": "arm-angle near-S-R-S"}
 """How the notice names each group."""
 BATCH_KERNELS = ("solve_many", "solve_many_near")
+NEAR_KERNELS = ("entry_near", "entry_into_near")
+"""The solve of a near-S-R-S arm: the solve kernels and the refinement on the true model
+(group ``near``; an exactly S-R-S arm's solve never compiles the refinement)."""
 TRACKING_MODULES = ("solvers.arm_angle.online", "solvers.arm_angle.tracking",
                     "solvers.arm_angle.planning")
 PROJECT_MODULES = ("solvers.", "testbed.")
@@ -51,7 +55,9 @@ def kernel_group(module: str, name: str = "") -> str | None:
         return None
     if module.startswith(TRACKING_MODULES):
         return "tracking"
-    return "batch" if name in BATCH_KERNELS else "solve"
+    if name in BATCH_KERNELS:
+        return "batch"
+    return "near" if name in NEAR_KERNELS else "solve"
 
 
 def solve_kernels_ready() -> bool:
@@ -71,7 +77,7 @@ def compile_message(module: str, name: str = "", solve_ready: bool = True) -> st
     if group is None:
         return f"compiling the numba kernels of {module} once, a few seconds; later runs load " \
                "them from the cache"
-    seconds = COLD_COMPILE_SECONDS[group] if solve_ready or group == "solve" else \
+    seconds = COLD_COMPILE_SECONDS[group] if solve_ready or group in ("solve", "near") else \
         SOLVE_FIRST_SECONDS[group]
     return f"compiling the {GROUP_NAMES[group]} kernels once, about {seconds} s; later runs " \
            "load them from the cache"

@@ -25,6 +25,16 @@ kernel that calls them (``inline="always"``), and compiles them apart only when 
 them. Inlining a kernel of any size would multiply its own compile work by its call sites, so
 it is kept to the thin ones.
 
+A kernel compiled apart also gets numba's CPython wrapper (the code that unboxes Python
+arguments and boxes the result), lowered and optimised with it, although compiled code calls
+the kernel directly. :func:`kernel` therefore makes two dispatchers of each kernel that is not
+inlined: the one the module exports, which Python calls (compiled with the wrapper, on its
+first Python call), and its ``internal`` twin, compiled with ``no_cpython_wrapper`` and cached
+apart (its function's qualified name ends in ``.internal``): where compiled code refers to the
+kernel, numba types it as the twin (:attr:`KernelDispatcher._numba_type_`), so every kernel
+called only from other kernels is compiled once, without a wrapper (about a sixth of the solve
+kernels' compile time). The twin is the same code: the answers are those of the kernel.
+
 numba keys a cached kernel on its own file's contents, yet the compiled code of a kernel also
 contains the kernels and constants it uses from the package's other files: after an edit there,
 the cache would silently serve the old code. Every kernel is therefore registered here, and
