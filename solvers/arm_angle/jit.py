@@ -137,12 +137,16 @@ def plain_kernel(function):
     """Decorator of a compiled function with numba's default settings (those of
     ``njit(cache=True)``: its reference-counting runtime included, so the function may allocate;
     Python's error model), typed like :func:`kernel`: one specialisation per argument types, a
-    literal argument of a call from compiled code typed by its plain type. For the project's
-    kernels outside the arm-angle solver (not registered in :data:`KERNELS`: no arm-angle
-    source is compiled into them)."""
-    dispatcher = KernelDispatcher(py_func=function, locals={},
-                                  targetoptions={"nopython": True, "boundscheck": None})
+    literal argument of a call from compiled code typed by its plain type, and compiled code
+    calling an internal twin without numba's CPython wrapper (module docstring). For the
+    project's kernels outside the arm-angle solver (not registered in :data:`KERNELS`: no
+    arm-angle source is compiled into them)."""
+    options = {"nopython": True, "boundscheck": None}
+    dispatcher = KernelDispatcher(py_func=function, locals={}, targetoptions=options)
     dispatcher.enable_caching()
+    dispatcher.internal = KernelDispatcher(py_func=_internal_copy(function), locals={},
+                                           targetoptions=dict(options, no_cpython_wrapper=True))
+    dispatcher.internal.enable_caching()
     return dispatcher
 
 

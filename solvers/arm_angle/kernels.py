@@ -9,7 +9,10 @@ A solve from Python is one call of :func:`entry` (``solve``: it returns the answ
 or :func:`entry_into` (``solve_into``: only the status) with one buffer, allocated once per
 solver: the geometry and options (:data:`GEO_SIZE`) followed by the state (:data:`STATE_SIZE`:
 the outputs, the seed cache and all scratch space), so a solve allocates nothing but its
-answer (``solve_into``: nothing at all).
+answer (``solve_into``: nothing at all). A near-S-R-S arm's solve is :func:`entry_near` /
+:func:`entry_into_near` (the same, then the refinement on the true model): separate kernels, so
+an exactly S-R-S arm never compiles the refinement; likewise the batch, :func:`solve_many` and
+:func:`solve_many_near`, each for every mode of the solver.
 """
 
 from __future__ import annotations
