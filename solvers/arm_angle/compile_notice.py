@@ -3,8 +3,10 @@ kernels): a first compilation takes tens of seconds, so it is announced.
 
 The arm-angle kernels compile in groups, each on the first call that needs it (a command pays
 only for what it uses; see :meth:`ArmAngleSolver.warmup`): the **solve** kernels (``solve``
-and the closed-form tools), the parallel **batch** kernels (``solve_batch``) and the
-**tracking** kernels (``solve_trajectory``, ``tracker``). :func:`compile_notice` says so the
+of an exactly S-R-S arm, and the closed-form tools), the **near** solve (``solve`` of a
+near-S-R-S arm: the solve kernels and the refinement on the true model), the parallel
+**batch** kernels (``solve_batch``) and the **tracking** kernels (``solve_trajectory``,
+``tracker``). :func:`compile_notice` says so the
 moment numba starts compiling a group's first kernel (numba's ``numba:compile`` event, sent on a
 cache miss only: a kernel loaded from the cache is silent), once per group, with the group's
 measured compile time; :func:`cold_cache_notice` says so up front for processes that will
@@ -22,19 +24,20 @@ from typing import Any
 
 from solvers.arm_angle.jit import KERNELS
 
-COLD_COMPILE_SECONDS = {"solve": 30, "near": 40, "batch": 20, "tracking": 30}
+COLD_COMPILE_SECONDS = {"solve": 30, "near": 12, "batch": 8, "tracking": 30}
 """CPU-seconds of each group's first compilation with an empty cache, measured on the 2-core
-development machine (``tests/compile_profile.py --groups``; docs/performance.md, "First run:
-compilation"): ``solve`` the warm-up of the arm-angle solver and its baselines (42-59 CPU-s
-over five runs; most of a cold ``ik-testbed demo``'s compilation, 88 CPU-s in all),
-``batch`` the first ``solve_batch`` after it (its two parallel kernels, one per mode family),
+development machine at a load average of about 7 (``tests/compile_profile.py --groups``;
+docs/performance.md, "First run: compilation"): ``solve`` the warm-up of the arm-angle solver
+and its baselines on an exactly S-R-S arm (most of a cold ``ik-testbed demo``'s compilation,
+about 55 CPU-s in all), ``near`` the first solve of a near-S-R-S arm after it (the
+refinement), ``batch`` the first ``solve_batch`` after it (one parallel kernel for every mode),
 ``tracking`` the first greedy and global ``solve_trajectory`` and tracker step after it.
 Compilation is single-threaded: on an idle machine the wall time is about the CPU time, longer
 on a loaded one. A group compiled before the solve kernels also compiles the solve kernels it
 calls (:data:`SOLVE_FIRST_SECONDS` is said then)."""
-SOLVE_FIRST_SECONDS = {"batch": 55, "tracking": 65}
-"""CPU-seconds of the batch and tracking groups compiled with no solve kernel compiled or cached
-(measured as :data:`COLD_COMPILE_SECONDS`)."""
+SOLVE_FIRST_SECONDS = {"near": 40, "batch": 35, "tracking": 60}
+"""CPU-seconds of the near, batch and tracking groups compiled with no solve kernel compiled or
+cached (measured as :data:`COLD_COMPILE_SECONDS`)."""
 GROUP_NAMES = {"solve": "arm-angle", "batch": "arm-angle batch", "tracking": "arm-angle tracking",
                "near": "arm-angle near-S-R-S"}
 """How the notice names each group."""
@@ -71,13 +74,13 @@ def solve_kernels_ready() -> bool:
 
 def compile_message(module: str, name: str = "", solve_ready: bool = True) -> str:
     """The notice for a compilation that starts with kernel ``name`` of ``module`` (the group's
-    estimate; with ``solve_ready`` False, a batch or tracking group's estimate includes the solve
-    kernels it compiles too)."""
+    estimate; with ``solve_ready`` False, a near, batch or tracking group's estimate includes the
+    solve kernels it compiles too)."""
     group = kernel_group(module, name)
     if group is None:
         return f"compiling the numba kernels of {module} once, a few seconds; later runs load " \
                "them from the cache"
-    seconds = COLD_COMPILE_SECONDS[group] if solve_ready or group in ("solve", "near") else \
+    seconds = COLD_COMPILE_SECONDS[group] if solve_ready or group == "solve" else \
         SOLVE_FIRST_SECONDS[group]
     return f"compiling the {GROUP_NAMES[group]} kernels once, about {seconds} s; later runs " \
            "load them from the cache"
@@ -109,7 +112,7 @@ def compile_notice(write: Callable[[str], None]) -> Iterator[None]:
             if key in told:
                 return
             told.add(key)
-            write(compile_message(module, name, key not in ("batch", "tracking")
+            write(compile_message(module, name, key not in ("batch", "tracking", "near")
                                   or solve_kernels_ready()))
 
         def on_end(self, ev: Any) -> None:
