@@ -35,7 +35,7 @@ refinement), ``batch`` the first ``solve_batch`` after it (one parallel kernel f
 Compilation is single-threaded: on an idle machine the wall time is about the CPU time, longer
 on a loaded one. A group compiled before the solve kernels also compiles the solve kernels it
 calls (:data:`SOLVE_FIRST_SECONDS` is said then)."""
-SOLVE_FIRST_SECONDS = {"near": 40, "batch": 35, "tracking": 60}
+SOLVE_FIRST_SECONDS = {"near": 40, "batch": 35, "tracking": 65}
 """CPU-seconds of the near, batch and tracking groups compiled with no solve kernel compiled or
 cached (measured as :data:`COLD_COMPILE_SECONDS`)."""
 GROUP_NAMES = {"solve": "arm-angle", "batch": "arm-angle batch", "tracking": "arm-angle tracking",
