@@ -37,6 +37,10 @@ class RobotModelError(TestbedError, ValueError):
     """A robot cannot be loaded: unknown name, bad URDF, no serial chain, unsupported joint."""
 
 
+class RobotIdentityError(RobotModelError):
+    """Two robots of a config cannot be told apart, or a run's robot record does not match."""
+
+
 class SolverError(TestbedError, ValueError):
     """Unknown solver, unknown, ill-typed or out-of-bounds option, or a robot the solver cannot
     handle."""
@@ -53,3 +57,21 @@ class ConfigError(TestbedError, ValueError):
 class RunDataError(TestbedError, ValueError):
     """A run directory (``trials.parquet``, ``metadata.json``) is missing, unreadable or has no
     rows of the kind asked for."""
+
+
+class RunDirectoryError(TestbedError, ValueError):
+    """The run directory cannot be used as asked (exists without ``--resume``/``--force``,
+    belongs to another config, or is locked by another run)."""
+
+
+class DiskWriteError(TestbedError):
+    """A file of the run could not be written (a full disk, a quota, an I/O error); the
+    message names the file. Exit code 2."""
+
+
+class RunInterrupted(TestbedError):
+    """The run was interrupted (SIGINT); finished shards are saved (exit code 130)."""
+
+
+class UsageError(TestbedError, ValueError):
+    """A command-line argument is malformed (exit code 2)."""

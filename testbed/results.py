@@ -123,15 +123,6 @@ TIME_COLUMNS = ("time_ns", "within_budget", "host", "shard", "deadline_hit")
 deterministic solvers)."""
 
 
-def glossary_markdown(names: Iterable[str] | None = None) -> str:
-    """A Markdown table of the columns ``names`` (default: all) with units and meaning."""
-    rows = ["| column | unit | meaning |", "|---|---|---|"]
-    for name in names or BY_NAME:
-        col = BY_NAME[name]
-        rows.append(f"| `{col.name}` | {col.unit or '–'} | {col.doc} |")
-    return "\n".join(rows)
-
-
 def quaternions(rotations: ArrayLike) -> NDArray[np.float64]:
     """Unit quaternions (w, x, y, z), w ≥ 0, of rotation matrices (n, 3, 3) (Shepperd's
     method: the largest of the four squared components is taken first)."""
@@ -239,14 +230,14 @@ must hold one value for the selection to be one figure."""
 
 
 def run_metadata(run_dir: str | Path, checksums: bool = True) -> dict[str, Any]:
-    """The metadata of a run directory (:func:`testbed.shards.read_metadata`: checked, the
+    """The metadata of a run directory (:func:`testbed.journal.read_metadata`: checked, the
     journal folded in), after checking that its parts are exactly those its journal lists
     (names, sizes and, with ``checksums``, sha256; :class:`RunDataError` naming the first
     that is not, with the repair command). Runs without a journal (written before it
     existed) are read as they are. Readers that load only some columns need the checksums:
     damage in a column they skip would go unseen."""
-    from testbed.journal import read_journal
-    from testbed.shards import file_sha256, part_files, read_metadata
+    from testbed.journal import read_journal, read_metadata
+    from testbed.shards import file_sha256, part_files
 
     run_dir = Path(run_dir)
     meta = read_metadata(run_dir)
@@ -497,12 +488,6 @@ class Results:
         tail = f"<p>… {more} more groups (<code>results.summary()</code>)</p>" if more > 0 \
             else ""
         return f"<p>{head}</p>{body}{tail}"
-
-    @classmethod
-    def from_tables(cls, tables: Iterable[pa.Table], meta: dict | None = None) -> Results:
-        tables = list(tables)
-        table = pa.concat_tables(tables) if tables else SCHEMA.empty_table()
-        return cls(_to_frame(table), meta)
 
     @classmethod
     def read(cls, path: str | Path) -> Results:
