@@ -36,13 +36,14 @@ def old_package(base: str) -> str:
     folder = Path(tempfile.mkdtemp(prefix="ab_arm_angle_"))
     target = folder / "ab_old_arm_angle"
     target.mkdir()
-    names = subprocess.run(["git", "ls-tree", "--name-only", f"{base}:{PACKAGE}"], cwd=ROOT,
-                           check=True, capture_output=True, text=True).stdout.split()
-    for name in names:
+    names = subprocess.run(["git", "ls-tree", "-r", "--name-only", f"{base}:{PACKAGE}"],
+                           cwd=ROOT, check=True, capture_output=True, text=True).stdout.split()
+    for name in names:  # subpackages included
         if not name.endswith(".py"):
             continue
         text = subprocess.run(["git", "show", f"{base}:{PACKAGE}/{name}"], cwd=ROOT, check=True,
                               capture_output=True, text=True).stdout
+        (target / name).parent.mkdir(parents=True, exist_ok=True)
         (target / name).write_text(text.replace("solvers.arm_angle", "ab_old_arm_angle"))
     sys.path.insert(0, str(folder))
     return "ab_old_arm_angle"
