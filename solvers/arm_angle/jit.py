@@ -25,6 +25,16 @@ kernel that calls them (``inline="always"``), and compiles them apart only when 
 them. Inlining a kernel of any size would multiply its own compile work by its call sites, so
 it is kept to the thin ones.
 
+A kernel compiled apart also gets numba's CPython wrapper (the code that unboxes Python
+arguments and boxes the result), lowered and optimised with it, although compiled code calls
+the kernel directly. :func:`kernel` therefore makes two dispatchers of each kernel that is not
+inlined: the one the module exports, which Python calls (compiled with the wrapper, on its
+first Python call), and its ``internal`` twin, compiled with ``no_cpython_wrapper`` and cached
+apart (its function's qualified name ends in ``.internal``): where compiled code refers to the
+kernel, numba types it as the twin (:attr:`KernelDispatcher._numba_type_`), so every kernel
+called only from other kernels is compiled once, without a wrapper (about a sixth of the solve
+kernels' compile time). The twin is the same code: the answers are those of the kernel.
+
 numba keys a cached kernel on its own file's contents, yet the compiled code of a kernel also
 contains the kernels and constants it uses from the package's other files: after an edit there,
 the cache would silently serve the old code. Every kernel is therefore registered here, and
@@ -37,6 +47,7 @@ from __future__ import annotations
 import hashlib
 import inspect
 import os
+import types as pytypes
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -64,6 +75,16 @@ class KernelDispatcher(CPUDispatcher):
     value, for a mode whose branches the compiler then drops)."""
 
     literal_positions: frozenset[int] = frozenset()
+    internal: KernelDispatcher | None = None
+    """The twin that compiled code calls instead of this dispatcher (:func:`kernel`), or None:
+    this one."""
+
+    @property
+    def _numba_type_(self):
+        """numba's type of this kernel where compiled code refers to it: that of its
+        :attr:`internal` twin when it has one (so a call from compiled code is typed, compiled
+        and linked as a call of the twin)."""
+        return types.Dispatcher(self if self.internal is None else self.internal)
 
     def get_call_template(self, args, kws):
         keep = self.literal_positions
@@ -80,13 +101,85 @@ def kernel(function=None, *, inline: bool = False, literal: tuple[str, ...] = ()
     from each specialisation)."""
     if function is None:
         return lambda f: kernel(f, inline=inline, literal=literal)
-    options = dict(OPTIONS, inline="always") if inline else dict(OPTIONS)
-    dispatcher = KernelDispatcher(py_func=function, locals={}, targetoptions=options)
+    positions = frozenset()
     if literal:
         names = list(inspect.signature(function).parameters)
-        dispatcher.literal_positions = frozenset(names.index(name) for name in literal)
+        positions = frozenset(names.index(name) for name in literal)
+    if inline:
+        return _kernel_dispatcher(function, dict(OPTIONS, inline="always"), positions)
+    dispatcher = _kernel_dispatcher(function, OPTIONS, positions)
+    dispatcher.internal = _kernel_dispatcher(_internal_copy(function),
+                                             dict(OPTIONS, no_cpython_wrapper=True), positions)
+    return dispatcher
+
+
+def _kernel_dispatcher(function, options: dict, positions: frozenset[int]) -> KernelDispatcher:
+    """A registered, cached :class:`KernelDispatcher` of ``function`` with target options
+    ``options`` and literal argument positions ``positions``."""
+    dispatcher = KernelDispatcher(py_func=function, locals={}, targetoptions=dict(options))
+    dispatcher.literal_positions = positions
     dispatcher.enable_caching()
     return register(dispatcher)
+
+
+def _internal_copy(function):
+    """``function`` as a new function object (the same code, globals, defaults and closure)
+    whose qualified name ends in ``.internal``: numba names a kernel's disk cache after its
+    function's qualified name, so a kernel and its internal twin keep apart caches."""
+    copy = pytypes.FunctionType(function.__code__, function.__globals__, function.__name__,
+                                function.__defaults__, function.__closure__)
+    copy.__qualname__ = f"{function.__qualname__}.internal"
+    copy.__doc__, copy.__module__ = function.__doc__, function.__module__
+    copy.__kwdefaults__ = function.__kwdefaults__
+    return copy
+
+
+def plain_kernel(function):
+    """Decorator of a compiled function with numba's default settings (those of
+    ``njit(cache=True)``: its reference-counting runtime included, so the function may allocate;
+    Python's error model), typed like :func:`kernel`: one specialisation per argument types, a
+    literal argument of a call from compiled code typed by its plain type, and compiled code
+    calling an internal twin without numba's CPython wrapper (module docstring). For the
+    project's kernels outside the arm-angle solver (not registered in :data:`KERNELS`: no
+    arm-angle source is compiled into them)."""
+    options = {"nopython": True, "boundscheck": None}
+    dispatcher = KernelDispatcher(py_func=function, locals={}, targetoptions=options)
+    dispatcher.enable_caching()
+    dispatcher.internal = KernelDispatcher(py_func=_internal_copy(function), locals={},
+                                           targetoptions=dict(options, no_cpython_wrapper=True))
+    dispatcher.internal.enable_caching()
+    return dispatcher
+
+
+class OneSignatureDispatcher(KernelDispatcher):
+    """A :class:`KernelDispatcher` for a function called from Python only, compiled for one
+    tuple of argument types (:attr:`signature`) on its first call: its arrays typed with
+    layout ``'A'`` (and read-only where only read) accept any layout (and a writable array),
+    so that library output of either memory order shares one compiled function. After that
+    compilation no other is made: numba's dispatch converts every later call to it (the
+    conversions of an array to ``'A'`` and to read-only are safe ones; the arithmetic is the
+    same for every layout). A call that cannot be converted raises numba's ``TypeError``."""
+
+    signature: tuple = ()
+
+    def _compile_for_args(self, *args, **kws):
+        self.compile(self.signature)
+        self.disable_compile()
+        return self
+
+
+def one_signature(signature: tuple):
+    """Decorator: :func:`plain_kernel` compiled for ``signature`` only, on its first call
+    (:class:`OneSignatureDispatcher`)."""
+
+    def wrap(function):
+        dispatcher = OneSignatureDispatcher(py_func=function, locals={},
+                                            targetoptions={"nopython": True, "boundscheck": None})
+        dispatcher.signature = tuple(signature)
+        dispatcher.enable_caching()
+        return dispatcher
+
+    return wrap
 
 
 def register(dispatcher):
