@@ -310,16 +310,3 @@ def _feasible_between(geo, a, b, r, work, tabs, buf, roots, first, cand):
     if not box_between(geo, a, b, r, work):
         return -1
     return branch_in_box(geo, a, r, work, tabs, buf, roots, first, cand)
-    a2, a6 = _signs_of(geo, a)
-    for k in range(8):
-        e = (first + k) % 8
-        s2, s4, s6 = _branch_signs(e)
-        if not _flip_possible(geo, a, r, s2, s6, a2, a6):
-            continue
-        tab = tabs[:TAB_SIZE] if s4 > 0.0 else tabs[TAB_SIZE:]
-        row, n = branch_arcs(tab, work, s2, s6, buf, roots)
-        if n > 0 and _arc_holds(tab, work, s2, s6, buf, row, n, cand):
-            return e
-        if _singular_holds(tab, work, s2, s6, cand):
-            return e
-    return -1
