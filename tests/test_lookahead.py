@@ -11,7 +11,7 @@ import pytest
 import solvers
 from solvers.base import Status
 from testbed import load_robot, verify
-from testbed.errors import InvalidInputError
+from testbed.errors import InvalidInputError, InvalidPoseError
 from testbed.metrics import verified_steps
 from tests.test_tracker import sine_stream
 
@@ -102,3 +102,19 @@ def test_unreachable_target_is_a_result(nero, stream):
                        targets)
     assert results[20].status is Status.UNREACHABLE and results[20].q is None
     assert all(r.success for i, r in enumerate(results) if i != 20)
+
+
+def test_a_target_that_breaks_the_contract_is_refused_and_changes_nothing(nero, stream):
+    start, targets = stream[0], stream[1][:10]
+    tracker = solvers.make("arm_angle", nero).lookahead_tracker(start, lookahead=4)
+    for t in targets[:5]:
+        tracker.push(t)
+    sheared = targets[5].copy()
+    sheared[0, 1] += 0.01  # not a rotation
+    with pytest.raises(InvalidPoseError):
+        tracker.push(sheared)
+    assert tracker.pending == 4
+    rest = [r for r in (tracker.push(t) for t in targets[5:]) if r is not None]
+    reference = _answers(solvers.make("arm_angle", nero).lookahead_tracker(start, lookahead=4),
+                         targets)
+    assert all(np.array_equal(a.q, b.q) for a, b in zip(rest, reference[1:6]))

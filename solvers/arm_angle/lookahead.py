@@ -60,7 +60,7 @@ from solvers.arm_angle.tracker import (
     tracker_options,
 )
 from solvers.base import IKResult, Status
-from testbed.errors import InvalidInputError
+from testbed.errors import InvalidInputError, InvalidPoseError
 from testbed.poses import check_joints, check_pose
 
 RECENT = 256  # steps in the recent median of the trigger
@@ -149,9 +149,16 @@ class LookaheadTracker:
 
     def push(self, target: ArrayLike) -> IKResult | None:
         """Track ``target``; the answer it commits (module docstring), or None."""
-        target = np.ascontiguousarray(check_pose(target, "target"))
+        if type(target) is np.ndarray and target.dtype == np.float64 and target.ndim == 2:
+            target = target.copy()  # kept while pending; checked inside the compiled step
+        else:
+            target = check_pose(target, "target").copy()
         q = np.empty(7)
         code = int(ON.online_entry(self._sim, target, q))
+        if code == K.ST_BAD_INPUT:
+            check_pose(target, "target")  # raises the contract's error
+            raise InvalidPoseError("target: refused by the compiled input check although the "
+                                   "Python check accepts it (please report this input)")
         sample = _Pending(target, q, code, self._tk[ON.K_OUT:ON.K_OUT + ON.OUT_SIZE].copy())
         self._pending.append(sample)
         if code in _OK:
